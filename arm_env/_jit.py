@@ -1,0 +1,43 @@
+"""Optional numba acceleration.
+
+Every kernel in this package is written once, in plain numpy that indexes arrays as
+``x[..., i]``: called on a ``(..., 9)`` array it is the batched numpy model, and the same
+Python function compiled by :func:`numba.njit` is the per-state kernel used in tight loops.
+numba is optional (``pip install arm-holding-rod[fast]``); set ``ARM_ROD_NUMBA=0`` to force
+the pure-numpy path, which gives the same numbers.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from typing import Any
+
+try:  # pragma: no cover - exercised by whichever path is installed
+    if os.environ.get("ARM_ROD_NUMBA", "1") == "0":
+        raise ImportError("disabled by ARM_ROD_NUMBA=0")
+    import numba
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover
+    numba = None
+    HAVE_NUMBA = False
+
+
+def njit(fn: Callable[..., Any] | None = None, **kwargs: Any) -> Any:
+    """``numba.njit(cache=True, ...)`` when numba is available, else the function itself."""
+
+    def wrap(f: Callable[..., Any]) -> Callable[..., Any]:
+        if not HAVE_NUMBA:
+            return f
+        kwargs.setdefault("cache", True)
+        return numba.njit(**kwargs)(f)
+
+    return wrap(fn) if fn is not None else wrap
+
+
+def prange(*args: int) -> range:
+    """``numba.prange`` inside jitted code, ``range`` otherwise."""
+    if HAVE_NUMBA:
+        return numba.prange(*args)
+    return range(*args)

@@ -1,0 +1,262 @@
+r"""Dynamics of the arm: ``M(theta) ddtheta + L(theta, dtheta) = tau`` (2.4) and its Euler step (3.4).
+
+Notation (thesis §2-§3). State ``x = [theta, dtheta, tau]`` (9), absolute segment angles from
+``+x``; control ``u = dtau/dt`` (3), the torque rate. Continuous dynamics (3.1)
+``dx/dt = A(x) + B u`` with ``A(x) = [dtheta; M^-1 (tau - L); 0]``, ``B = [0; 0; I]``; the
+discrete step (3.4) is ``x^{k+1} = x^k + dt (A(x^k) + B u^k)``.
+
+Every ``_kernel`` below is written once with ``x[..., i]`` indexing: on a ``(..., 9)`` array it
+is the batched numpy model, and compiled by numba (see :mod:`arm_env._jit`) it is the per-state
+kernel of the solver's loops. ``M`` is inverted in closed form (adjugate), so no per-state
+``np.linalg`` call is made. ``k`` is :attr:`ArmParams.constants`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from arm_env._jit import njit
+from arm_env.params import ArmParams
+
+STATE_DIM = 9
+CONTROL_DIM = 3
+
+
+# --------------------------------------------------------------------------- kernels
+def _trig(x):
+    th0, th1, th2 = x[..., 0], x[..., 1], x[..., 2]
+    d01, d02, d12 = th0 - th1, th0 - th2, th1 - th2
+    return (np.cos(th0), np.cos(th1), np.cos(th2), np.sin(th0), np.sin(th1), np.sin(th2),
+            np.cos(d01), np.cos(d02), np.cos(d12), np.sin(d01), np.sin(d02), np.sin(d12))
+
+
+def _mass_inverse(k, c01, c02, c12):
+    """Entries of ``M`` off the diagonal and of ``M^-1`` (symmetric, adjugate / det)."""
+    D0, D1, D2 = k[3], k[4], k[5]
+    b01, b02, b12 = k[6] * c01, k[7] * c02, k[8] * c12
+    C00 = D1 * D2 - b12 * b12
+    C01 = b02 * b12 - b01 * D2
+    C02 = b01 * b12 - b02 * D1
+    det = D0 * C00 + b01 * C01 + b02 * C02
+    inv = 1.0 / det
+    return (C00 * inv, C01 * inv, C02 * inv, (D0 * D2 - b02 * b02) * inv,
+            (b01 * b02 - D0 * b12) * inv, (D0 * D1 - b01 * b01) * inv)
+
+
+def _accel_kernel(x, k):
+    """``ddtheta = M^-1 (tau - L)`` (2.4); returns the three components and ``M^-1``."""
+    cs = _trig(x)
+    c0, c1, c2, c01, c02, c12, s01, s02, s12 = cs[0], cs[1], cs[2], cs[6], cs[7], cs[8], \
+        cs[9], cs[10], cs[11]
+    w0, w1, w2 = x[..., 3], x[..., 4], x[..., 5]
+    L0 = k[6] * s01 * w1 * w1 + k[7] * s02 * w2 * w2 + k[9] * c0
+    L1 = -k[6] * s01 * w0 * w0 + k[8] * s12 * w2 * w2 + k[10] * c1
+    L2 = -k[7] * s02 * w0 * w0 - k[8] * s12 * w1 * w1 + k[11] * c2
+    r0, r1, r2 = x[..., 6] - L0, x[..., 7] - L1, x[..., 8] - L2
+    i00, i01, i02, i11, i12, i22 = _mass_inverse(k, c01, c02, c12)
+    a0 = i00 * r0 + i01 * r1 + i02 * r2
+    a1 = i01 * r0 + i11 * r1 + i12 * r2
+    a2 = i02 * r0 + i12 * r1 + i22 * r2
+    return a0, a1, a2, i00, i01, i02, i11, i12, i22
+
+
+def _step_kernel(x, u, k, dt, out):
+    """Euler step (3.4) written into ``out`` (may not alias ``x``)."""
+    a0, a1, a2 = _accel_kernel(x, k)[:3]
+    for i in range(3):
+        out[..., i] = x[..., i] + dt * x[..., 3 + i]
+        out[..., 6 + i] = x[..., 6 + i] + dt * u[..., i]
+    out[..., 3] = x[..., 3] + dt * a0
+    out[..., 4] = x[..., 4] + dt * a1
+    out[..., 5] = x[..., 5] + dt * a2
+    return out
+
+
+def _accel_jacobian_kernel(x, k, out):
+    """``d ddtheta / dx`` (3 x 9) written into ``out[..., 3, 9]``; returns the acceleration.
+
+    With ``a = M^-1 r``, ``r = tau - L``: ``da/dtau = M^-1``, ``da/ddth_j = -M^-1 dL/ddth_j``,
+    ``da/dth_j = -M^-1 (dL/dth_j + (dM/dth_j) a)``.
+    """
+    cs = _trig(x)
+    s0, s1, s2 = cs[3], cs[4], cs[5]
+    c01, c02, c12, s01, s02, s12 = cs[6], cs[7], cs[8], cs[9], cs[10], cs[11]
+    w0, w1, w2 = x[..., 3], x[..., 4], x[..., 5]
+    a0, a1, a2, i00, i01, i02, i11, i12, i22 = _accel_kernel(x, k)
+    A01, A02, A12 = k[6], k[7], k[8]
+    # T[i][j] = dL_i/dth_j + (dM/dth_j a)_i
+    T01 = -A01 * c01 * w1 * w1 + A01 * s01 * a1
+    T02 = -A02 * c02 * w2 * w2 + A02 * s02 * a2
+    T10 = -A01 * c01 * w0 * w0 - A01 * s01 * a0
+    T12 = -A12 * c12 * w2 * w2 + A12 * s12 * a2
+    T20 = -A02 * c02 * w0 * w0 - A02 * s02 * a0
+    T21 = -A12 * c12 * w1 * w1 - A12 * s12 * a1
+    T00 = A01 * (c01 * w1 * w1 - s01 * a1) + A02 * (c02 * w2 * w2 - s02 * a2) - k[9] * s0
+    T11 = A01 * (c01 * w0 * w0 + s01 * a0) + A12 * (c12 * w2 * w2 - s12 * a2) - k[10] * s1
+    T22 = A02 * (c02 * w0 * w0 + s02 * a0) + A12 * (c12 * w1 * w1 + s12 * a1) - k[11] * s2
+    # P[i][j] = dL_i/ddth_j = 2 A_ij sin(th_i - th_j) dth_j
+    P01, P02, P12 = 2 * A01 * s01 * w1, 2 * A02 * s02 * w2, 2 * A12 * s12 * w2
+    P10, P20, P21 = -2 * A01 * s01 * w0, -2 * A02 * s02 * w0, -2 * A12 * s12 * w1
+    # rows of M^-1
+    for i in range(3):
+        if i == 0:
+            m0, m1, m2 = i00, i01, i02
+        elif i == 1:
+            m0, m1, m2 = i01, i11, i12
+        else:
+            m0, m1, m2 = i02, i12, i22
+        out[..., i, 0] = -(m0 * T00 + m1 * T10 + m2 * T20)
+        out[..., i, 1] = -(m0 * T01 + m1 * T11 + m2 * T21)
+        out[..., i, 2] = -(m0 * T02 + m1 * T12 + m2 * T22)
+        out[..., i, 3] = -(m1 * P10 + m2 * P20)
+        out[..., i, 4] = -(m0 * P01 + m2 * P21)
+        out[..., i, 5] = -(m0 * P02 + m1 * P12)
+        out[..., i, 6] = m0
+        out[..., i, 7] = m1
+        out[..., i, 8] = m2
+    return a0, a1, a2
+
+
+_accel_nb = njit(_accel_kernel)
+_step_nb = njit(_step_kernel)
+_accel_jacobian_nb = njit(_accel_jacobian_kernel)
+
+
+# --------------------------------------------------------------------------- public API
+def _as_state(x: np.ndarray, name: str = "x") -> np.ndarray:
+    x = np.asarray(x, dtype=np.float64)
+    if x.shape[-1:] != (STATE_DIM,):
+        raise ValueError(f"{name} must have shape (..., 9), got {x.shape}")
+    return x
+
+
+def _as_control(u: np.ndarray, name: str = "u") -> np.ndarray:
+    u = np.asarray(u, dtype=np.float64)
+    if u.shape[-1:] != (CONTROL_DIM,):
+        raise ValueError(f"{name} must have shape (..., 3), got {u.shape}")
+    return u
+
+
+def mass_matrix(params: ArmParams, theta: np.ndarray) -> np.ndarray:
+    """Inertia matrix ``M(theta)`` of (2.4), shape ``(..., 3, 3)``.
+
+    ``M_ij = mu_ij l_i l_j cos(th_i - th_j) + delta_ij beta m_i l_i^2 / 12`` (SPEC §1).
+    """
+    theta = np.asarray(theta, dtype=np.float64)
+    k = params.constants
+    diff = theta[..., :, None] - theta[..., None, :]
+    A = np.array([[0.0, k[6], k[7]], [k[6], 0.0, k[8]], [k[7], k[8], 0.0]])
+    M = A * np.cos(diff)
+    M[..., 0, 0], M[..., 1, 1], M[..., 2, 2] = k[3], k[4], k[5]
+    return M
+
+
+def bias_forces(params: ArmParams, theta: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
+    """Centripetal, Coriolis and gravity vector ``L(theta, dtheta)`` of (2.4), shape ``(..., 3)``.
+
+    ``L_i = sum_j mu_ij l_i l_j sin(th_i - th_j) dth_j^2 + g l_i cos(th_i) sum_k m_k a_ki``.
+    """
+    theta = np.asarray(theta, dtype=np.float64)
+    dtheta = np.asarray(dtheta, dtype=np.float64)
+    k = params.constants
+    A = np.array([[0.0, k[6], k[7]], [k[6], 0.0, k[8]], [k[7], k[8], 0.0]])
+    diff = theta[..., :, None] - theta[..., None, :]
+    return np.einsum("...ij,...j->...i", A * np.sin(diff), dtheta**2) + k[9:12] * np.cos(theta)
+
+
+def angular_acceleration(params: ArmParams, x: np.ndarray) -> np.ndarray:
+    """``ddtheta = M^-1(theta) (tau - L(theta, dtheta))`` (2.4), shape ``(..., 3)``."""
+    x = _as_state(x)
+    return np.stack(_accel_kernel(x, params.constants)[:3], axis=-1)
+
+
+def continuous_dynamics(params: ArmParams, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Right-hand side ``A(x) + B u`` of (3.1), shape ``(..., 9)``."""
+    x, u = _as_state(x), _as_control(u)
+    acc = angular_acceleration(params, x)
+    return np.concatenate(np.broadcast_arrays(x[..., 3:6], acc, u), axis=-1)
+
+
+def step(params: ArmParams, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """One explicit Euler step (3.4): ``x + dt (A(x) + B u)``, batched over leading axes."""
+    x, u = _as_state(x), _as_control(u)
+    shape = np.broadcast_shapes(x.shape, u.shape[:-1] + (STATE_DIM,))
+    out = np.empty(shape)
+    return _step_kernel(np.broadcast_to(x, shape), u, params.constants, params.dt, out)
+
+
+def step_jacobians(params: ArmParams, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact Jacobians of the discrete step (3.4): ``f_x`` (..., 9, 9) and ``f_u`` (..., 9, 3).
+
+    ``f_x = I + dt [[0, I, 0], [da/dth, da/ddth, M^-1], [0, 0, 0]]``, ``f_u = dt [0; 0; I]``
+    (``f_u`` does not depend on the state).
+    """
+    x = _as_state(x)
+    fx = np.zeros(x.shape[:-1] + (STATE_DIM, STATE_DIM))
+    jac = np.empty(x.shape[:-1] + (3, STATE_DIM))
+    _accel_jacobian_kernel(x, params.constants, jac)
+    dt = params.dt
+    fx[..., 3:6, :] = dt * jac
+    idx = np.arange(STATE_DIM)
+    fx[..., idx, idx] += 1.0
+    fx[..., np.arange(3), np.arange(3, 6)] = dt
+    fu = np.zeros(x.shape[:-1] + (STATE_DIM, CONTROL_DIM))
+    fu[..., np.arange(6, 9), np.arange(3)] = dt
+    return fx, fu
+
+
+def rollout(params: ArmParams, x0: np.ndarray, controls: np.ndarray) -> np.ndarray:
+    """States ``x^1 .. x^{N+1}`` under controls ``u^1 .. u^N`` (3.4).
+
+    Args:
+        x0: start state, shape ``(..., 9)``.
+        controls: shape ``(..., N, 3)``.
+
+    Returns:
+        states, shape ``(..., N + 1, 9)``.
+    """
+    x0, controls = _as_state(x0, "x0"), _as_control(controls, "controls")
+    if controls.ndim < 2:
+        raise ValueError(f"controls must have shape (..., N, 3), got {controls.shape}")
+    batch = np.broadcast_shapes(x0.shape[:-1], controls.shape[:-2])
+    n = controls.shape[-2]
+    states = np.empty(batch + (n + 1, STATE_DIM))
+    states[..., 0, :] = x0
+    k, dt = params.constants, params.dt
+    for i in range(n):
+        _step_kernel(states[..., i, :], controls[..., i, :], k, dt, states[..., i + 1, :])
+    return states
+
+
+def gripper_position(params: ArmParams, x: np.ndarray) -> np.ndarray:
+    """Gripper ``e^3 = sum_k l_k (cos th_k, sin th_k)`` (2.1), shape ``(..., 2)``."""
+    theta = np.asarray(x, dtype=np.float64)[..., :3]
+    l = np.asarray(params.lengths)
+    return np.stack([(l * np.cos(theta)).sum(-1), (l * np.sin(theta)).sum(-1)], axis=-1)
+
+
+def joint_positions(params: ArmParams, x: np.ndarray) -> np.ndarray:
+    """Shoulder, elbow, wrist and gripper ``[0, e^1, e^2, e^3]`` (2.1), shape ``(..., 4, 2)``."""
+    theta = np.asarray(x, dtype=np.float64)[..., :3]
+    l = np.asarray(params.lengths)
+    seg = l[:, None] * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
+    pts = np.cumsum(seg, axis=-2)
+    zero = np.zeros(pts.shape[:-2] + (1, 2))
+    return np.concatenate([zero, pts], axis=-2)
+
+
+def gripper_velocity(params: ArmParams, x: np.ndarray) -> np.ndarray:
+    """``de^3/dt = sum_k l_k dth_k (-sin th_k, cos th_k)``, shape ``(..., 2)``."""
+    x = np.asarray(x, dtype=np.float64)
+    theta, dtheta = x[..., :3], x[..., 3:6]
+    lw = np.asarray(params.lengths) * dtheta
+    return np.stack([-(lw * np.sin(theta)).sum(-1), (lw * np.cos(theta)).sum(-1)], axis=-1)
+
+
+def energy(params: ArmParams, x: np.ndarray) -> np.ndarray:
+    """Mechanical energy ``K + P`` (2.2): ``dth' M dth / 2 + sum_i G_i sin th_i``."""
+    x = _as_state(x)
+    M = mass_matrix(params, x[..., :3])
+    dth = x[..., 3:6]
+    kinetic = 0.5 * np.einsum("...i,...ij,...j->...", dth, M, dth)
+    return kinetic + (params.constants[9:12] * np.sin(x[..., :3])).sum(-1)

@@ -1,0 +1,352 @@
+r"""Task variants: one cost (3.5) per task, shared by the environment and the expert.
+
+``J = w_final q_final(x^{N+1}) + sum_{k=1..N} (w1 q(x^k) + w_twist <x^k, Qhat x^k>) dt
++ sum_{k=1..N} w2 |u^k|^2 dt``.
+
+A :class:`Task` holds the start state, the terminal term ``q_final``, the running term ``q``
+and the weights. Named instances (SPEC §3): ``reach_state`` (4.14, Fig. 3-5), ``reach_point``
+(6.1, Fig. 6), ``reach_speed`` (Fig. 7), ``obstacle`` (§6.2, Fig. 8), ``obstacle_less``
+(Fig. 9). ``make_task(name, preset=...)`` builds one, :func:`sample_task` draws one from the
+documented random distribution.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from arm_env.costs import (
+    CostTerm,
+    GripperPointError,
+    GripperVelocityError,
+    ObstacleBarrier,
+    StateError,
+    SumOfTerms,
+    TwistPenalty,
+)
+from arm_env.dynamics import gripper_position, gripper_velocity
+from arm_env.params import ArmParams
+
+THETA_START = (-1.4, -1.4, -1.4)
+FIG3_THETA_FINAL = (-0.5, 1.1, 1.4)
+FIG3_DTHETA_FINAL = (-5.0, -5.0, -5.0)
+TWIST_WEIGHT = 1e-5  # Remark 6
+TASK_NAMES = ("reach_state", "reach_point", "reach_speed", "obstacle", "obstacle_less")
+PRESETS = ("default", "thesis")
+
+
+@dataclass(frozen=True)
+class Task:
+    """One optimal control problem (3.5) on the arm.
+
+    Attributes:
+        name: task variant (one of :data:`TASK_NAMES`).
+        x_start: start state ``x^1`` (9).
+        terminal: ``q_final``.
+        running: ``q`` (``None``: zero), weighted by ``w1``.
+        w1, w2, w_final, w_twist: weights of ``q``, ``|u|^2``, ``q_final`` and Remark 6's term.
+        target_point: gripper target ``e_final`` [m] (for ``reach_state``, the gripper of
+            ``x_final``); used for ``distance`` / ``is_success`` and rendering.
+        target_velocity: gripper velocity target [m/s] or ``None``.
+        target_state: ``x_final`` for ``reach_state`` (else ``None``).
+        obstacle: ``(cx, cy, r)`` or ``None``.
+        success_radius: ``is_success`` when the final gripper is this close to the target [m].
+    """
+
+    name: str
+    x_start: tuple[float, ...]
+    terminal: CostTerm
+    running: CostTerm | None
+    w1: float
+    w2: float
+    w_final: float
+    w_twist: float
+    target_point: tuple[float, float]
+    target_velocity: tuple[float, float] | None = None
+    target_state: tuple[float, ...] | None = None
+    obstacle: tuple[float, float, float] | None = None
+    success_radius: float = 0.05
+    preset: str = "default"
+    _twist: TwistPenalty = field(default_factory=TwistPenalty, repr=False, compare=False)
+
+    # ------------------------------------------------------------------ cost (3.5)
+    def running_cost(self, params: ArmParams, x: np.ndarray) -> np.ndarray:
+        """``w1 q(x) + w_twist <x, Qhat x>`` (not yet multiplied by ``dt``)."""
+        return self.running_derivatives(params, x, order=0)[0]
+
+    def running_derivatives(self, params: ArmParams, x: np.ndarray, order: int = 2):
+        """Value, gradient and Hessian of the running state cost (without ``dt``)."""
+        x = np.asarray(x, dtype=np.float64)
+        value = np.zeros(x.shape[:-1])
+        grad = np.zeros(x.shape) if order >= 1 else None
+        hess = np.zeros(x.shape + (9,)) if order >= 2 else None
+        for weight, term in ((self.w1, self.running), (self.w_twist, self._twist)):
+            if term is None or weight == 0.0:
+                continue
+            v, g, h = term.derivatives(params, x, order)
+            value = value + weight * v
+            if order >= 1:
+                grad += weight * g
+            if order >= 2:
+                hess += weight * h
+        return value, grad, hess
+
+    def terminal_cost(self, params: ArmParams, x: np.ndarray) -> np.ndarray:
+        """``w_final q_final(x)``."""
+        return self.w_final * self.terminal.value(params, np.asarray(x, dtype=np.float64))
+
+    def terminal_derivatives(self, params: ArmParams, x: np.ndarray, order: int = 2):
+        """Value, gradient and Hessian of ``w_final q_final``."""
+        v, g, h = self.terminal.derivatives(params, np.asarray(x, dtype=np.float64), order)
+        w = self.w_final
+        return w * v, (w * g if g is not None else None), (w * h if h is not None else None)
+
+    def effort_cost(self, u: np.ndarray) -> np.ndarray:
+        """``w2 |u|^2`` (not yet multiplied by ``dt``), the torque-change effort (2.5)."""
+        u = np.asarray(u, dtype=np.float64)
+        return self.w2 * (u * u).sum(-1)
+
+    def cost_terms(self, params: ArmParams, states: np.ndarray, controls: np.ndarray):
+        """Parts of ``J`` (3.5) for a trajectory: dict of ``terminal``, ``running``, ``effort``.
+
+        ``states`` has shape ``(..., N + 1, 9)`` and ``controls`` ``(..., N, 3)``.
+        """
+        states = np.asarray(states, dtype=np.float64)
+        dt = params.dt
+        return {
+            "terminal": self.terminal_cost(params, states[..., -1, :]),
+            "running": self.running_cost(params, states[..., :-1, :]).sum(-1) * dt,
+            "effort": self.effort_cost(controls).sum(-1) * dt,
+        }
+
+    def total_cost(self, params: ArmParams, states: np.ndarray, controls: np.ndarray):
+        """``J`` (3.5) of a trajectory."""
+        parts = self.cost_terms(params, states, controls)
+        return parts["terminal"] + parts["running"] + parts["effort"]
+
+    # ------------------------------------------------------------------ goal and success
+    def distance(self, params: ArmParams, x: np.ndarray) -> np.ndarray:
+        """Distance of the gripper from ``target_point`` [m]."""
+        d = gripper_position(params, x) - np.asarray(self.target_point)
+        return np.sqrt((d * d).sum(-1))
+
+    def speed_error(self, params: ArmParams, x: np.ndarray) -> np.ndarray | None:
+        """``|de^3/dt - v_final|`` [m/s], or ``None`` without a velocity target."""
+        if self.target_velocity is None:
+            return None
+        d = gripper_velocity(params, x) - np.asarray(self.target_velocity)
+        return np.sqrt((d * d).sum(-1))
+
+    def obstacle_clearance(self, params: ArmParams, x: np.ndarray) -> np.ndarray | None:
+        """Distance of the gripper from the obstacle's circle (negative inside) [m]."""
+        if self.obstacle is None:
+            return None
+        cx, cy, r = self.obstacle
+        d = gripper_position(params, x) - np.array([cx, cy])
+        return np.sqrt((d * d).sum(-1)) - r
+
+    def goal(self) -> np.ndarray:
+        """Goal vector for goal-conditioned observations: ``[e_x, e_y, v_x, v_y, c_x, c_y, r]``.
+
+        Absent parts are zero (no velocity target, no obstacle).
+        """
+        v = self.target_velocity or (0.0, 0.0)
+        o = self.obstacle or (0.0, 0.0, 0.0)
+        return np.array([*self.target_point, *v, *o], dtype=np.float64)
+
+    def replace(self, **changes: Any) -> Task:
+        return dataclasses.replace(self, **changes)
+
+
+GOAL_DIM = 7
+
+
+# ---------------------------------------------------------------------- validation
+def _check_vector(value: Any, size: int, name: str) -> tuple[float, ...]:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != (size,):
+        raise ValueError(f"{name} must have {size} values, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    return tuple(float(v) for v in arr)
+
+
+def workspace_radii(params: ArmParams) -> tuple[float, float]:
+    """Inner and outer radius of the gripper's workspace annulus [m]."""
+    l1, l2, l3 = params.lengths
+    inner = max(0.0, l3 - l1 - l2, l1 - l2 - l3, l2 - l1 - l3)
+    return inner, l1 + l2 + l3
+
+
+def check_reachable(params: ArmParams, point: tuple[float, float], name: str = "target") -> None:
+    """Raise ``ValueError`` when ``point`` lies outside the workspace annulus."""
+    inner, outer = workspace_radii(params)
+    r = math.hypot(*point)
+    if not (inner <= r <= outer):
+        raise ValueError(
+            f"unreachable {name} {point}: its distance {r:.3f} m from the shoulder must lie in "
+            f"[{inner:.3f}, {outer:.3f}] m (the arm's workspace)"
+        )
+
+
+def _check_weight(value: Any, name: str, positive: bool = False) -> float:
+    v = float(value)
+    if not math.isfinite(v) or v < 0 or (positive and v == 0):
+        raise ValueError(f"{name} must be finite and {'> 0' if positive else '>= 0'}, got {value}")
+    return v
+
+
+# ---------------------------------------------------------------------- defaults
+# Weights chosen so that the optimal controller reaches each default target (README, "Tasks").
+DEFAULT_WEIGHTS: dict[str, dict[str, float]] = {
+    "reach_state": {"w_final": 1000.0, "w2": 1e-2, "w1": 0.0},
+    "reach_point": {"w_final": 1000.0, "w2": 1e-2, "w1": 0.0},
+    "reach_speed": {"w_final": 1000.0, "w2": 1e-2, "w1": 0.0},
+    "obstacle": {"w_final": 1000.0, "w2": 1e-2, "w1": 1e-2},
+    "obstacle_less": {"w_final": 1000.0, "w2": 1e-2, "w1": 1e-3},
+}
+# The thesis as written: w_final = 1, w2 = 1e-2 (Appendix A); w1 is "??" there.
+THESIS_WEIGHTS: dict[str, dict[str, float]] = {
+    name: {**w, "w_final": 1.0, "w2": 1e-2} for name, w in DEFAULT_WEIGHTS.items()
+}
+DEFAULT_TARGET_POINT = (1.6, 1.2)
+DEFAULT_TARGET_VELOCITY = (-1.0, 1.0)
+DEFAULT_OBSTACLE = (1.9, -0.6, 0.3)
+OBSTACLE_EPS = 1e-2
+
+
+def make_task(
+    name: str = "reach_point",
+    params: ArmParams | None = None,
+    *,
+    preset: str = "default",
+    x_start: Any = None,
+    target: Any = None,
+    target_state: Any = None,
+    target_velocity: Any = None,
+    obstacle: Any = None,
+    w1: float | None = None,
+    w2: float | None = None,
+    w_final: float | None = None,
+    w_twist: float | None = None,
+    obstacle_eps: float = OBSTACLE_EPS,
+    success_radius: float = 0.05,
+) -> Task:
+    """Build a named task instance; unspecified parts take the documented defaults.
+
+    Args:
+        name: one of :data:`TASK_NAMES`.
+        params: arm parameters (only used to check reachability).
+        preset: ``"default"`` (weights with which the optimum reaches the target) or
+            ``"thesis"`` (``w_final = 1``, ``w2 = 1e-2`` as the thesis states).
+        x_start: start state (9); default ``[-1.4]*3 + [0]*6`` (Appendix A).
+        target: gripper target ``(x, y)`` [m] (point, speed and obstacle tasks).
+        target_state: ``x_final`` (9) for ``reach_state``; default Fig. 3's.
+        target_velocity: gripper velocity target [m/s] (``reach_speed``).
+        obstacle: ``(cx, cy, r)`` [m] (obstacle tasks).
+        w1, w2, w_final, w_twist: override the preset's weights.
+    """
+    if name not in TASK_NAMES:
+        raise ValueError(f"unknown task {name!r}; choose one of {list(TASK_NAMES)}")
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; choose one of {list(PRESETS)}")
+    params = params or ArmParams()
+    weights = dict((THESIS_WEIGHTS if preset == "thesis" else DEFAULT_WEIGHTS)[name])
+    for key, val in (("w1", w1), ("w2", w2), ("w_final", w_final)):
+        if val is not None:
+            weights[key] = val
+    w2_ = _check_weight(weights["w2"], "w2", positive=True)
+    wf = _check_weight(weights["w_final"], "w_final")
+    w1_ = _check_weight(weights["w1"], "w1")
+    default_twist = 0.0 if name == "reach_state" else TWIST_WEIGHT
+    wt = _check_weight(default_twist if w_twist is None else w_twist, "w_twist")
+    xs = _check_vector(x_start if x_start is not None else THETA_START + (0.0,) * 6, 9, "x_start")
+    succ = _check_weight(success_radius, "success_radius", positive=True)
+
+    if name == "reach_state":
+        if target is not None or target_velocity is not None or obstacle is not None:
+            raise ValueError("reach_state takes target_state=, not target/target_velocity/obstacle")
+        xf = _check_vector(
+            target_state if target_state is not None
+            else FIG3_THETA_FINAL + FIG3_DTHETA_FINAL + (0.0,) * 3, 9, "target_state")
+        point = tuple(float(v) for v in gripper_position(params, np.asarray(xf)))
+        return Task(name, xs, StateError(xf), None, 0.0, w2_, wf, wt, point,
+                    target_state=xf, success_radius=succ, preset=preset)
+
+    if target_state is not None:
+        raise ValueError(f"{name} takes target=(x, y), not target_state=")
+    point = _check_vector(DEFAULT_TARGET_POINT if target is None else target, 2, "target")
+    check_reachable(params, point)
+    velocity = None
+    terminal: CostTerm = GripperPointError(point)
+    if name == "reach_speed":
+        velocity = _check_vector(
+            DEFAULT_TARGET_VELOCITY if target_velocity is None else target_velocity, 2,
+            "target_velocity")
+        terminal = SumOfTerms((terminal, GripperVelocityError(velocity)))
+    elif target_velocity is not None:
+        raise ValueError(f"{name} takes no target_velocity (use task='reach_speed')")
+    running = None
+    obs = None
+    if name in ("obstacle", "obstacle_less"):
+        obs = _check_vector(DEFAULT_OBSTACLE if obstacle is None else obstacle, 3, "obstacle")
+        if obs[2] <= 0:
+            raise ValueError(f"obstacle radius must be > 0, got {obs[2]}")
+        if math.hypot(point[0] - obs[0], point[1] - obs[1]) <= obs[2]:
+            raise ValueError(f"target {point} lies inside the obstacle {obs}")
+        running = ObstacleBarrier((obs[0], obs[1]), obs[2], _check_weight(obstacle_eps,
+                                  "obstacle_eps", positive=True))
+    elif obstacle is not None:
+        raise ValueError(f"{name} takes no obstacle (use task='obstacle')")
+    else:
+        w1_ = 0.0
+    return Task(name, xs, terminal, running, w1_, w2_, wf, wt, point,
+                target_velocity=velocity, obstacle=obs, success_radius=succ, preset=preset)
+
+
+# ---------------------------------------------------------------------- random tasks
+def sample_task(name: str, rng: np.random.Generator, params: ArmParams | None = None,
+                preset: str = "default", **overrides: Any) -> Task:
+    """Draw a task instance from the documented distribution (README, "Random tasks").
+
+    * start: ``theta_i = -1.4 + U(-0.2, 0.2)``, ``dtheta = tau = 0``;
+    * ``reach_state``: ``theta_final = Fig. 3 + U(-0.3, 0.3)``,
+      ``dtheta_final = -5 + U(-1, 1)``, ``tau_final = 0``;
+    * point targets: polar, radius ``U(1.2, 2.7)`` m, angle ``U(-pi/3, pi/2)`` from ``+x``;
+    * ``reach_speed``: velocity of norm ``U(0, 2)`` m/s in a uniform direction;
+    * obstacles: centre on the straight segment from the start gripper to the target at a
+      fraction ``U(0.35, 0.65)`` of it, radius ``U(0.15, 0.3)`` m, redrawn until the start
+      and the target are at least ``r + 0.1`` m outside it.
+
+    Keyword ``overrides`` (e.g. ``w_final``) are passed to :func:`make_task`.
+    """
+    if name not in TASK_NAMES:
+        raise ValueError(f"unknown task {name!r}; choose one of {list(TASK_NAMES)}")
+    params = params or ArmParams()
+    theta0 = np.asarray(THETA_START) + rng.uniform(-0.2, 0.2, 3)
+    xs = np.concatenate([theta0, np.zeros(6)])
+    if name == "reach_state":
+        xf = np.concatenate([np.asarray(FIG3_THETA_FINAL) + rng.uniform(-0.3, 0.3, 3),
+                             np.asarray(FIG3_DTHETA_FINAL) + rng.uniform(-1, 1, 3), np.zeros(3)])
+        return make_task(name, params, preset=preset, x_start=xs, target_state=xf, **overrides)
+    radius = rng.uniform(1.2, 2.7)
+    angle = rng.uniform(-np.pi / 3, np.pi / 2)
+    target = (radius * np.cos(angle), radius * np.sin(angle))
+    kwargs: dict[str, Any] = {}
+    if name == "reach_speed":
+        speed, direction = rng.uniform(0.0, 2.0), rng.uniform(-np.pi, np.pi)
+        kwargs["target_velocity"] = (speed * np.cos(direction), speed * np.sin(direction))
+    if name in ("obstacle", "obstacle_less"):
+        start = gripper_position(params, xs)
+        for _ in range(1000):
+            frac, r = rng.uniform(0.35, 0.65), rng.uniform(0.15, 0.3)
+            c = start + frac * (np.asarray(target) - start)
+            if (np.hypot(*(start - c)) > r + 0.1 and np.hypot(*(np.asarray(target) - c)) > r + 0.1):
+                break
+        kwargs["obstacle"] = (float(c[0]), float(c[1]), float(r))
+    return make_task(name, params, preset=preset, x_start=xs, target=target, **kwargs,
+                     **overrides)
