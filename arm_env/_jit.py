@@ -17,6 +17,7 @@ try:  # pragma: no cover - exercised by whichever path is installed
     if os.environ.get("ARM_ROD_NUMBA", "1") == "0":
         raise ImportError("disabled by ARM_ROD_NUMBA=0")
     import numba
+    import numba.extending
 
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover
@@ -36,8 +37,12 @@ def njit(fn: Callable[..., Any] | None = None, **kwargs: Any) -> Any:
     return wrap(fn) if fn is not None else wrap
 
 
-def prange(*args: int) -> range:
-    """``numba.prange`` inside jitted code, ``range`` otherwise."""
+def jitable(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Keep ``fn`` a plain Python (numpy) function, and make it callable from jitted code."""
     if HAVE_NUMBA:
-        return numba.prange(*args)
-    return range(*args)
+        return numba.extending.register_jitable(fn)
+    return fn
+
+
+prange = numba.prange if HAVE_NUMBA else range
+"""``numba.prange`` inside jitted code (parallel loop), ``range`` without numba."""

@@ -152,33 +152,43 @@ class TwistPenalty(CostTerm):
 
 @dataclass(frozen=True)
 class ObstacleBarrier(CostTerm):
-    """Smoothed barrier ``q = 1 / ((|e^3 - c|^2 - r^2)^2 + eps^2)`` (§6.2).
+    """Relaxed barrier of the obstacle (§6.2): ``q = beta(s)``, ``s = |e^3 - c|^2 - r^2``.
 
-    The thesis writes ``| |e^3 - c|^2 - r |^-2``; we use ``r^2`` so the singular set is the
-    circle itself, and add ``eps^2`` so the cost is finite and smooth everywhere (its maximum,
-    ``1/eps^2``, is on the circle). SPEC §3 decisions.
+    Outside, for ``s >= delta``, ``beta(s) = s^-2``: the thesis's ``| |e^3 - c|^2 - r |^-2`` with
+    ``r^2`` in place of ``r`` (so that its singular set is the circle itself). For ``s < delta``
+    (closer than ``delta`` [m^2] to the circle, and inside it) ``beta`` continues as the
+    quadratic with the same value, slope and curvature at ``delta``; it keeps growing towards
+    the centre. So the cost is finite and twice continuously differentiable everywhere, and
+    crossing into the obstacle always costs more than skimming it (a capped or smoothed
+    ``|s|^-2`` would let a trajectory tunnel through its thin ridge). SPEC §3 decisions.
     """
 
     center: tuple[float, float]
     radius: float
-    eps: float = 1e-2
+    delta: float = 0.02
+
+    def _profile(self, s):
+        d0 = self.delta
+        inside = s < d0
+        safe = np.where(inside, d0, s)
+        ds = np.where(inside, s - d0, 0.0)
+        b0, b1, b2 = safe**-2, -2.0 * safe**-3, 6.0 * safe**-4
+        value = np.where(inside, b0 + b1 * ds + 0.5 * b2 * ds * ds, b0)
+        slope = np.where(inside, b1 + b2 * ds, b1)
+        return value, slope, b2
 
     def derivatives(self, params, x, order=2):
         x = np.asarray(x, dtype=np.float64)
         c = np.asarray(self.center)
         if order == 0:
             delta = gripper_position(params, x) - c
-            s = (delta * delta).sum(-1) - self.radius**2
-            return 1.0 / (s * s + self.eps**2), None, None
+            return self._profile((delta * delta).sum(-1) - self.radius**2)[0], None, None
         e, J, H2 = _gripper_position_jet(params, x)
         delta = e - c
-        s = (delta * delta).sum(-1) - self.radius**2
-        D = s * s + self.eps**2
-        value = 1.0 / D
-        g_e = (-4.0 * s / D**2)[..., None] * delta
+        value, slope, curv = self._profile((delta * delta).sum(-1) - self.radius**2)
+        g_e = (2.0 * slope)[..., None] * delta
         outer = delta[..., :, None] * delta[..., None, :]
-        H_e = (-4.0 / D**2)[..., None, None] * (2.0 * outer + s[..., None, None] * np.eye(2)) \
-            + (32.0 * s * s / D**3)[..., None, None] * outer
+        H_e = (4.0 * curv)[..., None, None] * outer + (2.0 * slope)[..., None, None] * np.eye(2)
         return _chain(value, g_e, H_e, J, H2, order)
 
 

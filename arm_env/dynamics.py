@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from arm_env._jit import njit
+from arm_env._jit import jitable, njit
 from arm_env.params import ArmParams
 
 STATE_DIM = 9
@@ -23,6 +23,7 @@ CONTROL_DIM = 3
 
 
 # --------------------------------------------------------------------------- kernels
+@jitable
 def _trig(x):
     th0, th1, th2 = x[..., 0], x[..., 1], x[..., 2]
     d01, d02, d12 = th0 - th1, th0 - th2, th1 - th2
@@ -30,6 +31,7 @@ def _trig(x):
             np.cos(d01), np.cos(d02), np.cos(d12), np.sin(d01), np.sin(d02), np.sin(d12))
 
 
+@jitable
 def _mass_inverse(k, c01, c02, c12):
     """Entries of ``M`` off the diagonal and of ``M^-1`` (symmetric, adjugate / det)."""
     D0, D1, D2 = k[3], k[4], k[5]
@@ -43,6 +45,7 @@ def _mass_inverse(k, c01, c02, c12):
             (b01 * b02 - D0 * b12) * inv, (D0 * D1 - b01 * b01) * inv)
 
 
+@jitable
 def _accel_kernel(x, k):
     """``ddtheta = M^-1 (tau - L)`` (2.4); returns the three components and ``M^-1``."""
     cs = _trig(x)
@@ -60,6 +63,7 @@ def _accel_kernel(x, k):
     return a0, a1, a2, i00, i01, i02, i11, i12, i22
 
 
+@jitable
 def _step_kernel(x, u, k, dt, out):
     """Euler step (3.4) written into ``out`` (may not alias ``x``)."""
     a0, a1, a2 = _accel_kernel(x, k)[:3]
@@ -72,6 +76,7 @@ def _step_kernel(x, u, k, dt, out):
     return out
 
 
+@jitable
 def _accel_jacobian_kernel(x, k, out):
     """``d ddtheta / dx`` (3 x 9) written into ``out[..., 3, 9]``; returns the acceleration.
 

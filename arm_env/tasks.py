@@ -203,7 +203,7 @@ def _check_weight(value: Any, name: str, positive: bool = False) -> float:
 # ---------------------------------------------------------------------- defaults
 # Weights chosen so that the optimal controller reaches each default target (README, "Tasks").
 DEFAULT_WEIGHTS: dict[str, dict[str, float]] = {
-    "reach_state": {"w_final": 1000.0, "w2": 1e-2, "w1": 0.0},
+    "reach_state": {"w_final": 1e4, "w2": 1e-2, "w1": 0.0},
     "reach_point": {"w_final": 1000.0, "w2": 1e-2, "w1": 0.0},
     "reach_speed": {"w_final": 1000.0, "w2": 1e-2, "w1": 0.0},
     "obstacle": {"w_final": 1000.0, "w2": 1e-2, "w1": 1e-2},
@@ -216,7 +216,7 @@ THESIS_WEIGHTS: dict[str, dict[str, float]] = {
 DEFAULT_TARGET_POINT = (1.6, 1.2)
 DEFAULT_TARGET_VELOCITY = (-1.0, 1.0)
 DEFAULT_OBSTACLE = (1.9, -0.6, 0.3)
-OBSTACLE_EPS = 1e-2
+OBSTACLE_DELTA = 0.02
 
 
 def make_task(
@@ -233,7 +233,7 @@ def make_task(
     w2: float | None = None,
     w_final: float | None = None,
     w_twist: float | None = None,
-    obstacle_eps: float = OBSTACLE_EPS,
+    obstacle_delta: float = OBSTACLE_DELTA,
     success_radius: float = 0.05,
 ) -> Task:
     """Build a named task instance; unspecified parts take the documented defaults.
@@ -298,8 +298,8 @@ def make_task(
             raise ValueError(f"obstacle radius must be > 0, got {obs[2]}")
         if math.hypot(point[0] - obs[0], point[1] - obs[1]) <= obs[2]:
             raise ValueError(f"target {point} lies inside the obstacle {obs}")
-        running = ObstacleBarrier((obs[0], obs[1]), obs[2], _check_weight(obstacle_eps,
-                                  "obstacle_eps", positive=True))
+        running = ObstacleBarrier((obs[0], obs[1]), obs[2], _check_weight(
+            obstacle_delta, "obstacle_delta", positive=True))
     elif obstacle is not None:
         raise ValueError(f"{name} takes no obstacle (use task='obstacle')")
     else:

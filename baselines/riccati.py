@@ -1,0 +1,232 @@
+r"""Backward pass of iLQR: the Riccati recursion (4.9)-(4.10) in Q-function form.
+
+For each step ``k = N .. 1`` (0-based ``N-1 .. 0`` here), with ``A = f_x``, ``B = f_u``:
+
+    Q_x  = l_x + A' v          Q_u  = l_u + B' v
+    Q_xx = l_xx + A' S A       Q_uu = l_uu + B' S B + mu I      Q_ux = B' S A
+    K = -Q_uu^-1 Q_ux,  d = -Q_uu^-1 Q_u                      (du = K dx + d, (4.8))
+    v = Q_x + K' Q_uu d + K' Q_u + Q_ux' d
+    S = Q_xx + K' Q_uu K + K' Q_ux + Q_ux' K
+
+starting from ``v^{N+1} = q_x(xbar^{N+1})``, ``S_{N+1} = q_xx`` (the consistent form of
+(4.3)-(4.6), SPEC §6). ``mu`` is the regularization (4.12). The thesis's Phi-form equals this
+without second-order dynamics terms. Returns the expected change of the cost along
+``du(eta) = K dx + eta d``: ``dJ(eta) = eta * dv1 + eta^2 * dv2``.
+
+Two implementations with the same arithmetic: :func:`backward_pass_numba` (explicit loops,
+compiled) and :func:`backward_pass_numpy` (per-step numpy products). Both return ``-1`` on
+success or the step index where ``Q_uu`` was not positive definite.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from arm_env._jit import HAVE_NUMBA, njit, prange
+
+
+@njit
+def _cholesky_solve3(Q, rhs, out):
+    """Solve ``Q X = rhs`` for a 3x3 SPD ``Q`` (Cholesky); ``rhs`` is (3, m). False if not PD."""
+    a00 = Q[0, 0]
+    if not a00 > 0.0:
+        return False
+    l00 = np.sqrt(a00)
+    l10 = Q[1, 0] / l00
+    l20 = Q[2, 0] / l00
+    a11 = Q[1, 1] - l10 * l10
+    if not a11 > 0.0:
+        return False
+    l11 = np.sqrt(a11)
+    l21 = (Q[2, 1] - l20 * l10) / l11
+    a22 = Q[2, 2] - l20 * l20 - l21 * l21
+    if not a22 > 0.0:
+        return False
+    l22 = np.sqrt(a22)
+    for j in range(rhs.shape[1]):
+        y0 = rhs[0, j] / l00
+        y1 = (rhs[1, j] - l10 * y0) / l11
+        y2 = (rhs[2, j] - l20 * y0 - l21 * y1) / l22
+        x2 = y2 / l22
+        x1 = (y1 - l21 * x2) / l11
+        x0 = (y0 - l10 * x1 - l20 * x2) / l00
+        out[0, j] = x0
+        out[1, j] = x1
+        out[2, j] = x2
+    return True
+
+
+@njit
+def _backward_one(fx, fu, lx, lxx, lu, luu, vN, SN, mu, K, d):
+    n_steps = fx.shape[0]
+    nx, nu = fx.shape[1], fu.shape[2]
+    v = vN.copy()
+    S = SN.copy()
+    SA = np.empty((nx, nx))
+    SB = np.empty((nx, nu))
+    Qx = np.empty(nx)
+    Qu = np.empty(nu)
+    Qxx = np.empty((nx, nx))
+    Quu = np.empty((nu, nu))
+    Qux = np.empty((nu, nx))
+    rhs = np.empty((nu, nx + 1))
+    sol = np.empty((nu, nx + 1))
+    dv1 = 0.0
+    dv2 = 0.0
+    for k in range(n_steps - 1, -1, -1):
+        A = fx[k]
+        B = fu[k]
+        for i in range(nx):
+            for j in range(nx):
+                acc = 0.0
+                for m in range(nx):
+                    acc += S[i, m] * A[m, j]
+                SA[i, j] = acc
+            for j in range(nu):
+                acc = 0.0
+                for m in range(nx):
+                    acc += S[i, m] * B[m, j]
+                SB[i, j] = acc
+        for i in range(nx):
+            acc = lx[k, i]
+            for m in range(nx):
+                acc += A[m, i] * v[m]
+            Qx[i] = acc
+            for j in range(i, nx):
+                acc = lxx[k, i, j]
+                for m in range(nx):
+                    acc += A[m, i] * SA[m, j]
+                Qxx[i, j] = acc
+                Qxx[j, i] = acc
+        for i in range(nu):
+            acc = lu[k, i]
+            for m in range(nx):
+                acc += B[m, i] * v[m]
+            Qu[i] = acc
+            for j in range(nu):
+                acc = luu[k, i, j]
+                for m in range(nx):
+                    acc += B[m, i] * SB[m, j]
+                Quu[i, j] = acc
+            for j in range(nx):
+                acc = 0.0
+                for m in range(nx):
+                    acc += B[m, i] * SA[m, j]
+                Qux[i, j] = acc
+        for i in range(nu):
+            Quu[i, i] += mu
+            for j in range(nx):
+                rhs[i, j] = Qux[i, j]
+            rhs[i, nx] = Qu[i]
+        if not _cholesky_solve3(Quu, rhs, sol):
+            return k, dv1, dv2
+        for i in range(nu):
+            Quu[i, i] -= mu
+            for j in range(nx):
+                K[k, i, j] = -sol[i, j]
+            d[k, i] = -sol[i, nx]
+        # expected decrease
+        for i in range(nu):
+            dv1 += d[k, i] * Qu[i]
+            acc = 0.0
+            for j in range(nu):
+                acc += Quu[i, j] * d[k, j]
+            dv2 += 0.5 * d[k, i] * acc
+        # value function: v = Qx + K'(Quu d + Qu) + Qux' d;  S = Qxx + K'Quu K + K'Qux + Qux'K
+        for i in range(nu):
+            acc = Qu[i]
+            for j in range(nu):
+                acc += Quu[i, j] * d[k, j]
+            rhs[i, nx] = acc
+            for j in range(nx):
+                acc = Qux[i, j]
+                for m in range(nu):
+                    acc += Quu[i, m] * K[k, m, j]
+                rhs[i, j] = acc  # Quu K + Qux
+        for i in range(nx):
+            acc = Qx[i]
+            for m in range(nu):
+                acc += K[k, m, i] * rhs[m, nx] + Qux[m, i] * d[k, m]
+            v[i] = acc
+            for j in range(i, nx):
+                acc = Qxx[i, j]
+                for m in range(nu):
+                    acc += K[k, m, i] * rhs[m, j] + Qux[m, i] * K[k, m, j]
+                S[i, j] = acc
+        for i in range(nx):
+            for j in range(i):
+                S[i, j] = S[j, i]
+    return -1, dv1, dv2
+
+
+@njit(parallel=True)
+def _backward_batch(fx, fu, lx, lxx, lu, luu, vN, SN, mu, K, d, fail, dv1, dv2):
+    for b in prange(fx.shape[0]):
+        fail[b], dv1[b], dv2[b] = _backward_one(fx[b], fu[b], lx[b], lxx[b], lu[b], luu[b],
+                                                vN[b], SN[b], mu[b], K[b], d[b])
+
+
+def backward_pass_numba(fx, fu, lx, lxx, lu, luu, vN, SN, mu):
+    """Batched backward pass, compiled; arrays carry a leading problem axis ``B``.
+
+    Shapes: ``fx (B,N,9,9)``, ``fu (B,N,9,3)``, ``lx (B,N,9)``, ``lxx (B,N,9,9)``,
+    ``lu (B,N,3)``, ``luu (B,N,3,3)``, ``vN (B,9)``, ``SN (B,9,9)``, ``mu (B,)``.
+    Returns ``K (B,N,3,9)``, ``d (B,N,3)``, ``fail (B,)``, ``dv1 (B,)``, ``dv2 (B,)``.
+    """
+    B, N = fx.shape[:2]
+    nu = fu.shape[-1]
+    K = np.zeros((B, N, nu, fx.shape[-1]))
+    d = np.zeros((B, N, nu))
+    fail = np.empty(B, dtype=np.int64)
+    dv1 = np.empty(B)
+    dv2 = np.empty(B)
+    _backward_batch(fx, fu, lx, lxx, lu, luu, vN, SN, np.asarray(mu, dtype=np.float64), K, d,
+                    fail, dv1, dv2)
+    return K, d, fail, dv1, dv2
+
+
+def backward_pass_numpy(fx, fu, lx, lxx, lu, luu, vN, SN, mu):
+    """Pure-numpy backward pass with the same arithmetic and signature as the compiled one."""
+    B, N, nx, _ = fx.shape
+    nu = fu.shape[-1]
+    K = np.zeros((B, N, nu, nx))
+    d = np.zeros((B, N, nu))
+    fail = np.full(B, -1, dtype=np.int64)
+    dv1 = np.zeros(B)
+    dv2 = np.zeros(B)
+    eye = np.eye(nu)
+    for b in range(B):
+        v, S = vN[b].copy(), SN[b].copy()
+        for k in range(N - 1, -1, -1):
+            A, Bk = fx[b, k], fu[b, k]
+            SA, SB = S @ A, S @ Bk
+            Qx, Qu = lx[b, k] + A.T @ v, lu[b, k] + Bk.T @ v
+            Qxx = lxx[b, k] + A.T @ SA
+            Quu = luu[b, k] + Bk.T @ SB
+            Qux = Bk.T @ SA
+            try:
+                L = np.linalg.cholesky(Quu + mu[b] * eye)
+            except np.linalg.LinAlgError:
+                fail[b] = k
+                break
+            sol = np.linalg.solve(L.T, np.linalg.solve(L, np.column_stack([Qux, Qu])))
+            Kk, dk = -sol[:, :nx], -sol[:, nx]
+            K[b, k], d[b, k] = Kk, dk
+            dv1[b] += dk @ Qu
+            dv2[b] += 0.5 * dk @ Quu @ dk
+            QK = Quu @ Kk + Qux
+            v = Qx + Kk.T @ (Quu @ dk + Qu) + Qux.T @ dk
+            S = Qxx + Kk.T @ QK + Qux.T @ Kk
+            S = np.triu(S) + np.triu(S, 1).T
+    return K, d, fail, dv1, dv2
+
+
+def backward_pass(*args, backend: str = "auto"):
+    """Dispatch to the compiled (``"numba"``) or the pure-numpy (``"numpy"``) backward pass."""
+    if backend == "numba" or (backend == "auto" and HAVE_NUMBA):
+        if not HAVE_NUMBA:
+            raise ValueError("backend='numba' needs numba: pip install arm-holding-rod[fast]")
+        return backward_pass_numba(*args)
+    if backend not in ("numpy", "auto"):
+        raise ValueError(f"unknown backend {backend!r}; choose 'auto', 'numba' or 'numpy'")
+    return backward_pass_numpy(*args)
