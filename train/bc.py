@@ -1,0 +1,372 @@
+"""Behaviour cloning of the iLQR expert from Minari demonstrations, in plain torch.
+
+``python -m arm_env.train.bc --dataset arm/reach-point-expert-v0 --out results/bc.pt``
+
+1. Load the transitions ``(o_k, u_k)`` of the first ``--max-episodes`` episodes of one or more
+   Minari datasets written by :mod:`arm_env.train.demos` (goal observations: state, ``t/T`` and
+   the task's goal vector, so one network serves every task instance).
+2. Split by episode into training and validation sets (``--val-fraction``), so validation
+   measures generalization to unseen task instances, not to unseen time steps.
+3. Standardize observations and actions with the training set's mean and std (dimensions that
+   never vary, e.g. the obstacle of an obstacle-free task, keep std 1).
+4. Fit an MLP ``o -> u`` by mean squared error on the standardized actions with Adam; keep
+   the weights of the best validation loss.
+5. Save the weights, the normalization and the environment settings the policy expects
+   (observation mode, ``dt``, horizon) to one file (atomically). :meth:`BCPolicy.load` gives
+   back a policy with SB3's ``predict(obs, state=None, episode_start=None,
+   deterministic=True) -> (actions, state)``, for a single or a batch of observations.
+
+torch uses 1 thread (NOTES.md). ``--quick`` trains a small network for a few epochs on the
+first episodes (seconds on a CPU), for tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from arm_env.train.common import atomic_write, limit_threads
+
+
+@dataclasses.dataclass
+class BCConfig:
+    """Behaviour-cloning settings.
+
+    Attributes:
+        datasets: Minari dataset ids to learn from.
+        out: where to save the model (``.pt``).
+        max_episodes: use at most this many episodes per dataset (``None``: all).
+        val_fraction: fraction of episodes held out for validation.
+        hidden: hidden layer widths of the MLP.
+        epochs: passes over the training set.
+        batch_size: minibatch size (transitions).
+        lr: Adam learning rate.
+        weight_decay: Adam (L2) weight decay.
+        seed: seed of the split, initialization and minibatches.
+        progress: show a tqdm progress bar.
+    """
+
+    datasets: list[str] = dataclasses.field(default_factory=lambda: ["arm/reach-point-expert-v0"])
+    out: str = "results/bc.pt"
+    max_episodes: int | None = None
+    val_fraction: float = 0.2
+    hidden: tuple[int, ...] = (256, 256)
+    epochs: int = 30
+    batch_size: int = 512
+    lr: float = 1e-3
+    weight_decay: float = 0.0
+    seed: int = 0
+    progress: bool = True
+
+    @classmethod
+    def quick(cls, **overrides: Any) -> BCConfig:
+        """A configuration that trains in seconds (tests, the README's smoke run)."""
+        base = {"hidden": (64, 64), "epochs": 3, "batch_size": 256, "max_episodes": 8}
+        return cls(**{**base, **overrides})
+
+
+# ---------------------------------------------------------------------- data
+@dataclasses.dataclass
+class Demonstrations:
+    """Transitions from Minari datasets: ``observations`` (T, d), ``actions`` (T, 3), and the
+    episode each transition comes from (``episode`` (T,), running over all datasets)."""
+
+    observations: np.ndarray
+    actions: np.ndarray
+    episode: np.ndarray
+    env_kwargs: dict[str, Any]
+    action_low: np.ndarray
+    action_high: np.ndarray
+
+    @property
+    def n_episodes(self) -> int:
+        return int(self.episode.max()) + 1 if self.episode.size else 0
+
+
+def load_demonstrations(dataset_ids: Sequence[str],
+                        max_episodes: int | None = None) -> Demonstrations:
+    """Read ``(o_k, u_k)`` pairs (``o`` without its final entry) from Minari datasets."""
+    import minari
+
+    obs, acts, eps = [], [], []
+    env_kwargs: dict[str, Any] = {}
+    low = high = None
+    count = 0
+    for dataset_id in dataset_ids:
+        try:
+            dataset = minari.load_dataset(dataset_id)
+        except (FileNotFoundError, ValueError) as exc:
+            raise FileNotFoundError(
+                f"cannot load Minari dataset {dataset_id!r} ({exc}); generate it with "
+                f"`arm-rod demos` (MINARI_DATASETS_PATH={minari.storage.get_dataset_path()})"
+            ) from exc
+        spec = dataset.spec.env_spec
+        kwargs = dict(spec.kwargs) if spec is not None else {}
+        kwargs.pop("task", None)
+        kwargs.pop("random_task", None)
+        if env_kwargs and kwargs != env_kwargs:
+            raise ValueError(f"datasets disagree on environment settings: {env_kwargs} vs "
+                             f"{kwargs} ({dataset_id})")
+        env_kwargs = kwargs
+        space = dataset.action_space
+        low, high = np.asarray(space.low), np.asarray(space.high)
+        n = dataset.total_episodes if max_episodes is None else min(max_episodes,
+                                                                     dataset.total_episodes)
+        for episode in dataset.iterate_episodes(range(n)):
+            o = np.asarray(episode.observations, dtype=np.float32)[:-1]
+            obs.append(o)
+            acts.append(np.asarray(episode.actions, dtype=np.float32))
+            eps.append(np.full(len(o), count, dtype=np.int64))
+            count += 1
+    if count == 0:
+        raise ValueError(f"no episodes in {list(dataset_ids)}")
+    return Demonstrations(np.concatenate(obs), np.concatenate(acts), np.concatenate(eps),
+                          env_kwargs, low, high)
+
+
+def split_episodes(n_episodes: int, val_fraction: float,
+                   rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Random split of episode indices into training and validation (>= 1 of each if n >= 2)."""
+    order = rng.permutation(n_episodes)
+    n_val = 0 if n_episodes < 2 else min(n_episodes - 1, max(1, round(val_fraction *
+                                                                       n_episodes)))
+    return np.sort(order[n_val:]), np.sort(order[:n_val])
+
+
+def _moments(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    mean = x.mean(0)
+    std = x.std(0)
+    std = np.where(std > 1e-6 * np.maximum(1.0, np.abs(mean)), std, 1.0)
+    return mean.astype(np.float32), std.astype(np.float32)
+
+
+# ---------------------------------------------------------------------- model
+def build_mlp(in_dim: int, out_dim: int, hidden: Sequence[int]) -> Any:
+    """``Linear -> SiLU`` blocks of widths ``hidden`` and a linear output layer."""
+    import torch.nn as nn
+
+    layers: list[nn.Module] = []
+    last = in_dim
+    for width in hidden:
+        layers += [nn.Linear(last, width), nn.SiLU()]
+        last = width
+    layers.append(nn.Linear(last, out_dim))
+    return nn.Sequential(*layers)
+
+
+class BCPolicy:
+    """A behaviour-cloned policy with the normalization it was trained with.
+
+    ``predict`` follows stable-baselines3: observations of shape ``(d,)`` or ``(n, d)`` give
+    actions ``(3,)`` or ``(n, 3)`` (clipped to the action space) and ``state`` back unchanged.
+
+    Attributes:
+        env_kwargs: environment settings the policy expects (``observation``, ``dt``, ...).
+    """
+
+    def __init__(self, net: Any, obs_mean: np.ndarray, obs_std: np.ndarray,
+                 act_mean: np.ndarray, act_std: np.ndarray, action_low: np.ndarray,
+                 action_high: np.ndarray, env_kwargs: dict[str, Any] | None = None,
+                 meta: dict[str, Any] | None = None) -> None:
+        self.net = net.eval()
+        self.obs_mean, self.obs_std = np.asarray(obs_mean), np.asarray(obs_std)
+        self.act_mean, self.act_std = np.asarray(act_mean), np.asarray(act_std)
+        self.action_low, self.action_high = np.asarray(action_low), np.asarray(action_high)
+        self.env_kwargs = dict(env_kwargs or {})
+        self.meta = dict(meta or {})
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """Actions for ``observation`` (single ``(d,)`` or batched ``(n, d)``)."""
+        import torch
+
+        obs = np.asarray(observation, dtype=np.float32)
+        single = obs.ndim == 1
+        z = (np.atleast_2d(obs) - self.obs_mean) / self.obs_std
+        with torch.no_grad():
+            out = self.net(torch.from_numpy(z.astype(np.float32))).numpy()
+        act = np.clip(out * self.act_std + self.act_mean, self.action_low, self.action_high)
+        act = act.astype(np.float32)
+        return (act[0] if single else act), state
+
+    def save(self, path: str | Path) -> Path:
+        """Save weights, normalization and settings to ``path`` (atomically)."""
+        import torch
+
+        payload = {
+            "format": "arm-rod-bc-v1",
+            "state_dict": self.net.state_dict(),
+            "hidden": list(self.meta.get("hidden", [])),
+            "obs_mean": self.obs_mean, "obs_std": self.obs_std,
+            "act_mean": self.act_mean, "act_std": self.act_std,
+            "action_low": self.action_low, "action_high": self.action_high,
+            "env_kwargs": self.env_kwargs, "meta": self.meta,
+        }
+        return atomic_write(path, lambda p: torch.save(payload, p))
+
+    @classmethod
+    def load(cls, path: str | Path) -> BCPolicy:
+        """Load a policy saved by :meth:`save`."""
+        import torch
+
+        payload = torch.load(path, map_location="cpu", weights_only=False)
+        if not isinstance(payload, dict) or payload.get("format") != "arm-rod-bc-v1":
+            raise ValueError(f"{path} is not a behaviour-cloning model of arm_env.train.bc")
+        obs_dim, act_dim = len(payload["obs_mean"]), len(payload["act_mean"])
+        net = build_mlp(obs_dim, act_dim, payload["hidden"])
+        net.load_state_dict(payload["state_dict"])
+        return cls(net, payload["obs_mean"], payload["obs_std"], payload["act_mean"],
+                   payload["act_std"], payload["action_low"], payload["action_high"],
+                   payload["env_kwargs"], payload["meta"])
+
+
+# ---------------------------------------------------------------------- training
+def train(cfg: BCConfig) -> tuple[BCPolicy, dict[str, Any]]:
+    """Train a :class:`BCPolicy` on ``cfg.datasets`` and save it to ``cfg.out``.
+
+    Returns:
+        the policy and a summary (losses per epoch, sizes, wall time).
+    """
+    limit_threads(1)
+    import torch
+    from tqdm.auto import tqdm
+
+    t_start = time.perf_counter()
+    demos = load_demonstrations(cfg.datasets, cfg.max_episodes)
+    rng = np.random.default_rng(cfg.seed)
+    torch.manual_seed(cfg.seed)
+    train_eps, val_eps = split_episodes(demos.n_episodes, cfg.val_fraction, rng)
+    train_mask = np.isin(demos.episode, train_eps)
+    obs_mean, obs_std = _moments(demos.observations[train_mask])
+    act_mean, act_std = _moments(demos.actions[train_mask])
+    z_obs = torch.from_numpy((demos.observations - obs_mean) / obs_std)
+    z_act = torch.from_numpy((demos.actions - act_mean) / act_std)
+    idx_train = np.flatnonzero(train_mask)
+    idx_val = np.flatnonzero(~train_mask)
+
+    net = build_mlp(z_obs.shape[1], z_act.shape[1], cfg.hidden)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    steps_per_epoch = max(1, math.ceil(len(idx_train) / cfg.batch_size))
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs * steps_per_epoch)
+
+    def val_loss() -> float:
+        if not len(idx_val):
+            return float("nan")
+        net.eval()
+        with torch.no_grad():
+            loss = torch.mean((net(z_obs[idx_val]) - z_act[idx_val]) ** 2).item()
+        net.train()
+        return loss
+
+    history: list[dict[str, float]] = []
+    best = (math.inf, None)
+    bar = tqdm(total=cfg.epochs * steps_per_epoch, desc="bc", unit="batch",
+               disable=not cfg.progress, dynamic_ncols=True)
+    net.train()
+    for epoch in range(cfg.epochs):
+        perm = rng.permutation(idx_train)
+        total, count = 0.0, 0
+        for start in range(0, len(perm), cfg.batch_size):
+            batch = torch.from_numpy(perm[start:start + cfg.batch_size])
+            loss = torch.mean((net(z_obs[batch]) - z_act[batch]) ** 2)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sched.step()
+            total += loss.item() * len(batch)
+            count += len(batch)
+            bar.update(1)
+        v = val_loss()
+        history.append({"epoch": epoch + 1, "train_loss": total / count, "val_loss": v})
+        bar.set_postfix(train=f"{total / count:.4f}", val=f"{v:.4f}")
+        score = v if math.isfinite(v) else total / count
+        if score < best[0]:
+            best = (score, {k: t.detach().clone() for k, t in net.state_dict().items()})
+    bar.close()
+    if best[1] is not None:
+        net.load_state_dict(best[1])
+    meta = {"hidden": list(cfg.hidden), "datasets": list(cfg.datasets),
+            "episodes_train": len(train_eps), "episodes_val": len(val_eps),
+            "transitions": len(demos.actions), "config": _jsonable(dataclasses.asdict(cfg)),
+            "history": history}
+    policy = BCPolicy(net, obs_mean, obs_std, act_mean, act_std, demos.action_low,
+                      demos.action_high, demos.env_kwargs, meta)
+    policy.save(cfg.out)
+    wall = time.perf_counter() - t_start
+    summary = {"out": cfg.out, "wall_s": wall, "best_val_loss": best[0], **{
+        k: meta[k] for k in ("episodes_train", "episodes_val", "transitions")},
+        "history": history}
+    return policy, summary
+
+
+def _jsonable(obj: Any) -> Any:
+    return json.loads(json.dumps(obj, default=lambda o: list(o) if isinstance(o, tuple)
+                                 else str(o)))
+
+
+# ---------------------------------------------------------------------- command line
+def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add the behaviour-cloning options to ``parser``."""
+    d = BCConfig()
+    parser.add_argument("--dataset", "-d", action="append", dest="datasets",
+                        help=f"Minari dataset id (repeatable; default {d.datasets[0]})")
+    parser.add_argument("--out", default=d.out, help="model file (default %(default)s)")
+    parser.add_argument("--max-episodes", type=int, default=None,
+                        help="use at most this many episodes per dataset")
+    parser.add_argument("--val-fraction", type=float, default=d.val_fraction)
+    parser.add_argument("--hidden", type=int, nargs="+", default=list(d.hidden))
+    parser.add_argument("--epochs", type=int, default=d.epochs)
+    parser.add_argument("--batch-size", type=int, default=d.batch_size)
+    parser.add_argument("--lr", type=float, default=d.lr)
+    parser.add_argument("--seed", type=int, default=d.seed)
+    parser.add_argument("--quick", action="store_true", help="seconds-long smoke run")
+    parser.add_argument("--no-progress", action="store_true")
+    parser.set_defaults(func=run_from_args)
+    return parser
+
+
+def config_from_args(args: argparse.Namespace) -> BCConfig:
+    """Build a :class:`BCConfig` from parsed arguments (``--quick`` sets small defaults)."""
+    kwargs: dict[str, Any] = {"datasets": args.datasets or BCConfig().datasets,
+                              "out": args.out, "val_fraction": args.val_fraction,
+                              "seed": args.seed, "progress": not args.no_progress}
+    if args.quick:
+        cfg = BCConfig.quick(**kwargs)
+        if args.max_episodes is not None:
+            cfg.max_episodes = args.max_episodes
+        return cfg
+    return BCConfig(**kwargs, max_episodes=args.max_episodes, hidden=tuple(args.hidden),
+                    epochs=args.epochs, batch_size=args.batch_size, lr=args.lr)
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """Train from parsed arguments and print a summary."""
+    try:
+        _, summary = train(config_from_args(args))
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"arm-rod bc: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"saved {summary['out']}: {summary['transitions']} transitions "
+          f"({summary['episodes_train']} train / {summary['episodes_val']} val episodes), "
+          f"best val loss {summary['best_val_loss']:.4g}, {summary['wall_s']:.1f} s")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m arm_env.train.bc [options]``."""
+    parser = argparse.ArgumentParser(prog="arm-rod bc", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(parser)
+    return run_from_args(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

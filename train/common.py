@@ -1,0 +1,130 @@
+"""Shared helpers of the training scripts: atomic writes, seeding, threads, env construction.
+
+Every file the scripts in ``train/`` write goes through :func:`atomic_write` (write to a
+temporary file in the destination folder, then ``os.replace``), so an interrupted run never
+leaves a half-written model, table or figure behind.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ENV_ID = "ArmHoldingRod-v0"
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+
+
+# ---------------------------------------------------------------------- atomic writes
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Yield a temporary path next to ``path``; ``os.replace`` it onto ``path`` on success.
+
+    On an exception (``KeyboardInterrupt`` included) the temporary file is removed and
+    ``path`` is left as it was.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix,
+                               dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write(path: str | os.PathLike[str], writer: Callable[[Path], Any]) -> Path:
+    """Call ``writer(tmp_path)`` and move the result onto ``path`` atomically."""
+    with atomic_path(path) as tmp:
+        writer(tmp)
+    return Path(path)
+
+
+def write_text(path: str | os.PathLike[str], text: str) -> Path:
+    """Write ``text`` to ``path`` atomically."""
+    return atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
+
+
+def write_json(path: str | os.PathLike[str], data: Any) -> Path:
+    """Write ``data`` as indented JSON to ``path`` atomically."""
+    return write_text(path, json.dumps(data, indent=2, sort_keys=False, default=_json_default)
+                      + "\n")
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serializable: {type(obj).__name__}")
+
+
+def save_figure(fig: Any, path: str | os.PathLike[str], **kwargs: Any) -> Path:
+    """Save a matplotlib figure atomically (format from ``path``'s suffix)."""
+    fmt = Path(path).suffix.lstrip(".") or "png"
+    return atomic_write(path, lambda p: fig.savefig(p, format=fmt, **kwargs))
+
+
+# ---------------------------------------------------------------------- threads and seeds
+def limit_threads(n: int = 1) -> None:
+    """Use ``n`` threads in torch (if imported) and in children started after this call.
+
+    torch's default of one thread per core collapses when anything else uses the CPU
+    (NOTES.md: an Adam step went from 0.65 ms to 41.6 ms), so every script uses 1.
+    """
+    for var in THREAD_VARS:
+        os.environ[var] = str(n)
+    try:
+        import torch
+    except ImportError:  # pragma: no cover - torch is a train extra
+        return
+    torch.set_num_threads(n)
+    with contextlib.suppress(RuntimeError):  # only settable before first parallel work
+        torch.set_num_interop_threads(n)
+
+
+def episode_seed(seed: int, index: int) -> int:
+    """Seed of episode ``index`` of a run seeded with ``seed`` (independent of workers)."""
+    return int(np.random.SeedSequence([int(seed), int(index)]).generate_state(1)[0])
+
+
+# ---------------------------------------------------------------------- environment
+def make_env(**env_kwargs: Any) -> Any:
+    """``gym.make(ArmHoldingRod-v0, **env_kwargs)`` (importing ``arm_env`` registers it)."""
+    import gymnasium as gym
+
+    import arm_env  # noqa: F401  (registers the environment)
+
+    return gym.make(ENV_ID, **env_kwargs)
+
+
+def env_dt(env: Any) -> float:
+    """Control step ``dt`` [s] of an ArmHoldingRod environment (through wrappers)."""
+    base = env.unwrapped
+    for name in ("dt", "params"):
+        val = getattr(base, name, None)
+        if isinstance(val, (int, float)):
+            return float(val)
+        if val is not None and hasattr(val, "dt"):
+            return float(val.dt)
+    raise AttributeError("environment exposes neither .dt nor .params.dt")
+
+
+def env_task(env: Any) -> Any:
+    """The current :class:`arm_env.tasks.Task` of an ArmHoldingRod environment."""
+    task = getattr(env.unwrapped, "task", None)
+    if task is None:
+        raise AttributeError("environment exposes no .task")
+    return task

@@ -1,0 +1,146 @@
+r"""Wrappers for the robustness track and for coarse-step RL.
+
+Both perturbation wrappers act through the torque ``tau`` (state entries 6-8): the action
+(torque rate ``u``) is changed so that, after the environment's Euler step (3.4)
+``tau^{k+1} = tau^k + dt u^k``, the torque carries the perturbation, and the reward is
+corrected so that the policy is charged the effort ``w2 |u|^2 dt`` of the command it *gave*,
+not of the perturbation. Only the public interface is used: the torque is read from the
+observation (entries 6-8 in both ``"state"`` and ``"goal"`` observations), ``w2`` from the
+task and ``dt`` from the environment.
+
+* :class:`MotorNoise` -- signal-dependent motor noise (Harris & Wolpert 1998: the noise's
+  standard deviation grows in proportion to the motor command). The torque follows the
+  stochastic differential equation ``d tau = u dt + sigma |tau| dW`` (component-wise,
+  ``W`` a standard Wiener process), discretized as
+  ``tau^{k+1} = tau^k + dt u^k + sigma |tau^k + dt u^k| sqrt(dt) xi^k``, ``xi ~ N(0, I)``.
+  The ``sqrt(dt)`` makes the noise's effect independent of the control step.
+* :class:`TorqueDisturbance` -- an external torque pulse: ``d`` [N·m] is added to the torques
+  from ``start`` to ``start + duration`` seconds into the movement (then removed again).
+* :class:`ActionRepeat` -- hold each action for ``k`` environment steps (rewards summed), so
+  an agent can act every ``k dt`` on the fine-step environment and its return stays the
+  exact ``-J`` (3.5) at the fine ``dt``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from arm_env.train.common import env_dt, env_task
+
+TORQUE = slice(6, 9)
+
+
+class _TorquePerturbation(gym.Wrapper):
+    """Base class: adds ``delta(obs, u)`` [N·m] to the next torque; corrects the reward."""
+
+    def __init__(self, env: gym.Env, seed_offset: int) -> None:
+        super().__init__(env)
+        self._seed_offset = seed_offset
+        self._rng = np.random.default_rng(seed_offset)
+        self._obs: np.ndarray | None = None
+        self._k = 0
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        if seed is not None:
+            self._rng = np.random.default_rng([int(seed), self._seed_offset])
+        self._obs = np.asarray(obs, dtype=np.float64)
+        self._k = 0
+        return obs, info
+
+    def delta(self, torque: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+        """Perturbation of the torque at this step [N·m]."""
+        raise NotImplementedError
+
+    def step(self, action: Any):
+        if self._obs is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        dt = env_dt(self.env)
+        u = np.asarray(action, dtype=np.float64)
+        d = self.delta(self._obs[TORQUE], u, dt)
+        u_applied = u + d / dt
+        obs, reward, terminated, truncated, info = self.env.step(
+            u_applied.astype(np.asarray(action).dtype))
+        w2 = env_task(self.env).w2
+        reward = float(reward) + w2 * float(u_applied @ u_applied - u @ u) * dt
+        self._obs = np.asarray(obs, dtype=np.float64)
+        self._k += 1
+        info = dict(info)
+        info["torque_perturbation"] = d
+        return obs, reward, terminated, truncated, info
+
+
+class MotorNoise(_TorquePerturbation):
+    """Signal-dependent motor noise ``d tau = u dt + sigma |tau| dW`` (Harris & Wolpert 1998).
+
+    Args:
+        env: an ArmHoldingRod environment.
+        sigma: noise intensity [1/sqrt(s)]: after one second at a constant torque, the
+            torque's standard deviation is about ``sigma |tau|``.
+    """
+
+    def __init__(self, env: gym.Env, sigma: float = 0.2) -> None:
+        if not sigma >= 0:
+            raise ValueError(f"sigma must be >= 0, got {sigma}")
+        super().__init__(env, seed_offset=0x5EED)
+        self.sigma = float(sigma)
+
+    def delta(self, torque: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+        nominal = torque + dt * u
+        return self.sigma * np.abs(nominal) * np.sqrt(dt) * self._rng.standard_normal(3)
+
+
+class TorqueDisturbance(_TorquePerturbation):
+    """An external torque pulse ``torque`` [N·m] during ``[start, start + duration)`` [s].
+
+    Args:
+        env: an ArmHoldingRod environment.
+        torque: the pulse on the three joints [N·m].
+        start, duration: timing of the pulse [s] from the movement's start.
+    """
+
+    def __init__(self, env: gym.Env, torque: tuple[float, float, float] = (5.0, 3.0, 1.0),
+                 start: float = 0.3, duration: float = 0.1) -> None:
+        super().__init__(env, seed_offset=0xD157)
+        self.torque = np.asarray(torque, dtype=np.float64)
+        if self.torque.shape != (3,):
+            raise ValueError(f"torque needs 3 values, got {torque}")
+        self.start, self.duration = float(start), float(duration)
+
+    def delta(self, torque: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+        k_on = round(self.start / dt)
+        k_off = round((self.start + self.duration) / dt)
+        if self._k == k_on - 1:
+            return self.torque.copy()
+        if self._k == k_off - 1:
+            return -self.torque
+        return np.zeros(3)
+
+
+class ActionRepeat(gym.Wrapper):
+    """Hold each action for ``repeat`` steps of the wrapped environment; sum the rewards."""
+
+    def __init__(self, env: gym.Env, repeat: int) -> None:
+        if int(repeat) < 1:
+            raise ValueError(f"repeat must be >= 1, got {repeat}")
+        super().__init__(env)
+        self.repeat = int(repeat)
+
+    def step(self, action: Any):
+        total = 0.0
+        for _ in range(self.repeat):
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            total += float(reward)
+            if terminated or truncated:
+                break
+        return obs, total, terminated, truncated, info
+
+
+ROBUSTNESS_TRACKS = {
+    "nominal": None,
+    "motor_noise": lambda env: MotorNoise(env),
+    "disturbance": lambda env: TorqueDisturbance(env),
+}
+"""The leaderboard's tracks: a function wrapping an environment (``None``: unperturbed)."""
