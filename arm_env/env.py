@@ -1,0 +1,551 @@
+r"""``ArmHoldingRod-v0``: the Gymnasium environment of the arm holding a rod (thesis §2-§3, §6).
+
+One step of the environment is one step ``k`` of the discrete problem: the Euler step (3.4)
+``x^{k+1} = x^k + dt (A(x^k) + B u^k)`` and the ``k``-th summand of the cost (3.5). The reward
+is the negated cost of the :class:`arm_env.tasks.Task` (one source of truth with the expert), so
+an episode's return is ``-J``.
+
+The state update uses :func:`arm_env.dynamics._step_kernel` compiled by numba when it is
+available (see :mod:`arm_env._jit`), the same kernel in numpy otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+import types
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from arm_env import dynamics
+from arm_env._jit import HAVE_NUMBA
+from arm_env.params import ArmParams
+from arm_env.tasks import GOAL_DIM, TASK_NAMES, Task, make_task, sample_task
+
+STATE_DIM = dynamics.STATE_DIM
+CONTROL_DIM = dynamics.CONTROL_DIM
+OBSERVATION_MODES = ("state", "goal")
+DEFAULT_ACTION_BOUND = 1000.0  # N m / s
+DEFAULT_DIVERGENCE_LIMIT = 1e6
+DEFAULT_DIVERGENCE_PENALTY = 1e4
+
+# keyword arguments of make_task that describe the task's geometry (not its weights)
+_GEOMETRY_KEYS = ("x_start", "target", "target_state", "target_velocity", "obstacle")
+_WEIGHT_KEYS = ("w1", "w2", "w_final", "w_twist", "obstacle_eps", "success_radius")
+_TASK_KEYS = _GEOMETRY_KEYS + _WEIGHT_KEYS
+_RESET_KEYS = ("task",) + _TASK_KEYS
+_PARAM_KEYS = ("lengths", "masses", "g", "inertia", "dt", "horizon")
+
+# status codes of the guarded step kernel
+_OK, _ACTION_NONFINITE, _ACTION_BOUND, _DIVERGED = 0, 1, 2, 3
+
+
+# ---------------------------------------------------------------------------- kernels
+def _rebind_njit(names: tuple[str, ...]) -> dict[str, Any]:
+    """Compile ``dynamics`` kernels so that calls between them resolve to compiled kernels.
+
+    ``dynamics._step_nb`` is ``njit(_step_kernel)``, but ``_step_kernel`` calls the *Python*
+    ``_accel_kernel`` (and that ``_trig``, ``_mass_inverse``), which numba cannot type. Each
+    function is compiled from its own code object with those names bound to the compiled
+    versions: the same formulas, no copy of them.
+    """
+    import numba
+
+    compiled: dict[str, Any] = {}
+    for name in names:
+        fn = getattr(dynamics, name)
+        glb = {**fn.__globals__, **compiled}
+        clone = types.FunctionType(fn.__code__, glb, fn.__name__, fn.__defaults__,
+                                   fn.__closure__)
+        compiled[name] = numba.njit(clone)
+    return compiled
+
+
+_KERNELS: dict[str, Any] = {}
+
+
+def compiled_step_kernel() -> Any:
+    """The numba-compiled Euler step (3.4) ``(x, u, k, dt, out) -> out``, or ``None``.
+
+    ``dynamics._step_nb`` is used when it compiles; otherwise the rebound compilation of
+    :func:`_rebind_njit`. ``None`` without numba.
+    """
+    if not HAVE_NUMBA:
+        return None
+    if "step" not in _KERNELS:
+        x, u, out = np.zeros(STATE_DIM), np.zeros(CONTROL_DIM), np.empty(STATE_DIM)
+        k = ArmParams().constants
+        try:
+            dynamics._step_nb(x, u, k, 1e-3, out)
+            step = dynamics._step_nb
+        except Exception:  # numba TypingError: helpers not compiled (see _rebind_njit)
+            step = _rebind_njit(("_trig", "_mass_inverse", "_accel_kernel",
+                                 "_step_kernel"))["_step_kernel"]
+        _KERNELS["step"] = step
+    return _KERNELS["step"]
+
+
+def _guarded_step_factory(step_kernel: Any) -> Any:
+    """Compile ``guarded(x, u, k, dt, bound, limit, out) -> status`` around ``step_kernel``.
+
+    Checks the action (finite, ``|u_i| <= bound``) before the step and the new state (finite,
+    ``|x_i| <= limit``) after it, in one compiled call; ``out`` is written only when the action
+    is valid.
+    """
+    import numba
+
+    @numba.njit
+    def guarded(x, u, k, dt, bound, limit, out):  # pragma: no cover - compiled
+        for i in range(3):
+            v = u[i]
+            if not math.isfinite(v):
+                return 1
+            if abs(v) > bound:
+                return 2
+        step_kernel(x, u, k, dt, out)
+        for i in range(9):
+            if not abs(out[i]) <= limit:  # also catches NaN
+                return 3
+        return 0
+
+    return guarded
+
+
+def guarded_step_kernel() -> Any:
+    """Compiled guarded step (see :func:`_guarded_step_factory`), or ``None`` without numba."""
+    if not HAVE_NUMBA:
+        return None
+    if "guarded" not in _KERNELS:
+        _KERNELS["guarded"] = _guarded_step_factory(compiled_step_kernel())
+    return _KERNELS["guarded"]
+
+
+def _guarded_step_numpy(x: np.ndarray, u: np.ndarray, k: np.ndarray, dt: float, bound: float,
+                        limit: float, out: np.ndarray) -> int:
+    """Pure-numpy twin of the compiled guarded step (same checks, same kernel)."""
+    if not np.all(np.isfinite(u)):
+        return _ACTION_NONFINITE
+    if np.abs(u).max() > bound:
+        return _ACTION_BOUND
+    dynamics._step_kernel(x, u, k, dt, out)
+    if not np.abs(out).max() <= limit:
+        return _DIVERGED
+    return _OK
+
+
+def gripper_xy(params: ArmParams, x: np.ndarray) -> tuple[float, float]:
+    """Gripper ``e^3`` (2.1) of one state as two floats (``dynamics.gripper_position``, scalar)."""
+    l0, l1, l2 = params.lengths
+    th0, th1, th2 = float(x[0]), float(x[1]), float(x[2])
+    return (l0 * math.cos(th0) + l1 * math.cos(th1) + l2 * math.cos(th2),
+            l0 * math.sin(th0) + l1 * math.sin(th1) + l2 * math.sin(th2))
+
+
+# ---------------------------------------------------------------------------- configuration
+@dataclass
+class EnvConfig:
+    """Validated constructor arguments shared by the single and the vector environment."""
+
+    params: ArmParams
+    task_name: str
+    preset: str
+    random_task: bool
+    task_options: dict[str, Any]
+    observation: str
+    action_bound: float
+    divergence_limit: float
+    divergence_penalty: float
+    default_task: Task | None = field(default=None)
+
+    @classmethod
+    def from_kwargs(cls, task: str | Task = "reach_point", *, preset: str = "default",
+                    random_task: bool = False, params: ArmParams | None = None,
+                    observation: str = "state", action_bound: float = DEFAULT_ACTION_BOUND,
+                    divergence_limit: float = DEFAULT_DIVERGENCE_LIMIT,
+                    divergence_penalty: float = DEFAULT_DIVERGENCE_PENALTY,
+                    **kwargs: Any) -> EnvConfig:
+        unknown = set(kwargs) - set(_TASK_KEYS) - set(_PARAM_KEYS)
+        if unknown:
+            raise TypeError(
+                f"unknown argument(s) {sorted(unknown)}; task options are {list(_TASK_KEYS)}, "
+                f"arm parameters are {list(_PARAM_KEYS)}")
+        param_kwargs = {k: kwargs.pop(k) for k in _PARAM_KEYS if k in kwargs}
+        if params is not None and param_kwargs:
+            raise ValueError(f"give either params= or {sorted(param_kwargs)}, not both")
+        params = params if params is not None else ArmParams(**param_kwargs)
+        if observation not in OBSERVATION_MODES:
+            raise ValueError(f"observation must be one of {OBSERVATION_MODES}, "
+                             f"got {observation!r}")
+        for name, val in (("action_bound", action_bound), ("divergence_limit", divergence_limit)):
+            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {val!r}")
+        if not (math.isfinite(divergence_penalty) and divergence_penalty >= 0):
+            raise ValueError(f"divergence_penalty must be finite and >= 0, "
+                             f"got {divergence_penalty!r}")
+        options = {k: v for k, v in kwargs.items() if v is not None}
+        default_task = None
+        if isinstance(task, Task):
+            if options or random_task:
+                raise ValueError("task= given as a Task takes no task options or random_task")
+            default_task, name = task, task.name
+        else:
+            name = task
+            if name not in TASK_NAMES:
+                raise ValueError(f"unknown task {name!r}; choose one of {list(TASK_NAMES)}")
+            if random_task:
+                geometry = sorted(set(options) & set(_GEOMETRY_KEYS))
+                if geometry:
+                    raise ValueError(f"random_task=True draws the task's geometry; do not also "
+                                     f"give {geometry}")
+                # check the weights once, so that a bad one fails at construction
+                sample_task(name, np.random.default_rng(0), params, preset, **options)
+            else:
+                default_task = make_task(name, params, preset=preset, **options)
+        cfg = cls(params, name, preset, bool(random_task), options, observation,
+                  float(action_bound), float(divergence_limit), float(divergence_penalty),
+                  default_task)
+        if default_task is not None:
+            cfg.check_start(default_task.x_start)
+        return cfg
+
+    @property
+    def obs_dim(self) -> int:
+        return STATE_DIM if self.observation == "state" else STATE_DIM + 1 + GOAL_DIM
+
+    def observation_space(self) -> spaces.Box:
+        """``Box`` of the state (``|x_i| <= divergence_limit``), then phase and goal if asked."""
+        lim = self.divergence_limit
+        low, high = np.full(STATE_DIM, -lim), np.full(STATE_DIM, lim)
+        if self.observation == "goal":
+            low = np.concatenate([low, [0.0], np.full(GOAL_DIM, -lim)])
+            high = np.concatenate([high, [1.0], np.full(GOAL_DIM, lim)])
+        return spaces.Box(low, high, dtype=np.float64)
+
+    def action_space(self) -> spaces.Box:
+        b = self.action_bound
+        return spaces.Box(-b, b, shape=(CONTROL_DIM,), dtype=np.float64)
+
+    def check_start(self, x_start: Any) -> tuple[float, ...]:
+        x = np.asarray(x_start, dtype=np.float64)
+        if x.shape != (STATE_DIM,):
+            raise ValueError(f"x_start must have 9 values, got shape {x.shape}")
+        if not (np.all(np.isfinite(x)) and np.abs(x).max() <= self.divergence_limit):
+            raise ValueError(f"x_start must be finite and within divergence_limit="
+                             f"{self.divergence_limit}, got {x.tolist()}")
+        return tuple(float(v) for v in x)
+
+    def episode_task(self, rng: np.random.Generator, options: Mapping[str, Any] | None) -> Task:
+        """The task of a new episode: ``options`` (see the environment's ``reset``), else the
+        configured task, else (``random_task``) one drawn by :func:`sample_task` from ``rng``."""
+        opts = dict(options or {})
+        unknown = set(opts) - set(_RESET_KEYS)
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; "
+                             f"allowed: {list(_RESET_KEYS)}")
+        opts = {k: v for k, v in opts.items() if v is not None}
+        chosen = opts.pop("task", None)
+        x_start = opts.pop("x_start", None)
+        if isinstance(chosen, Task):
+            if opts:
+                raise ValueError(f"reset options {sorted(opts)} cannot modify a given Task; "
+                                 f"use Task.replace or make_task")
+            task = chosen
+        else:
+            name = self.task_name if chosen is None else chosen
+            if not isinstance(name, str) or name not in TASK_NAMES:
+                raise ValueError(f"unknown task {name!r}; choose one of {list(TASK_NAMES)}")
+            if chosen is None and not opts and self.default_task is not None:
+                task = self.default_task
+            elif self.random_task and not (set(opts) & set(_GEOMETRY_KEYS)):
+                weights = {k: v for k, v in self.task_options.items() if k in _WEIGHT_KEYS}
+                task = sample_task(name, rng, self.params, self.preset, **{**weights, **opts})
+            else:
+                base = {} if chosen is not None and chosen != self.task_name else \
+                    self.task_options
+                task = make_task(name, self.params, preset=self.preset, **{**base, **opts})
+        if x_start is not None:
+            task = task.replace(x_start=self.check_start(x_start))
+        else:
+            self.check_start(task.x_start)
+        return task
+
+
+def _raise_bad_action(status: int, action: np.ndarray, bound: float) -> None:
+    if status == _ACTION_NONFINITE:
+        raise ValueError(f"action must be finite (torque rates in N m/s), got {action.tolist()}")
+    raise ValueError(f"action {action.tolist()} out of bounds: each torque rate must satisfy "
+                     f"|u_i| <= action_bound = {bound} N m/s")
+
+
+# ---------------------------------------------------------------------------- environment
+class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
+    r"""
+    ## Description
+
+    A planar three-segment pendulum in a vertical plane: the upper arm, the forearm and a held
+    rod (thesis "Mathematical modelling of the movements of an arm holding an object", §2).
+    The shoulder is fixed at the origin and gravity points along ``-y``. The agent sets the
+    *rate of change* of the three joint torques (the minimum torque-change criterion (2.5) of
+    Uno, Kawato and Suzuki, 1989) and must bring the far end of the rod, the **gripper**, to a
+    target within a fixed time: ``N = horizon / dt`` steps (1000 by default). Each step is one
+    explicit Euler step (3.4) of ``M(theta) ddtheta + L(theta, dtheta) = tau`` (2.4); the
+    return of an episode is minus the cost (3.5) of the task, so the optimal controller (the
+    package's iLQR expert) maximises the return.
+
+    Task variants (``task=``, SPEC §3): ``"reach_state"`` (4.14, Fig. 3), ``"reach_point"``
+    (6.1, Fig. 6), ``"reach_speed"`` (Fig. 7), ``"obstacle"`` (§6.2, Fig. 8) and
+    ``"obstacle_less"`` (Fig. 9). See :func:`arm_env.tasks.make_task`.
+
+    ## Action Space
+
+    ``Box(-action_bound, action_bound, (3,), float64)``: the torque rates ``u = dtau/dt``
+    [N·m/s] of the three joints. The default bound, 1000 N·m/s, leaves room for the optimal
+    controls (the optimal Fig. 3 torque rates peak near 75 N·m/s; larger terminal weights need
+    more). An action of the wrong shape, with a NaN or inf entry, or outside the bounds raises
+    ``ValueError`` naming the problem (actions are not clipped). Any float dtype is accepted
+    and used in float64.
+
+    ## Observation Space
+
+    ``observation="state"`` (default): ``Box(-divergence_limit, divergence_limit, (9,),
+    float64)``, the state ``x = [theta_1..3, dtheta_1..3, tau_1..3]``:
+
+    | index | observation | unit |
+    |---|---|---|
+    | 0-2 | absolute segment angles ``theta_i`` from the ``+x`` axis | rad |
+    | 3-5 | angular velocities ``dtheta_i`` | rad/s |
+    | 6-8 | joint torques ``tau_i`` (generalized forces of the absolute angles) | N·m |
+
+    ``observation="goal"``: 17 values, the state, then the time phase ``k / N`` in ``[0, 1]``,
+    then ``Task.goal()`` = ``[e_x, e_y, v_x, v_y, c_x, c_y, r]`` (gripper target [m], target
+    gripper velocity [m/s], obstacle centre and radius [m]; absent parts are 0; bounds
+    ``+-divergence_limit``). With a fixed
+    horizon and varying goals (``random_task=True``) this is the Markov observation.
+
+    ## Rewards
+
+    At step ``k = 1..N``:
+    ``r_k = -(w1 q(x^k) + w_twist <x^k, Qhat x^k> + w2 |u^k|^2) dt``, i.e.
+    ``-(task.running_cost(x^k) + task.effort_cost(u^k)) * dt``, and at the last step ``N``
+    also ``- task.terminal_cost(x^{N+1}) = -w_final q_final(x^{N+1})``. The undiscounted
+    return is exactly ``-J`` of (3.5). ``info`` has the three parts: ``cost_running``,
+    ``cost_effort`` (both already multiplied by ``dt``) and ``cost_terminal`` (0 before the
+    last step), with ``reward = -(cost_running + cost_effort + cost_terminal)``.
+
+    ## Starting State
+
+    ``x^1 = task.x_start``: by default ``theta = [-1.4, -1.4, -1.4]``, ``dtheta = tau = 0``
+    (thesis Appendix A), the same every episode. With ``random_task=True`` each episode draws a
+    task (start angles, target, obstacle, ...) by :func:`arm_env.tasks.sample_task` from
+    ``self.np_random``. ``reset(options=...)`` may set for one episode: ``"task"`` (a
+    :class:`Task` or a task name), ``"x_start"`` (9 values) and the task options below
+    (``"target"``, ``"target_state"``, ``"target_velocity"``, ``"obstacle"``, weights).
+
+    ## Episode End
+
+    * Termination: after step ``N`` (the horizon is part of the problem): ``terminated=True``
+      with the terminal cost in the reward. There is no truncation and no ``TimeLimit``.
+    * Divergence: if the new state has a non-finite entry or one with
+      ``|x_i| > divergence_limit`` (1e6 by default; e.g. with a coarse ``dt``), the episode
+      ends (``terminated=True``) with ``info["diverged"] = True``. The state and the observation
+      stay at the last finite state ``x^k``, and the reward is
+      ``-(running + effort) * dt - task.terminal_cost(x^k) - divergence_penalty``
+      (``divergence_penalty`` = 1e4 by default; the last two in ``info["cost_terminal"]``), so a
+      reward or observation is never NaN.
+    * Calling ``step`` after the episode ended raises ``RuntimeError``.
+
+    ``info`` at every step: ``cost_running``, ``cost_effort``, ``cost_terminal``,
+    ``gripper`` (array ``[x, y]`` [m]), ``distance`` (gripper to ``task.target_point`` [m]),
+    ``is_success`` (at the last step: ``distance < task.success_radius``; else False),
+    ``step`` (``k``, steps taken), ``time`` (``k * dt`` [s]) and ``diverged``.
+
+    ## Arguments
+
+    ```python
+    import gymnasium as gym
+    import arm_env  # registers ArmHoldingRod-v0
+
+    env = gym.make("ArmHoldingRod-v0", task="obstacle", preset="default", random_task=False,
+                   observation="state", action_bound=1000.0, dt=1e-3, horizon=1.0,
+                   inertia="physical", render_mode="rgb_array")
+    ```
+
+    * ``task``: task name (default ``"reach_point"``) or a :class:`Task`.
+    * ``preset``: ``"default"`` (weights with which the optimum reaches the target) or
+      ``"thesis"`` (``w_final = 1``, ``w2 = 1e-2``, as the thesis states).
+    * task options passed to :func:`make_task`: ``x_start``, ``target``, ``target_state``,
+      ``target_velocity``, ``obstacle``, ``w1``, ``w2``, ``w_final``, ``w_twist``,
+      ``obstacle_eps``, ``success_radius``.
+    * ``random_task``: draw a task instance per episode (weights may still be given).
+    * arm parameters (:class:`ArmParams`): ``lengths``, ``masses``, ``g``, ``inertia``
+      (``"physical"`` or ``"thesis"``), ``dt``, ``horizon``; or ``params=ArmParams(...)``.
+    * ``observation``: ``"state"`` or ``"goal"``.
+    * ``action_bound``: torque-rate bound [N·m/s] (default 1000).
+    * ``divergence_limit``, ``divergence_penalty``: see Episode End.
+    * ``render_mode``: ``None``, ``"rgb_array"`` or ``"human"`` (needs
+      ``pip install arm-holding-rod[render]``). ``render_fps`` is ``1 / dt`` (real time).
+
+    A bad task name, an unreachable target or an invalid weight raises ``ValueError``.
+
+    ## Version History
+
+    * v0: Initial version.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 1000}
+
+    def __init__(self, task: str | Task = "reach_point", *, render_mode: str | None = None,
+                 **kwargs: Any) -> None:
+        self._cfg = EnvConfig.from_kwargs(task, **kwargs)
+        cfg = self._cfg
+        self.params: ArmParams = cfg.params
+        self.observation_mode = cfg.observation
+        self.action_bound = cfg.action_bound
+        self.divergence_limit = cfg.divergence_limit
+        self.divergence_penalty = cfg.divergence_penalty
+        self.observation_space = cfg.observation_space()
+        self.action_space = cfg.action_space()
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
+                             f"None, got {render_mode!r}")
+        self.render_mode = render_mode
+        self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / self.params.dt))}
+        self.task: Task = cfg.default_task if cfg.default_task is not None else sample_task(
+            cfg.task_name, np.random.default_rng(0), self.params, cfg.preset)
+        self._x = np.array(self.task.x_start, dtype=np.float64)
+        self._x_next = np.empty(STATE_DIM)
+        self._n = self.params.n_steps
+        self._k = 0
+        self._done = True
+        self._goal = self.task.goal()
+        self._renderer: Any = None
+        if render_mode is not None:
+            from arm_env.rendering import ArmRenderer  # imports pygame only when drawing
+
+            self._renderer = ArmRenderer(self.params, render_mode,
+                                         fps=self.metadata["render_fps"])
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def state(self) -> np.ndarray:
+        """Current state ``x^k`` (a copy), shape ``(9,)``."""
+        return self._x.copy()
+
+    @property
+    def n_steps(self) -> int:
+        """Number of steps ``N`` of an episode."""
+        return self._n
+
+    @property
+    def elapsed_steps(self) -> int:
+        """Steps taken in the current episode."""
+        return self._k
+
+    # ------------------------------------------------------------------ API
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode at ``task.x_start`` (see the class docstring for ``options``)."""
+        super().reset(seed=seed)
+        self.task = self._cfg.episode_task(self.np_random, options)
+        self._x[:] = self.task.x_start
+        self._goal = self.task.goal()
+        self._k = 0
+        self._done = False
+        if self._renderer is not None:
+            self._renderer.reset()
+            self._renderer.record(gripper_xy(self.params, self._x))
+        info = self._info(0.0, 0.0, 0.0, False, False)
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Apply the torque rate ``u^k`` for one Euler step (3.4); reward is minus (3.5)'s
+        ``k``-th summand. Raises ``ValueError`` on a bad action."""
+        if self._done:
+            raise RuntimeError("the episode has ended (or reset() was not called); "
+                               "call reset() before step()")
+        if not (type(action) is np.ndarray and action.dtype == np.float64
+                and action.shape == (CONTROL_DIM,)):
+            action = self._as_action(action)
+        params, task, x, nxt = self.params, self.task, self._x, self._x_next
+        guarded = guarded_step_kernel()
+        if guarded is not None:
+            status = guarded(x, action, params.constants, params.dt, self.action_bound,
+                             self.divergence_limit, nxt)
+        else:
+            status = _guarded_step_numpy(x, action, params.constants, params.dt,
+                                         self.action_bound, self.divergence_limit, nxt)
+        if status == _ACTION_NONFINITE or status == _ACTION_BOUND:
+            _raise_bad_action(status, action, self.action_bound)
+        dt = params.dt
+        running = float(task.running_cost(params, x)) * dt
+        effort = float(task.effort_cost(action)) * dt
+        self._k += 1
+        diverged = status == _DIVERGED
+        terminal = 0.0
+        if diverged:
+            terminal = float(task.terminal_cost(params, x)) + self.divergence_penalty
+            terminated = True
+        else:
+            self._x, self._x_next = nxt, x
+            terminated = self._k >= self._n
+            if terminated:
+                terminal = float(task.terminal_cost(params, nxt))
+        self._done = terminated
+        reward = -(running + effort + terminal)
+        info = self._info(running, effort, terminal, terminated and not diverged, diverged)
+        if self._renderer is not None:
+            self._renderer.record(info["gripper"])
+            if self.render_mode == "human":
+                self.render()
+        return self._observation(), reward, terminated, False, info
+
+    def render(self) -> np.ndarray | None:
+        """``rgb_array``: an ``(H, W, 3)`` uint8 frame; ``human``: draw to a window."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode="
+                            "'rgb_array' or 'human' to gym.make('ArmHoldingRod-v0', ...)")
+            return None
+        return self._renderer.render(self._x, self.task)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+
+    # ------------------------------------------------------------------ helpers
+    def _as_action(self, action: Any) -> np.ndarray:
+        try:
+            u = np.array(action, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"action must be 3 numbers (torque rates in N m/s), "
+                             f"got {action!r}") from exc
+        if u.shape != (CONTROL_DIM,):
+            raise ValueError(f"action must have shape (3,), got shape {u.shape}")
+        return u
+
+    def _observation(self) -> np.ndarray:
+        if self.observation_mode == "state":
+            return self._x.copy()
+        return np.concatenate((self._x, (self._k / self._n,), self._goal))
+
+    def _info(self, running: float, effort: float, terminal: float, final: bool,
+              diverged: bool) -> dict[str, Any]:
+        gx, gy = gripper_xy(self.params, self._x)
+        tx, ty = self.task.target_point
+        distance = math.hypot(gx - tx, gy - ty)
+        return {
+            "cost_running": running,
+            "cost_effort": effort,
+            "cost_terminal": terminal,
+            "gripper": np.array((gx, gy)),
+            "distance": distance,
+            "is_success": bool(final and distance < self.task.success_radius),
+            "step": self._k,
+            "time": self._k * self.params.dt,
+            "diverged": diverged,
+        }
