@@ -26,8 +26,15 @@ class CostTerm:
     def value(self, params: ArmParams, x: np.ndarray) -> np.ndarray:
         return self.derivatives(params, x, order=0)[0]
 
-    def derivatives(self, params: ArmParams, x: np.ndarray, order: int = 2) -> Derivatives:
-        """``(value, gradient, Hessian)``; entries above ``order`` are ``None``."""
+    def derivatives(self, params: ArmParams, x: np.ndarray, order: int = 2,
+                    gauss_newton: bool = False) -> Derivatives:
+        """``(value, gradient, Hessian)``; entries above ``order`` are ``None``.
+
+        With ``gauss_newton`` the Hessian of a composite ``phi(y(x))`` keeps only the
+        positive semi-definite part ``J' H_phi J`` (no curvature of ``y``; for the barrier
+        only ``beta''(s) grad s grad s'``): the same minimizers, and Newton steps that need no
+        regularization far from the optimum.
+        """
         raise NotImplementedError
 
 
@@ -65,23 +72,31 @@ def _gripper_velocity_jet(params: ArmParams, x: np.ndarray):
     return v, J, H
 
 
-def _chain(value, g_e, H_e, J, H2, order):
-    """Derivatives of ``phi(e(x))`` from those of ``phi`` in ``e`` and of ``e`` in ``x``."""
+def _chain(value, g_e, H_e, J, H2, order, gauss_newton=False):
+    """Derivatives of ``phi(e(x))`` from those of ``phi`` in ``e`` and of ``e`` in ``x``.
+
+    ``J`` is nonzero only in its first six columns (angles and angular velocities).
+    """
     if order == 0:
         return value, None, None
     grad = np.einsum("...a,...ai->...i", g_e, J)
     if order == 1:
         return value, grad, None
-    hess = np.einsum("...ai,...ab,...bj->...ij", J, H_e, J) + np.einsum("...a,...aij->...ij",
-                                                                        g_e, H2)
+    J6 = J[..., :6]
+    hess = np.zeros(value.shape + (9, 9))
+    HJ = np.einsum("...ab,...bj->...aj", H_e, J6)
+    h6 = np.einsum("...ai,...aj->...ij", J6, HJ)
+    if not gauss_newton:
+        h6 = h6 + np.einsum("...a,...aij->...ij", g_e, H2[..., :6, :6])
+    hess[..., :6, :6] = h6
     return value, grad, hess
 
 
-def _squared_error(y, J, H2, target, order):
+def _squared_error(y, J, H2, target, order, gauss_newton):
     d = y - target
     value = (d * d).sum(-1)
     H_e = np.broadcast_to(2.0 * np.eye(2), d.shape + (2,))
-    return _chain(value, 2.0 * d, H_e, J, H2, order)
+    return _chain(value, 2.0 * d, H_e, J, H2, order, gauss_newton)
 
 
 @dataclass(frozen=True)
@@ -90,7 +105,7 @@ class StateError(CostTerm):
 
     target: tuple[float, ...]
 
-    def derivatives(self, params, x, order=2):
+    def derivatives(self, params, x, order=2, gauss_newton=False):
         x = np.asarray(x, dtype=np.float64)
         d = x - np.asarray(self.target)
         value = (d * d).sum(-1)
@@ -105,13 +120,13 @@ class GripperPointError(CostTerm):
 
     target: tuple[float, float]
 
-    def derivatives(self, params, x, order=2):
+    def derivatives(self, params, x, order=2, gauss_newton=False):
         x = np.asarray(x, dtype=np.float64)
         if order == 0:
             d = gripper_position(params, x) - np.asarray(self.target)
             return (d * d).sum(-1), None, None
         e, J, H2 = _gripper_position_jet(params, x)
-        return _squared_error(e, J, H2, np.asarray(self.target), order)
+        return _squared_error(e, J, H2, np.asarray(self.target), order, gauss_newton)
 
 
 @dataclass(frozen=True)
@@ -120,13 +135,13 @@ class GripperVelocityError(CostTerm):
 
     target: tuple[float, float]
 
-    def derivatives(self, params, x, order=2):
+    def derivatives(self, params, x, order=2, gauss_newton=False):
         x = np.asarray(x, dtype=np.float64)
         if order == 0:
             d = gripper_velocity(params, x) - np.asarray(self.target)
             return (d * d).sum(-1), None, None
         v, J, H2 = _gripper_velocity_jet(params, x)
-        return _squared_error(v, J, H2, np.asarray(self.target), order)
+        return _squared_error(v, J, H2, np.asarray(self.target), order, gauss_newton)
 
 
 _TWIST_Q = np.array([[2.0, -1.0, 0.0], [-1.0, 2.0, -1.0], [0.0, -1.0, 1.0]])
@@ -136,7 +151,7 @@ _TWIST_Q = np.array([[2.0, -1.0, 0.0], [-1.0, 2.0, -1.0], [0.0, -1.0, 1.0]])
 class TwistPenalty(CostTerm):
     """``<x, Qhat x> = th1^2 + (th2 - th1)^2 + (th3 - th2)^2`` (Remark 6, (5.3))."""
 
-    def derivatives(self, params, x, order=2):
+    def derivatives(self, params, x, order=2, gauss_newton=False):
         x = np.asarray(x, dtype=np.float64)
         th = x[..., :3]
         value = th[..., 0] ** 2 + (th[..., 1] - th[..., 0]) ** 2 + (th[..., 2] - th[..., 1]) ** 2
@@ -177,7 +192,7 @@ class ObstacleBarrier(CostTerm):
         slope = np.where(inside, b1 + b2 * ds, b1)
         return value, slope, b2
 
-    def derivatives(self, params, x, order=2):
+    def derivatives(self, params, x, order=2, gauss_newton=False):
         x = np.asarray(x, dtype=np.float64)
         c = np.asarray(self.center)
         if order == 0:
@@ -188,8 +203,10 @@ class ObstacleBarrier(CostTerm):
         value, slope, curv = self._profile((delta * delta).sum(-1) - self.radius**2)
         g_e = (2.0 * slope)[..., None] * delta
         outer = delta[..., :, None] * delta[..., None, :]
-        H_e = (4.0 * curv)[..., None, None] * outer + (2.0 * slope)[..., None, None] * np.eye(2)
-        return _chain(value, g_e, H_e, J, H2, order)
+        H_e = (4.0 * curv)[..., None, None] * outer
+        if not gauss_newton:
+            H_e = H_e + (2.0 * slope)[..., None, None] * np.eye(2)
+        return _chain(value, g_e, H_e, J, H2, order, gauss_newton)
 
 
 @dataclass(frozen=True)
@@ -198,8 +215,8 @@ class SumOfTerms(CostTerm):
 
     terms: tuple[CostTerm, ...]
 
-    def derivatives(self, params, x, order=2):
-        parts = [t.derivatives(params, x, order) for t in self.terms]
+    def derivatives(self, params, x, order=2, gauss_newton=False):
+        parts = [t.derivatives(params, x, order, gauss_newton) for t in self.terms]
         value = sum(p[0] for p in parts)
         grad = sum(p[1] for p in parts) if order >= 1 else None
         hess = sum(p[2] for p in parts) if order >= 2 else None

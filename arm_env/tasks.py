@@ -78,8 +78,11 @@ class Task:
         """``w1 q(x) + w_twist <x, Qhat x>`` (not yet multiplied by ``dt``)."""
         return self.running_derivatives(params, x, order=0)[0]
 
-    def running_derivatives(self, params: ArmParams, x: np.ndarray, order: int = 2):
-        """Value, gradient and Hessian of the running state cost (without ``dt``)."""
+    def running_derivatives(self, params: ArmParams, x: np.ndarray, order: int = 2,
+                            gauss_newton: bool = False):
+        """Value, gradient and Hessian of the running state cost (without ``dt``).
+
+        ``gauss_newton``: positive semi-definite Hessians (see :class:`CostTerm`)."""
         x = np.asarray(x, dtype=np.float64)
         value = np.zeros(x.shape[:-1])
         grad = np.zeros(x.shape) if order >= 1 else None
@@ -87,7 +90,7 @@ class Task:
         for weight, term in ((self.w1, self.running), (self.w_twist, self._twist)):
             if term is None or weight == 0.0:
                 continue
-            v, g, h = term.derivatives(params, x, order)
+            v, g, h = term.derivatives(params, x, order, gauss_newton)
             value = value + weight * v
             if order >= 1:
                 grad += weight * g
@@ -99,9 +102,11 @@ class Task:
         """``w_final q_final(x)``."""
         return self.w_final * self.terminal.value(params, np.asarray(x, dtype=np.float64))
 
-    def terminal_derivatives(self, params: ArmParams, x: np.ndarray, order: int = 2):
+    def terminal_derivatives(self, params: ArmParams, x: np.ndarray, order: int = 2,
+                             gauss_newton: bool = False):
         """Value, gradient and Hessian of ``w_final q_final``."""
-        v, g, h = self.terminal.derivatives(params, np.asarray(x, dtype=np.float64), order)
+        v, g, h = self.terminal.derivatives(params, np.asarray(x, dtype=np.float64), order,
+                                            gauss_newton)
         w = self.w_final
         return w * v, (w * g if g is not None else None), (w * h if h is not None else None)
 

@@ -28,12 +28,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from arm_env.baselines.forward import forward_pass
+from arm_env.baselines.riccati import backward_pass
 
 from arm_env.dynamics import rollout, step_jacobians
 from arm_env.params import ArmParams
 from arm_env.tasks import Task
-from arm_env.baselines.forward import forward_pass
-from arm_env.baselines.riccati import backward_pass
 
 STOP_RULES = ("thesis", "expected")
 
@@ -57,6 +57,10 @@ class ILQRConfig:
         eta_min: smallest step tried before the line search counts as failed.
         max_iter: iteration limit.
         backend: ``"auto"`` (numba if installed), ``"numba"`` or ``"numpy"``.
+        hessian: ``"exact"`` (the second-order expansion (4.3) as the thesis writes it) or
+            ``"gauss_newton"`` (positive semi-definite cost Hessians; same optimum).
+        regularization: ``"control"`` (``Q_uu + mu I``, (4.12)) or ``"state"`` (``S + mu I``
+            in the backward pass, Tassa et al. 2012).
         keep_history: keep the state trajectory of every iteration (for plots).
     """
 
@@ -72,6 +76,8 @@ class ILQRConfig:
     eta_min: float = 1e-8
     max_iter: int = 500
     backend: str = "auto"
+    hessian: str = "exact"
+    regularization: str = "control"
     keep_history: bool = False
 
     def __post_init__(self) -> None:
@@ -88,6 +94,11 @@ class ILQRConfig:
             raise ValueError(f"mu_growth must be > 1, got {self.mu_growth}")
         if int(self.max_iter) < 0:
             raise ValueError(f"max_iter must be >= 0, got {self.max_iter}")
+        if self.regularization not in ("control", "state"):
+            raise ValueError(f"unknown regularization {self.regularization!r}; "
+                             "choose control or state")
+        if self.hessian not in ("exact", "gauss_newton"):
+            raise ValueError(f"unknown hessian {self.hessian!r}; choose exact or gauss_newton")
         if self.backend not in ("auto", "numba", "numpy"):
             raise ValueError(f"unknown backend {self.backend!r}; choose auto, numba or numpy")
 
@@ -142,7 +153,8 @@ def linearize(params: ArmParams, states: np.ndarray) -> tuple[np.ndarray, np.nda
     return step_jacobians(params, states[..., :-1, :])
 
 
-def quadratize(task: Task, params: ArmParams, states: np.ndarray, controls: np.ndarray):
+def quadratize(task: Task, params: ArmParams, states: np.ndarray, controls: np.ndarray,
+               gauss_newton: bool = False):
     """Second-order expansion of (3.5) along a trajectory (4.3).
 
     Returns ``l_x (N,9)``, ``l_xx (N,9,9)``, ``l_u (N,3)``, ``l_uu (N,3,3)`` of the running
@@ -150,8 +162,8 @@ def quadratize(task: Task, params: ArmParams, states: np.ndarray, controls: np.n
     ``x^{N+1}``.
     """
     dt = params.dt
-    _, lx, lxx = task.running_derivatives(params, states[:-1])
-    _, vN, SN = task.terminal_derivatives(params, states[-1])
+    _, lx, lxx = task.running_derivatives(params, states[:-1], gauss_newton=gauss_newton)
+    _, vN, SN = task.terminal_derivatives(params, states[-1], gauss_newton=gauss_newton)
     lu = 2.0 * task.w2 * dt * controls
     luu = np.broadcast_to(2.0 * task.w2 * dt * np.eye(3), controls.shape + (3,))
     return lx * dt, lxx * dt, lu, luu, vN, SN
@@ -223,7 +235,8 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
         if idx.size == 0:
             break
         fx, fu = linearize(params, X[idx])
-        quad = [quadratize(tasks[b], params, X[b], U[b]) for b in idx]
+        quad = [quadratize(tasks[b], params, X[b], U[b], config.hessian == "gauss_newton")
+                for b in idx]
         lx, lxx, lu, luu, vN, SN = (np.stack([q[i] for q in quad]) for i in range(6))
         # backward pass, raising mu where Q_uu is not positive definite
         todo = np.arange(idx.size)
@@ -234,7 +247,8 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
         while todo.size:
             sel = todo
             res = backward_pass(fx[sel], fu[sel], lx[sel], lxx[sel], lu[sel], luu[sel], vN[sel],
-                                SN[sel], mu[idx[sel]], backend=config.backend)
+                                SN[sel], mu[idx[sel]], backend=config.backend,
+                                reg_state=config.regularization == "state")
             Kb[sel], db[sel], dv1[sel], dv2[sel] = res[0], res[1], res[3], res[4]
             failed = res[2] >= 0
             mu[idx[sel[failed]]] *= config.mu_growth

@@ -57,7 +57,7 @@ def _cholesky_solve3(Q, rhs, out):
 
 
 @njit
-def _backward_one(fx, fu, lx, lxx, lu, luu, vN, SN, mu, K, d):
+def _backward_one(fx, fu, lx, lxx, lu, luu, vN, SN, mu, reg_state, K, d):
     n_steps = fx.shape[0]
     nx, nu = fx.shape[1], fu.shape[2]
     v = vN.copy()
@@ -69,6 +69,7 @@ def _backward_one(fx, fu, lx, lxx, lu, luu, vN, SN, mu, K, d):
     Qxx = np.empty((nx, nx))
     Quu = np.empty((nu, nu))
     Qux = np.empty((nu, nx))
+    Qreg = np.empty((nu, nu))
     rhs = np.empty((nu, nx + 1))
     sol = np.empty((nu, nx + 1))
     dv1 = 0.0
@@ -113,15 +114,27 @@ def _backward_one(fx, fu, lx, lxx, lu, luu, vN, SN, mu, K, d):
                 for m in range(nx):
                     acc += B[m, i] * SA[m, j]
                 Qux[i, j] = acc
+        # regularization (4.12): Q_uu + mu I, or (reg_state) the Q of S + mu I:
+        # Q_uu + mu B'B and Q_ux + mu B'A
         for i in range(nu):
-            Quu[i, i] += mu
             for j in range(nx):
-                rhs[i, j] = Qux[i, j]
+                acc = Qux[i, j]
+                if reg_state:
+                    for m in range(nx):
+                        acc += mu * B[m, i] * A[m, j]
+                rhs[i, j] = acc
             rhs[i, nx] = Qu[i]
-        if not _cholesky_solve3(Quu, rhs, sol):
+            for j in range(nu):
+                acc = Quu[i, j]
+                if reg_state:
+                    for m in range(nx):
+                        acc += mu * B[m, i] * B[m, j]
+                elif i == j:
+                    acc += mu
+                Qreg[i, j] = acc
+        if not _cholesky_solve3(Qreg, rhs, sol):
             return k, dv1, dv2
         for i in range(nu):
-            Quu[i, i] -= mu
             for j in range(nx):
                 K[k, i, j] = -sol[i, j]
             d[k, i] = -sol[i, nx]
@@ -160,13 +173,13 @@ def _backward_one(fx, fu, lx, lxx, lu, luu, vN, SN, mu, K, d):
 
 
 @njit(parallel=True)
-def _backward_batch(fx, fu, lx, lxx, lu, luu, vN, SN, mu, K, d, fail, dv1, dv2):
+def _backward_batch(fx, fu, lx, lxx, lu, luu, vN, SN, mu, reg_state, K, d, fail, dv1, dv2):
     for b in prange(fx.shape[0]):
         fail[b], dv1[b], dv2[b] = _backward_one(fx[b], fu[b], lx[b], lxx[b], lu[b], luu[b],
-                                                vN[b], SN[b], mu[b], K[b], d[b])
+                                                vN[b], SN[b], mu[b], reg_state, K[b], d[b])
 
 
-def backward_pass_numba(fx, fu, lx, lxx, lu, luu, vN, SN, mu):
+def backward_pass_numba(fx, fu, lx, lxx, lu, luu, vN, SN, mu, reg_state=False):
     """Batched backward pass, compiled; arrays carry a leading problem axis ``B``.
 
     Shapes: ``fx (B,N,9,9)``, ``fu (B,N,9,3)``, ``lx (B,N,9)``, ``lxx (B,N,9,9)``,
@@ -180,12 +193,12 @@ def backward_pass_numba(fx, fu, lx, lxx, lu, luu, vN, SN, mu):
     fail = np.empty(B, dtype=np.int64)
     dv1 = np.empty(B)
     dv2 = np.empty(B)
-    _backward_batch(fx, fu, lx, lxx, lu, luu, vN, SN, np.asarray(mu, dtype=np.float64), K, d,
-                    fail, dv1, dv2)
+    _backward_batch(fx, fu, lx, lxx, lu, luu, vN, SN, np.asarray(mu, dtype=np.float64),
+                    bool(reg_state), K, d, fail, dv1, dv2)
     return K, d, fail, dv1, dv2
 
 
-def backward_pass_numpy(fx, fu, lx, lxx, lu, luu, vN, SN, mu):
+def backward_pass_numpy(fx, fu, lx, lxx, lu, luu, vN, SN, mu, reg_state=False):
     """Pure-numpy backward pass with the same arithmetic and signature as the compiled one."""
     B, N, nx, _ = fx.shape
     nu = fu.shape[-1]
@@ -204,12 +217,16 @@ def backward_pass_numpy(fx, fu, lx, lxx, lu, luu, vN, SN, mu):
             Qxx = lxx[b, k] + A.T @ SA
             Quu = luu[b, k] + Bk.T @ SB
             Qux = Bk.T @ SA
+            if reg_state:
+                Qreg, Qux_reg = Quu + mu[b] * Bk.T @ Bk, Qux + mu[b] * Bk.T @ A
+            else:
+                Qreg, Qux_reg = Quu + mu[b] * eye, Qux
             try:
-                L = np.linalg.cholesky(Quu + mu[b] * eye)
+                L = np.linalg.cholesky(Qreg)
             except np.linalg.LinAlgError:
                 fail[b] = k
                 break
-            sol = np.linalg.solve(L.T, np.linalg.solve(L, np.column_stack([Qux, Qu])))
+            sol = np.linalg.solve(L.T, np.linalg.solve(L, np.column_stack([Qux_reg, Qu])))
             Kk, dk = -sol[:, :nx], -sol[:, nx]
             K[b, k], d[b, k] = Kk, dk
             dv1[b] += dk @ Qu
@@ -221,12 +238,16 @@ def backward_pass_numpy(fx, fu, lx, lxx, lu, luu, vN, SN, mu):
     return K, d, fail, dv1, dv2
 
 
-def backward_pass(*args, backend: str = "auto"):
-    """Dispatch to the compiled (``"numba"``) or the pure-numpy (``"numpy"``) backward pass."""
+def backward_pass(*args, backend: str = "auto", reg_state: bool = False):
+    """Dispatch to the compiled (``"numba"``) or the pure-numpy (``"numpy"``) backward pass.
+
+    ``reg_state``: regularize the value function (``S + mu I``, Tassa et al. 2012) instead of
+    ``Q_uu + mu I`` (4.12).
+    """
     if backend == "numba" or (backend == "auto" and HAVE_NUMBA):
         if not HAVE_NUMBA:
             raise ValueError("backend='numba' needs numba: pip install arm-holding-rod[fast]")
-        return backward_pass_numba(*args)
+        return backward_pass_numba(*args, reg_state=reg_state)
     if backend not in ("numpy", "auto"):
         raise ValueError(f"unknown backend {backend!r}; choose 'auto', 'numba' or 'numpy'")
-    return backward_pass_numpy(*args)
+    return backward_pass_numpy(*args, reg_state=reg_state)

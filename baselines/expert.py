@@ -1,0 +1,94 @@
+r"""The expert: the best iLQR solution found from several starts (SPEC §6).
+
+The problems have several strict local minima, and which one iLQR ends in depends on its
+start. :func:`solve_expert` runs iLQR from every start in ``starts`` (zero control (4.15), the
+thesis's warm start (§5) and the tuned warm start for each IK branch) with every Hessian
+mode in ``hessians``, in lock-step (:func:`~arm_env.baselines.ilqr.solve_batch`), and keeps the
+solution of lowest ``J``. A final polish from that solution with the exact second-order
+expansion and the ``"expected"`` stop rule makes it a converged stationary point of (3.5).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Sequence
+
+import numpy as np
+from arm_env.baselines.ilqr import ILQRConfig, ILQRSolution, solve_batch
+from arm_env.baselines.warm_start import warm_starts
+
+from arm_env.params import ArmParams
+from arm_env.tasks import Task
+
+START_KINDS = ("zeros", "thesis", "tuned")
+HESSIANS = ("exact", "gauss_newton")
+
+
+def initial_guesses(task: Task, params: ArmParams,
+                    starts: Sequence[str] = START_KINDS) -> dict[str, np.ndarray | None]:
+    """Named initial controls: ``zeros`` and ``<recipe>:<branch>`` for each warm recipe."""
+    out: dict[str, np.ndarray | None] = {}
+    for kind in starts:
+        if kind == "zeros":
+            out["zeros"] = None
+        elif kind in ("thesis", "tuned"):
+            for name, u in warm_starts(task, params, recipe=kind).items():
+                if np.all(np.isfinite(u)):
+                    out[f"{kind}:{name}"] = u
+        else:
+            raise ValueError(f"unknown start {kind!r}; choose from {START_KINDS}")
+    return out
+
+
+def solve_experts(tasks: Sequence[Task], params: ArmParams | None = None,
+                  config: ILQRConfig | None = None, starts: Sequence[str] = START_KINDS,
+                  hessians: Sequence[str] = HESSIANS, polish: bool = True) -> list[ILQRSolution]:
+    """Best iLQR solution of each task over ``starts x hessians`` (see module docstring).
+
+    The returned solutions carry ``start`` = ``"<start>/<hessian>"`` of the winner and
+    ``time_s`` = the wall time of the whole search divided by the number of tasks.
+    """
+    params = params or ArmParams()
+    config = config or ILQRConfig()
+    tasks = list(tasks)
+    for h in hessians:
+        if h not in HESSIANS:
+            raise ValueError(f"unknown hessian {h!r}; choose from {HESSIANS}")
+    t0 = time.perf_counter()
+    owners: list[int] = []
+    inits: list[np.ndarray | None] = []
+    names: list[str] = []
+    for i, task in enumerate(tasks):
+        for name, u in initial_guesses(task, params, starts).items():
+            owners.append(i)
+            inits.append(u)
+            names.append(name)
+    best: list[ILQRSolution | None] = [None] * len(tasks)
+    for h in hessians:
+        cfg = dataclasses.replace(config, hessian=h, keep_history=False)
+        sols = solve_batch([tasks[i] for i in owners], params, inits, cfg,
+                           [f"{n}/{h}" for n in names])
+        for i, sol in zip(owners, sols):
+            if np.isfinite(sol.cost) and (best[i] is None or sol.cost < best[i].cost):
+                best[i] = sol
+    if polish:
+        cfg = dataclasses.replace(config, hessian="exact", stop="expected")
+        polished = solve_batch(tasks, params, [b.controls for b in best], cfg,
+                               [b.start for b in best])
+        for i, (b, p) in enumerate(zip(best, polished)):
+            if p.cost <= b.cost:
+                p.iterations += b.iterations
+                p.cost_history = b.cost_history + p.cost_history[1:]
+                best[i] = p
+    elapsed = (time.perf_counter() - t0) / max(1, len(tasks))
+    for b in best:
+        b.time_s = elapsed
+    return best  # type: ignore[return-value]
+
+
+def solve_expert(task: Task, params: ArmParams | None = None, config: ILQRConfig | None = None,
+                 starts: Sequence[str] = START_KINDS, hessians: Sequence[str] = HESSIANS,
+                 polish: bool = True) -> ILQRSolution:
+    """Best iLQR solution of one task (see :func:`solve_experts`)."""
+    return solve_experts([task], params, config, starts, hessians, polish)[0]
