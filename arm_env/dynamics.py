@@ -1,4 +1,4 @@
-r"""Dynamics of the arm: ``M(theta) ddtheta + L(theta, dtheta) = tau`` (2.4) and its Euler step (3.4).
+r"""Dynamics of the arm, ``M(theta) ddtheta + L(theta, dtheta) = tau`` (2.4), and its step (3.4).
 
 Notation (thesis §2-§3). State ``x = [theta, dtheta, tau]`` (9), absolute segment angles from
 ``+x``; control ``u = dtau/dt`` (3), the torque rate. Continuous dynamics (3.1)
