@@ -1,0 +1,595 @@
+"""Leaderboard: every policy on a frozen evaluation suite, nominal and perturbed.
+
+``arm-rod leaderboard --quick`` (or ``python -m arm_env.train.leaderboard --quick``)
+
+1. **Suite.** ``train/eval_suite_v1.json`` lists task instances (all their parameters, so the
+   suite does not move when defaults change) and reset seeds. It was generated once by
+   :func:`generate_suite` (``--generate-suite``, which refuses to overwrite a version) and is
+   committed; a new suite is a new version file.
+2. **Policies** (rows): ``zero`` (no torque change), ``random`` (uniform torque rates),
+   ``ilqr-open`` / ``ilqr-closed`` / ``ilqr-receding`` (:class:`arm_env.baselines.policy.
+   ILQRPolicy`), ``bc-N`` (behaviour cloning from ``N`` expert demonstrations per task,
+   trained here unless given) and ``ppo`` (trained here with ``ppo.yaml`` unless given).
+   ``--policy NAME=SPEC`` adds a row: SPEC is a BC model (``.pt``), an SB3 model (``.zip`` or a
+   folder written by :mod:`arm_env.train.ppo`), or a Python entry point ``module:callable``
+   called as ``callable(env)`` once per episode and returning an object with SB3's
+   ``predict(obs, state, episode_start, deterministic)``; it may carry ``observation``
+   (``"state"``/``"goal"``, default ``"goal"``) and ``control_dt`` attributes.
+3. **Tracks.** ``nominal``; ``motor_noise`` (signal-dependent noise on the torque,
+   :class:`arm_env.train.wrappers.MotorNoise`) and ``disturbance`` (a torque pulse,
+   :class:`arm_env.train.wrappers.TorqueDisturbance`). Every policy acts at the suite's
+   ``dt`` (a policy with a coarser ``control_dt`` holds each action), actions clipped to the
+   nominal bound of 1000 N·m/s.
+4. **Metrics** per track, policy and task (over the task's suite episodes): mean return ± std
+   (return = ``-J`` (3.5)); normalized score ``(R - R_zero) / (R_ilqr - R_zero)`` per episode
+   (zero policy = 0, the iLQR optimum of the nominal problem = 1), success % (final gripper
+   within the task's radius), cost gap to iLQR ``(J - J*) / J*`` %, wall time per episode.
+5. **Outputs** (``--out``, default ``results/``; all atomic): ``leaderboard.md``,
+   ``leaderboard.csv``, ``leaderboard.json``, ``leaderboard_paths.png`` (gripper paths of each
+   policy on the same tasks) and ``leaderboard_scores.png`` (normalized scores).
+
+``--quick`` evaluates the first instance of two tasks at ``dt = 1e-2`` (``N = 100``) with tiny
+training budgets (BC from 3 demonstrations, PPO for 1024 steps): a smoke test of the whole
+pipeline in about a minute whose numbers are not the leaderboard's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import importlib
+import io
+import json
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from arm_env.train.common import (
+    env_task,
+    episode_seed,
+    make_env,
+    save_figure,
+    write_json,
+    write_text,
+)
+from arm_env.train.wrappers import ROBUSTNESS_TRACKS
+
+SUITE_PATH = Path(__file__).with_name("eval_suite_v1.json")
+NOMINAL_BOUND = 1000.0
+PERTURBED_BOUND = 1e9
+QUICK_TASKS = ("reach_point", "obstacle")
+QUICK_DT = 1e-2
+
+
+# ---------------------------------------------------------------------- suite
+def task_to_dict(task: Any) -> dict[str, Any]:
+    """All parameters of a :class:`Task` as JSON-able ``make_task`` arguments."""
+    d: dict[str, Any] = {"name": task.name, "preset": task.preset,
+                         "x_start": list(task.x_start), "w1": task.w1, "w2": task.w2,
+                         "w_final": task.w_final, "w_twist": task.w_twist,
+                         "success_radius": task.success_radius}
+    if task.name == "reach_state":
+        d["target_state"] = list(task.target_state)
+    else:
+        d["target"] = list(task.target_point)
+    if task.target_velocity is not None:
+        d["target_velocity"] = list(task.target_velocity)
+    if task.obstacle is not None:
+        d["obstacle"] = list(task.obstacle)
+    return d
+
+
+def task_from_dict(d: dict[str, Any], params: Any = None) -> Any:
+    """Inverse of :func:`task_to_dict`."""
+    from arm_env.tasks import make_task
+
+    kwargs = dict(d)
+    name = kwargs.pop("name")
+    return make_task(name, params, **kwargs)
+
+
+def generate_suite(version: int = 1, per_task: int = 4, seed: int = 20_240_601) -> dict[str, Any]:
+    """Draw ``per_task`` instances of every task with :func:`sample_task` (seeded)."""
+    from arm_env.tasks import TASK_NAMES, sample_task
+
+    episodes = []
+    for t, name in enumerate(TASK_NAMES):
+        for i in range(per_task):
+            rng = np.random.default_rng([seed, t, i])
+            task = sample_task(name, rng)
+            episodes.append({"id": f"{name}-{i}", "task": task_to_dict(task),
+                             "seed": episode_seed(seed, 1000 * t + i)})
+    return {"name": "ArmHoldingRod evaluation suite", "version": version,
+            "generated_by": f"arm_env.train.leaderboard.generate_suite(version={version}, "
+                            f"per_task={per_task}, seed={seed})",
+            "env": {"dt": 1e-3, "horizon": 1.0}, "episodes": episodes}
+
+
+def load_suite(path: str | Path = SUITE_PATH, quick: bool = False) -> dict[str, Any]:
+    """The suite; ``quick``: the first instance of :data:`QUICK_TASKS` at ``dt = 1e-2``."""
+    suite = json.loads(Path(path).read_text(encoding="utf-8"))
+    if quick:
+        first: dict[str, dict[str, Any]] = {}
+        for ep in suite["episodes"]:
+            if ep["task"]["name"] in QUICK_TASKS:
+                first.setdefault(ep["task"]["name"], ep)
+        suite = {**suite, "episodes": list(first.values()),
+                 "env": {**suite["env"], "dt": QUICK_DT}, "quick": True}
+    return suite
+
+
+# ---------------------------------------------------------------------- policies
+@dataclasses.dataclass
+class PolicyEntry:
+    """A leaderboard row.
+
+    Attributes:
+        name: row name.
+        make: ``make(env)`` -> object with SB3-style ``predict``, called once per episode.
+        observation: observation mode the policy reads.
+        control_dt: the policy's control step [s] (``None``: the suite's ``dt``).
+        description: how the row was made.
+    """
+
+    name: str
+    make: Callable[[Any], Any]
+    observation: str = "goal"
+    control_dt: float | None = None
+    description: str = ""
+
+
+class _Constant:
+    def __init__(self, value: np.ndarray) -> None:
+        self.value = value
+
+    def predict(self, obs: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        return self.value.copy(), state
+
+
+class _Random:
+    def __init__(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def predict(self, obs: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        return self.rng.uniform(-NOMINAL_BOUND, NOMINAL_BOUND, 3), state
+
+
+def builtin_entries() -> list[PolicyEntry]:
+    """``zero``, ``random`` and the three iLQR policies."""
+
+    def ilqr(mode: str, **kw: Any) -> Callable[[Any], Any]:
+        def make(env: Any) -> Any:
+            from arm_env.baselines.policy import ILQRPolicy
+
+            return ILQRPolicy(env, mode=mode, **kw)
+        return make
+
+    return [
+        PolicyEntry("zero", lambda env: _Constant(np.zeros(3)), "state",
+                    description="u = 0"),
+        PolicyEntry("random", lambda env: _Random(0), "state",
+                    description=f"u ~ U(-{NOMINAL_BOUND:g}, {NOMINAL_BOUND:g})^3 N m/s"),
+        PolicyEntry("ilqr-open", ilqr("open_loop"), "state",
+                    description="iLQR optimal controls, open loop"),
+        PolicyEntry("ilqr-closed", ilqr("closed_loop"), "state",
+                    description="iLQR with its feedback gains u* + K (x - x*)"),
+        PolicyEntry("ilqr-receding", ilqr("receding", replan_every=50), "state",
+                    description="iLQR re-solved from the observed state every 50 steps"),
+    ]
+
+
+class _PerTask:
+    """Dispatch to one policy per task name (loaded lazily)."""
+
+    def __init__(self, loaders: dict[str, Callable[[], Any]]) -> None:
+        self.loaders, self.cache = loaders, {}
+
+    def __call__(self, env: Any) -> Any:
+        name = env_task(env).name
+        if name not in self.loaders:
+            raise KeyError(f"no model for task {name!r} (have {sorted(self.loaders)})")
+        if name not in self.cache:
+            self.cache[name] = self.loaders[name]()
+        return self.cache[name]
+
+
+def entry_from_spec(name: str, spec: str | dict[str, str]) -> PolicyEntry:
+    """A row from a model path, an SB3 folder, ``module:callable``, or ``{task: path}``."""
+    if isinstance(spec, dict):
+        entries = {task: entry_from_spec(name, path) for task, path in spec.items()}
+        first = next(iter(entries.values()))
+        return PolicyEntry(name, _PerTask({t: (lambda e=e: e.make(None))
+                                           for t, e in entries.items()}),
+                           first.observation, first.control_dt,
+                           f"per-task models: {json.dumps(spec)}")
+    path = Path(spec)
+    if path.suffix == ".pt" and path.exists():
+        from arm_env.train.bc import BCPolicy
+
+        policy = BCPolicy.load(path)
+        return PolicyEntry(name, lambda env: policy, policy.env_kwargs.get("observation",
+                                                                           "goal"),
+                           policy.env_kwargs.get("dt"), f"BC model {spec}")
+    if path.exists() and (path.is_dir() or path.suffix == ".zip"):
+        from arm_env.train.ppo import SB3Policy
+
+        sb3 = SB3Policy(path)
+        return PolicyEntry(name, lambda env: sb3, sb3.observation, sb3.control_dt,
+                           f"SB3 model {spec}")
+    if ":" in spec and not path.exists():
+        module, _, attr = spec.partition(":")
+        obj = importlib.import_module(module)
+        for part in attr.split("."):
+            obj = getattr(obj, part)
+        return PolicyEntry(name, obj, getattr(obj, "observation", "goal"),
+                           getattr(obj, "control_dt", None), f"entry point {spec}")
+    raise ValueError(f"policy {name}: {spec!r} is neither a model file (.pt, .zip, SB3 "
+                     f"folder) nor an entry point 'module:callable'")
+
+
+# ---------------------------------------------------------------------- evaluation
+def run_episode(entry: PolicyEntry, task: Any, seed: int, track: str,
+                env_cfg: dict[str, Any]) -> dict[str, Any]:
+    """One episode of ``entry`` on ``task``; returns return, success, path and wall time."""
+    wrap = ROBUSTNESS_TRACKS[track]
+    kwargs = {"task": task, "observation": entry.observation, "dt": env_cfg["dt"],
+              "horizon": env_cfg["horizon"],
+              "action_bound": NOMINAL_BOUND if wrap is None else PERTURBED_BOUND}
+    env = make_env(**kwargs)
+    if wrap is not None:
+        env = wrap(env)
+    dt = env_cfg["dt"]
+    repeat = max(1, round(entry.control_dt / dt)) if entry.control_dt else 1
+    t0 = time.perf_counter()
+    try:
+        policy = entry.make(env)
+        obs, info = env.reset(seed=seed)
+        path = [info["gripper"]]
+        total, done, k, state, start = 0.0, False, 0, None, True
+        action = np.zeros(3)
+        while not done:
+            if k % repeat == 0:
+                action, state = policy.predict(obs, state=state,
+                                               episode_start=np.array([start]),
+                                               deterministic=True)
+                action = np.clip(np.asarray(action, dtype=np.float64).reshape(3),
+                                 -NOMINAL_BOUND, NOMINAL_BOUND)
+                start = False
+            obs, reward, terminated, truncated, info = env.step(action)
+            total += float(reward)
+            path.append(info["gripper"])
+            done = terminated or truncated
+            k += 1
+    finally:
+        env.close()
+    return {"return": total, "success": bool(info.get("is_success", False)),
+            "distance": float(info.get("distance", np.nan)), "wall_s": time.perf_counter() - t0,
+            "diverged": bool(info.get("diverged", False)), "path": np.asarray(path)}
+
+
+def references(suite: dict[str, Any]) -> dict[str, dict[str, float]]:
+    """Per suite episode: the nominal iLQR optimum ``-J*`` and the zero policy's return."""
+    from arm_env.baselines.ilqr import solve
+
+    from arm_env.params import ArmParams
+
+    params = ArmParams(dt=suite["env"]["dt"], horizon=suite["env"]["horizon"])
+    zero = builtin_entries()[0]
+    out = {}
+    for ep in suite["episodes"]:
+        task = task_from_dict(ep["task"], params)
+        sol = solve(task, params)
+        z = run_episode(zero, task, ep["seed"], "nominal", suite["env"])
+        out[ep["id"]] = {"optimal_return": -float(sol.cost), "zero_return": z["return"]}
+    return out
+
+
+def evaluate(entries: Sequence[PolicyEntry], suite: dict[str, Any],
+             tracks: Sequence[str] = tuple(ROBUSTNESS_TRACKS), progress: bool = True
+             ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Run every policy on every suite episode and track.
+
+    Returns:
+        per-episode records and the references of :func:`references`.
+    """
+    from tqdm.auto import tqdm
+
+    from arm_env.params import ArmParams
+
+    refs = references(suite)
+    params = ArmParams(dt=suite["env"]["dt"], horizon=suite["env"]["horizon"])
+    records = []
+    jobs = [(track, entry, ep) for track in tracks for entry in entries
+            for ep in suite["episodes"]]
+    for track, entry, ep in tqdm(jobs, desc="leaderboard", unit="ep", disable=not progress,
+                                 dynamic_ncols=True):
+        task = task_from_dict(ep["task"], params)
+        res = run_episode(entry, task, ep["seed"], track, suite["env"])
+        ref = refs[ep["id"]]
+        opt, zero = ref["optimal_return"], ref["zero_return"]
+        records.append({
+            "track": track, "policy": entry.name, "task": task.name, "episode": ep["id"],
+            "return": res["return"], "normalized_score": (res["return"] - zero) / (opt - zero),
+            "cost_gap_pct": 100.0 * (res["return"] - opt) / opt,
+            "success": res["success"], "distance": res["distance"],
+            "diverged": res["diverged"], "wall_s": res["wall_s"], "path": res["path"],
+        })
+    return records, refs
+
+
+def summarize(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Aggregate per (track, policy, task)."""
+    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+    for r in records:
+        groups.setdefault((r["track"], r["policy"], r["task"]), []).append(r)
+    rows = []
+    for (track, policy, task), rs in groups.items():
+        ret = np.array([r["return"] for r in rs])
+        rows.append({
+            "track": track, "policy": policy, "task": task, "episodes": len(rs),
+            "return_mean": float(ret.mean()), "return_std": float(ret.std()),
+            "normalized_score": float(np.mean([r["normalized_score"] for r in rs])),
+            "success_pct": 100.0 * float(np.mean([r["success"] for r in rs])),
+            "cost_gap_pct": float(np.mean([r["cost_gap_pct"] for r in rs])),
+            "wall_s_per_episode": float(np.mean([r["wall_s"] for r in rs])),
+        })
+    return rows
+
+
+# ---------------------------------------------------------------------- reports
+def _markdown(rows: list[dict[str, Any]], entries: Sequence[PolicyEntry],
+              suite: dict[str, Any]) -> str:
+    tracks = list(dict.fromkeys(r["track"] for r in rows))
+    tasks = list(dict.fromkeys(r["task"] for r in rows))
+    policies = [e.name for e in entries]
+    lines = [f"# ArmHoldingRod leaderboard (suite v{suite['version']}"
+             f"{', quick' if suite.get('quick') else ''})", "",
+             f"{len(suite['episodes'])} task instances, dt = {suite['env']['dt']:g} s, "
+             f"horizon {suite['env']['horizon']:g} s. Return = -J (3.5). Normalized score: "
+             "zero policy = 0, nominal iLQR optimum = 1. Cost gap: (J - J*) / J*.", ""]
+    for track in tracks:
+        lines += [f"## Normalized score, {track}", "",
+                  "| policy | " + " | ".join(tasks) + " | mean |",
+                  "|---|" + "---:|" * (len(tasks) + 1)]
+        for p in policies:
+            vals = [next((r["normalized_score"] for r in rows if r["track"] == track and
+                          r["policy"] == p and r["task"] == t), np.nan) for t in tasks]
+            lines.append(f"| {p} | " + " | ".join(f"{v:.3f}" for v in vals) +
+                         f" | {np.nanmean(vals):.3f} |")
+        lines.append("")
+    lines += ["## Details", "", "| track | policy | task | return (mean ± std) | normalized | "
+              "success % | cost gap % | wall s/episode |", "|---|---|---|---:|---:|---:|---:|"
+              "---:|"]
+    for r in rows:
+        lines.append(f"| {r['track']} | {r['policy']} | {r['task']} | {r['return_mean']:.4g} "
+                     f"± {r['return_std']:.3g} | {r['normalized_score']:.3f} | "
+                     f"{r['success_pct']:.0f} | {r['cost_gap_pct']:.3g} | "
+                     f"{r['wall_s_per_episode']:.3f} |")
+    lines += ["", "## Policies", ""] + [f"* **{e.name}**: {e.description}" for e in entries]
+    return "\n".join(lines) + "\n"
+
+
+def _csv(rows: list[dict[str, Any]]) -> str:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    writer.writeheader()
+    writer.writerows(rows)
+    return buf.getvalue()
+
+
+def plot_paths(records: list[dict[str, Any]], suite: dict[str, Any], path: Path) -> Path:
+    """Gripper paths of every policy on the first instance of each task (nominal track)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from arm_env.params import ArmParams
+
+    firsts: dict[str, dict[str, Any]] = {}
+    for ep in suite["episodes"]:
+        firsts.setdefault(ep["task"]["name"], ep)
+    params = ArmParams(dt=suite["env"]["dt"], horizon=suite["env"]["horizon"])
+    n = len(firsts)
+    fig, axes = plt.subplots(1, n, figsize=(4 * n, 4), constrained_layout=True, squeeze=False)
+    for ax, (name, ep) in zip(axes[0], firsts.items(), strict=True):
+        task = task_from_dict(ep["task"], params)
+        for r in records:
+            if r["track"] == "nominal" and r["episode"] == ep["id"] and r["policy"] != "random":
+                ax.plot(r["path"][:, 0], r["path"][:, 1], label=r["policy"], lw=1.2)
+        ax.plot(*task.target_point, "k*", ms=12, label="target")
+        if task.obstacle is not None:
+            cx, cy, rad = task.obstacle
+            ax.add_patch(plt.Circle((cx, cy), rad, color="grey", alpha=0.4))
+        ax.set_title(f"{name} ({ep['id']})")
+        ax.set_aspect("equal")
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7, loc="best")
+    try:
+        return save_figure(fig, path, dpi=110)
+    finally:
+        plt.close(fig)
+
+
+def plot_scores(rows: list[dict[str, Any]], entries: Sequence[PolicyEntry], path: Path) -> Path:
+    """Bar chart: mean normalized score over tasks per policy and track."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tracks = list(dict.fromkeys(r["track"] for r in rows))
+    names = [e.name for e in entries]
+    fig, ax = plt.subplots(figsize=(1.2 * len(names) + 2, 4), constrained_layout=True)
+    width = 0.8 / len(tracks)
+    for i, track in enumerate(tracks):
+        vals = [np.mean([r["normalized_score"] for r in rows if r["track"] == track and
+                         r["policy"] == p]) for p in names]
+        ax.bar(np.arange(len(names)) + (i - (len(tracks) - 1) / 2) * width,
+               np.clip(vals, -1.0, None), width, label=track)
+    ax.axhline(1.0, color="k", lw=0.8, ls="--")
+    ax.set_xticks(np.arange(len(names)), names, rotation=20)
+    ax.set_ylabel("normalized score (zero = 0, iLQR = 1; clipped at -1)")
+    ax.legend()
+    try:
+        return save_figure(fig, path, dpi=110)
+    finally:
+        plt.close(fig)
+
+
+def write_reports(records: list[dict[str, Any]], refs: dict[str, Any],
+                  entries: Sequence[PolicyEntry], suite: dict[str, Any],
+                  out: str | Path) -> dict[str, Path]:
+    """Write the Markdown, CSV and JSON tables and the two figures (atomically)."""
+    out = Path(out)
+    rows = summarize(records)
+    paths = {
+        "md": write_text(out / "leaderboard.md", _markdown(rows, entries, suite)),
+        "csv": write_text(out / "leaderboard.csv", _csv(rows)),
+        "json": write_json(out / "leaderboard.json", {
+            "suite_version": suite["version"], "quick": bool(suite.get("quick")),
+            "env": suite["env"], "references": refs, "rows": rows,
+            "episodes": [{k: v for k, v in r.items() if k != "path"} for r in records],
+            "policies": {e.name: e.description for e in entries}}),
+        "paths_png": plot_paths(records, suite, out / "leaderboard_paths.png"),
+        "scores_png": plot_scores(rows, entries, out / "leaderboard_scores.png"),
+    }
+    return paths
+
+
+# ---------------------------------------------------------------------- training rows
+def train_rows(suite: dict[str, Any], work: Path, bc_demos: Sequence[int], ppo: bool,
+               quick: bool, seed: int = 0, progress: bool = True) -> list[PolicyEntry]:
+    """Generate demonstrations, train BC (per demo count) and PPO per task of the suite.
+
+    Models land under ``work`` (``bc/<task>-N<n>.pt``, ``ppo/<task>/``); the Minari datasets
+    under ``work/minari`` unless ``$MINARI_DATASETS_PATH`` is set. Existing models are reused.
+    """
+    from arm_env.train import bc as bc_mod
+    from arm_env.train import demos as demos_mod
+    from arm_env.train import ppo as ppo_mod
+
+    tasks = list(dict.fromkeys(ep["task"]["name"] for ep in suite["episodes"]))
+    os.environ.setdefault("MINARI_DATASETS_PATH", str((work / "minari").resolve()))
+    dt = suite["env"]["dt"]
+    entries = []
+    if bc_demos:
+        n_max = max(bc_demos)
+        for task in tasks:
+            tag = f"{dt:g}".replace(".", "p").replace("-", "m")
+            dataset_id = f"arm/{task.replace('_', '-')}-leaderboard-dt{tag}-n{n_max}-v0"
+            if not (demos_mod.datasets_root() / dataset_id).exists():
+                demos_mod.generate(demos_mod.DemoConfig(
+                    task=task, episodes=n_max, seed=seed + 1, dataset_id=dataset_id, dt=dt,
+                    horizon=suite["env"]["horizon"], progress=progress))
+            for n in bc_demos:
+                out = work / "bc" / f"{task}-N{n}.pt"
+                if not out.exists():
+                    cfg_cls = bc_mod.BCConfig.quick if quick else bc_mod.BCConfig
+                    bc_mod.train(cfg_cls(datasets=[dataset_id], out=str(out), max_episodes=n,
+                                         seed=seed, progress=progress))
+        for n in bc_demos:
+            entries.append(entry_from_spec(f"bc-{n}", {t: str(work / "bc" / f"{t}-N{n}.pt")
+                                                       for t in tasks}))
+            entries[-1].description = f"behaviour cloning from {n} iLQR demos per task"
+    if ppo:
+        for task in tasks:
+            out = work / "ppo" / task
+            if not (out / "model.zip").exists():
+                ppo_mod.train(task, out, quick=quick, seed=seed, progress=progress)
+        entries.append(entry_from_spec("ppo", {t: str(work / "ppo" / t) for t in tasks}))
+        entries[-1].description = "SB3 PPO per task (train/ppo.yaml)"
+    return entries
+
+
+# ---------------------------------------------------------------------- command line
+def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add the leaderboard options to ``parser``."""
+    parser.add_argument("--quick", action="store_true",
+                        help="2 tasks at dt=1e-2, tiny training budgets (smoke test)")
+    parser.add_argument("--suite", default=str(SUITE_PATH), help="evaluation suite JSON")
+    parser.add_argument("--out", default="results", help="output folder")
+    parser.add_argument("--work", default=None,
+                        help="folder for trained models and datasets (default OUT/models)")
+    parser.add_argument("--policy", action="append", default=[], metavar="NAME=SPEC",
+                        help="extra row: model file, SB3 folder or module:callable")
+    parser.add_argument("--bc-demos", type=int, nargs="*", default=None,
+                        help="BC rows from N demos per task (default 10 50; quick: 3)")
+    parser.add_argument("--no-ppo", action="store_true", help="skip the PPO row")
+    parser.add_argument("--no-train", action="store_true", help="no BC / PPO rows")
+    parser.add_argument("--tracks", nargs="+", default=list(ROBUSTNESS_TRACKS),
+                        choices=list(ROBUSTNESS_TRACKS))
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--generate-suite", action="store_true",
+                        help="write a new suite to --suite (refuses to overwrite) and exit")
+    parser.add_argument("--no-progress", action="store_true")
+    parser.set_defaults(func=run_from_args)
+    return parser
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Register the ``leaderboard`` subcommand."""
+    parser = subparsers.add_parser("leaderboard", help="evaluate policies on the frozen suite",
+                                   description=__doc__.split("\n\n")[0])
+    return add_arguments(parser)
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """Run the leaderboard from parsed arguments."""
+    if args.generate_suite:
+        path = Path(args.suite)
+        if path.exists():
+            print(f"arm-rod leaderboard: error: {path} exists; a new suite needs a new "
+                  f"version file", file=sys.stderr)
+            return 2
+        write_json(path, generate_suite())
+        print(f"wrote {path}")
+        return 0
+    from arm_env.train.common import limit_threads
+
+    limit_threads(1)
+    progress = not args.no_progress
+    suite = load_suite(args.suite, quick=args.quick)
+    out = Path(args.out)
+    work = Path(args.work) if args.work else out / "models"
+    entries = builtin_entries()
+    try:
+        if not args.no_train:
+            bc_demos = args.bc_demos if args.bc_demos is not None else (
+                [3] if args.quick else [10, 50])
+            entries += train_rows(suite, work, bc_demos, not args.no_ppo, args.quick,
+                                  args.seed, progress)
+        for spec in args.policy:
+            name, sep, value = spec.partition("=")
+            if not sep:
+                raise ValueError(f"--policy needs NAME=SPEC, got {spec!r}")
+            entries.append(entry_from_spec(name, value))
+    except (ValueError, FileExistsError, ImportError, AttributeError) as exc:
+        print(f"arm-rod leaderboard: error: {exc}", file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    records, refs = evaluate(entries, suite, args.tracks, progress)
+    paths = write_reports(records, refs, entries, suite, out)
+    print(f"evaluated {len(entries)} policies x {len(suite['episodes'])} episodes x "
+          f"{len(args.tracks)} tracks in {time.perf_counter() - t0:.1f} s; wrote "
+          + ", ".join(str(p) for p in paths.values()))
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m arm_env.train.leaderboard [options]``."""
+    parser = argparse.ArgumentParser(prog="arm-rod leaderboard", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(parser)
+    return run_from_args(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
