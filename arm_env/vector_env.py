@@ -4,7 +4,7 @@ r"""Native batched ``ArmHoldingRod-v0``: ``n`` arms stepped together (like ``Car
 Each sub-environment behaves exactly as :class:`arm_env.env.ArmHoldingRodEnv` (same kwargs,
 same rewards (3.5) and infos, its own random generator seeded ``seed + i`` as
 ``SyncVectorEnv`` does), so it matches ``n`` single environments step for step. The Euler step
-(3.4) runs in one numba kernel over the batch (``prange``) when numba is available, in batched
+(3.4) runs in one numba kernel over the batch (optionally ``prange``) when numba is available, in batched
 numpy otherwise. Costs come from the :class:`arm_env.tasks.Task` methods evaluated on the
 ``(n, 9)`` batch: sub-environments whose tasks share a structure and weights are evaluated in
 one call, with the tasks' parameters (targets, obstacles) stacked so they broadcast.
@@ -13,6 +13,7 @@ one call, with the tasks' parameters (targets, obstacles) stacked so they broadc
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -40,20 +41,41 @@ def _batch_step_factory(step_kernel: Any, parallel: bool) -> Any:
     import numba
 
     @numba.njit(parallel=parallel)
-    def batch_step(X, U, k, dt, limit, out, diverged):  # pragma: no cover - compiled
-        for i in numba.prange(X.shape[0]):
+    def batch_step(X, U, k, dt, bound, limit, check, out, diverged, gripper):
+        # pragma: no cover - compiled
+        n = X.shape[0]
+        if check:
+            for i in range(n):
+                for j in range(3):
+                    if not abs(U[i, j]) <= bound:  # also catches NaN
+                        return i
+        for i in numba.prange(n):
             step_kernel(X[i], U[i], k, dt, out[i])
             bad = False
             for j in range(9):
                 if not abs(out[i, j]) <= limit:
                     bad = True
             diverged[i] = bad
+            # gripper e^3 (2.1) of the new state, as dynamics.gripper_position
+            gx = gy = 0.0
+            for j in range(3):
+                gx += k[j] * math.cos(out[i, j])
+                gy += k[j] * math.sin(out[i, j])
+            gripper[i, 0] = gx
+            gripper[i, 1] = gy
+        return -1
 
     return batch_step
 
 
-def batch_step_kernel(parallel: bool = True) -> Any:
-    """Compiled ``(X, U, k, dt, limit, out, diverged)`` Euler step (3.4) over a batch, or None."""
+def batch_step_kernel(parallel: bool = False) -> Any:
+    """Compiled Euler step (3.4) over a batch, or ``None`` without numba.
+
+    ``(X, U, k, dt, bound, limit, check, out, diverged, gripper) -> int``: with ``check``, the
+    index of the first row whose action is not finite or exceeds ``bound`` (nothing stepped),
+    else ``-1``; ``out`` gets the new states, ``diverged`` whether a new state is non-finite
+    or exceeds ``limit``, ``gripper`` the new gripper positions.
+    """
     step = compiled_step_kernel()
     if step is None:
         return None
@@ -63,11 +85,19 @@ def batch_step_kernel(parallel: bool = True) -> Any:
     return _KERNELS[key]
 
 
-def _batch_step_numpy(X: np.ndarray, U: np.ndarray, k: np.ndarray, dt: float, limit: float,
-                      out: np.ndarray, diverged: np.ndarray) -> None:
+def _batch_step_numpy(X: np.ndarray, U: np.ndarray, k: np.ndarray, dt: float, bound: float,
+                      limit: float, check: bool, out: np.ndarray, diverged: np.ndarray,
+                      gripper: np.ndarray, params: Any) -> int:
+    """Batched-numpy twin of the compiled kernel (same kernel code, same checks)."""
+    if check:
+        bad = np.flatnonzero(~(np.abs(U) <= bound).all(-1))
+        if bad.size:
+            return int(bad[0])
     with np.errstate(all="ignore"):
         dynamics._step_kernel(X, U, k, dt, out)
         diverged[:] = ~(np.abs(out) <= limit).all(-1)
+        gripper[:] = dynamics.gripper_position(params, out)
+    return -1
 
 
 # ---------------------------------------------------------------------------- stacked tasks
@@ -171,7 +201,8 @@ class ArmHoldingRodVectorEnv(VectorEnv):
         autoreset_mode: ``AutoresetMode.NEXT_STEP`` (default, Gymnasium 1.x), ``SAME_STEP``
             (``info["final_obs"]``, ``info["final_info"]``) or ``DISABLED`` (reset finished
             sub-environments with ``reset(options={"reset_mask": mask})``).
-        parallel: use numba's ``prange`` over the batch (when numba is available).
+        parallel: use numba's ``prange`` threads over the batch (default False: on a busy
+            2-core machine the threads' barrier cost ~10 ms per step, 100x slower than serial).
         **kwargs: as :class:`arm_env.env.ArmHoldingRodEnv` (``task``, ``preset``,
             ``random_task``, task options, arm parameters, ``observation``,
             ``action_bound``, ...). With ``random_task=True`` each sub-environment draws its
@@ -191,7 +222,7 @@ class ArmHoldingRodVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 1, *, render_mode: str | None = None,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-                 parallel: bool = True, **kwargs: Any) -> None:
+                 parallel: bool = False, **kwargs: Any) -> None:
         if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         self.num_envs = int(num_envs)
@@ -268,11 +299,13 @@ class ArmHoldingRodVectorEnv(VectorEnv):
         return np.concatenate((self._X, phase, self._goals), axis=1)
 
     def _infos(self, running: np.ndarray, effort: np.ndarray, terminal: np.ndarray,
-               final: np.ndarray, diverged: np.ndarray, mask: np.ndarray | None = None
-               ) -> dict[str, Any]:
-        gripper = dynamics.gripper_position(self.params, self._X)
-        d = gripper - self._targets
-        distance = np.sqrt((d * d).sum(1))
+               final: np.ndarray, diverged: np.ndarray, mask: np.ndarray | None = None,
+               gripper: np.ndarray | None = None) -> dict[str, Any]:
+        if gripper is None:
+            gripper = dynamics.gripper_position(self.params, self._X)
+        dx = gripper[:, 0] - self._targets[:, 0]
+        dy = gripper[:, 1] - self._targets[:, 1]
+        distance = np.sqrt(dx * dx + dy * dy)
         info = {
             "cost_running": running,
             "cost_effort": effort,
@@ -349,13 +382,17 @@ class ArmHoldingRodVectorEnv(VectorEnv):
             raise RuntimeError(f"sub-environments {np.flatnonzero(self._done).tolist()} have "
                                f"ended; reset them with reset(options={{'reset_mask': mask}})")
         stepping = ~autoreset if autoreset is not None and autoreset.any() else None
-        self._check_actions(U, stepping)
-        X, out, div = self._X, self._out, self._diverged
+        X, out, div, grip = self._X, self._out, self._diverged, np.empty((n, 2))
         kernel = batch_step_kernel(self._parallel)
-        if kernel is not None:
-            kernel(X, U, params.constants, dt, self.divergence_limit, out, div)
-        else:
-            _batch_step_numpy(X, U, params.constants, dt, self.divergence_limit, out, div)
+        args = (X, U, params.constants, dt, self.action_bound, self.divergence_limit)
+        for check in (True, False):
+            if kernel is not None:
+                bad = kernel(*args, check, out, div, grip)
+            else:
+                bad = _batch_step_numpy(*args, check, out, div, grip, params)
+            if bad < 0:
+                break
+            self._check_actions(U, stepping)  # raises unless only resetting rows are bad
         assert self._groups is not None
         running, effort = self._groups.running_and_effort(params, X, U)
         running = running * dt
@@ -372,6 +409,7 @@ class ArmHoldingRodVectorEnv(VectorEnv):
                 self.divergence_penalty
             keep = ~diverged
             X[keep] = out[keep]
+            grip[diverged] = dynamics.gripper_position(params, X[diverged])
         else:
             X[:] = out
         final &= ~diverged
@@ -382,12 +420,13 @@ class ArmHoldingRodVectorEnv(VectorEnv):
         if stepping is not None:
             # next-step autoreset: these sub-environments start a new episode instead
             self._reset_envs(np.flatnonzero(autoreset), None)
+            grip[autoreset] = dynamics.gripper_position(params, X[autoreset])
             rewards[autoreset] = 0.0
             terminated[autoreset] = False
             running[autoreset] = effort[autoreset] = terminal[autoreset] = 0.0
             diverged[autoreset] = False
             final[autoreset] = False
-        infos = self._infos(running, effort, terminal, final, diverged)
+        infos = self._infos(running, effort, terminal, final, diverged, gripper=grip)
         truncated = np.zeros(n, dtype=np.bool_)
         self._done = terminated.copy()
         if self.autoreset_mode == AutoresetMode.SAME_STEP and terminated.any():
