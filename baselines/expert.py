@@ -15,9 +15,9 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
+
 from arm_env.baselines.ilqr import ILQRConfig, ILQRSolution, solve_batch
 from arm_env.baselines.warm_start import warm_starts
-
 from arm_env.params import ArmParams
 from arm_env.tasks import Task
 

@@ -28,9 +28,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from arm_env.baselines.forward import forward_pass
 from arm_env.baselines.riccati import backward_pass
-
 from arm_env.dynamics import rollout, step_jacobians
 from arm_env.params import ArmParams
 from arm_env.tasks import Task

@@ -1,0 +1,172 @@
+r"""The iLQR expert as a policy with the stable-baselines3 ``predict`` interface.
+
+For each (sub-)environment the policy plans the whole episode with iLQR when the episode
+starts, then acts from observations:
+
+* ``"open_loop"``: ``u = ubar^k`` (the planned controls);
+* ``"closed_loop"``: ``u = ubar^k + K^k (x - xbar^k)`` with the gains of the last backward pass
+  (4.8), the locally optimal feedback law;
+* ``"receding"``: closed loop, and every ``replan_every`` steps a new iLQR solve from the
+  current state over the remaining horizon, warm-started with the rest of the old plan (for
+  starts and disturbances it was not planned for).
+
+The policy reads the current task and step counter from the environment it was given
+(``env.unwrapped.task`` / ``elapsed_steps`` for a single env, ``tasks`` / ``elapsed_steps`` for
+the native vector env), so scripts can use it like any SB3 model::
+
+    policy = ILQRPolicy(env, mode="closed_loop")
+    obs, info = env.reset(seed=0)
+    action, _ = policy.predict(obs, deterministic=True)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from arm_env.baselines.expert import START_KINDS, solve_experts
+from arm_env.baselines.ilqr import ILQRConfig, ILQRSolution, solve, solve_batch
+from arm_env.params import ArmParams
+from arm_env.tasks import Task
+
+MODES = ("open_loop", "closed_loop", "receding")
+
+
+@dataclass
+class _Plan:
+    task: Task
+    offset: int  # episode step of the plan's first control
+    solution: ILQRSolution
+
+
+class ILQRPolicy:
+    """SB3-style policy acting with iLQR plans (see the module docstring).
+
+    Args:
+        env: a single ``ArmHoldingRod-v0`` environment (wrapped or not) or its native vector
+            env; the policy reads tasks and step counters from it.
+        mode: one of :data:`MODES`.
+        replan_every: steps between re-plans in ``"receding"`` mode.
+        search: ``"expert"`` (multi-start best, :func:`~arm_env.baselines.expert.solve_experts`)
+            or ``"single"`` (one iLQR solve from the tuned warm start) for the first plan of
+            each episode.
+        config: iLQR parameters.
+        starts: start kinds for ``search="expert"``.
+    """
+
+    def __init__(self, env: Any, mode: str = "closed_loop", *, replan_every: int = 100,
+                 search: str = "expert", config: ILQRConfig | None = None,
+                 starts: tuple[str, ...] = START_KINDS) -> None:
+        if mode not in MODES:
+            raise ValueError(f"unknown mode {mode!r}; choose one of {MODES}")
+        if search not in ("expert", "single"):
+            raise ValueError(f"unknown search {search!r}; choose 'expert' or 'single'")
+        if int(replan_every) < 1:
+            raise ValueError(f"replan_every must be >= 1, got {replan_every}")
+        self.env = env
+        self.mode = mode
+        self.replan_every = int(replan_every)
+        self.search = search
+        self.config = config or ILQRConfig()
+        self.starts = starts
+        base = getattr(env, "unwrapped", env)
+        self._base = base
+        self.params: ArmParams = base.params
+        self.vectorized = hasattr(base, "num_envs") and hasattr(base, "tasks")
+        self.num_envs = int(base.num_envs) if self.vectorized else 1
+        self._plans: list[_Plan | None] = [None] * self.num_envs
+        self.solve_count = 0
+
+    # ------------------------------------------------------------------ environment state
+    def _tasks_and_steps(self) -> tuple[list[Task], np.ndarray]:
+        base = self._base
+        if self.vectorized:
+            steps = getattr(base, "elapsed_steps", None)
+            if steps is None:
+                steps = base._k
+            return list(base.tasks), np.asarray(steps, dtype=int)
+        return [base.task], np.array([base.elapsed_steps])
+
+    # ------------------------------------------------------------------ planning
+    def _first_plans(self, tasks: list[Task]) -> list[ILQRSolution]:
+        if self.search == "expert":
+            sols = solve_experts(tasks, self.params, self.config, starts=self.starts)
+        else:
+            from arm_env.baselines.warm_start import best_warm_start
+
+            inits = [best_warm_start(t, self.params, recipe="tuned")[1] for t in tasks]
+            sols = solve_batch(tasks, self.params, inits, self.config)
+        self.solve_count += len(tasks)
+        return sols
+
+    def _replan(self, i: int, x: np.ndarray, k: int) -> None:
+        plan = self._plans[i]
+        assert plan is not None
+        n_total = self.params.n_steps
+        remaining = n_total - k
+        if remaining < 2:
+            return
+        params = self.params.replace(horizon=remaining * self.params.dt)
+        task = plan.task.replace(x_start=tuple(float(v) for v in x))
+        j = k - plan.offset
+        init = plan.solution.controls[j:j + remaining]
+        sol = solve(task, params, init, self.config, start="receding")
+        self.solve_count += 1
+        self._plans[i] = _Plan(plan.task, k, sol)
+
+    def plan_for(self, i: int = 0) -> ILQRSolution | None:
+        """The current plan of sub-environment ``i`` (``None`` before the first ``predict``)."""
+        plan = self._plans[i]
+        return None if plan is None else plan.solution
+
+    # ------------------------------------------------------------------ acting
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """Actions for ``observation`` (``(9+)`` or ``(num_envs, 9+)``), SB3's signature.
+
+        The first 9 entries of each observation must be the state ``[theta, dtheta, tau]``
+        (true for both observation modes of the environment).
+        """
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.ndim == 1
+        obs2 = obs[None] if single else obs
+        if obs2.shape[0] != self.num_envs or obs2.shape[-1] < 9:
+            raise ValueError(f"observation must have shape ({'' if single else 'num_envs, '}"
+                             f"9+) for {self.num_envs} env(s), got {obs.shape}")
+        tasks, steps = self._tasks_and_steps()
+        starts = (np.zeros(self.num_envs, bool) if episode_start is None
+                  else np.asarray(episode_start, bool).reshape(self.num_envs))
+        need = [i for i in range(self.num_envs)
+                if starts[i] or self._plans[i] is None or self._plans[i].task is not tasks[i]
+                or (steps[i] == 0 and self._plans[i].offset != 0)]
+        if need:
+            need_tasks = [tasks[i] for i in need]
+            for i, sol in zip(need, self._first_plans(need_tasks)):
+                self._plans[i] = _Plan(tasks[i], 0, sol)
+        actions = np.zeros((self.num_envs, 3))
+        n_total = self.params.n_steps
+        for i in range(self.num_envs):
+            k = int(steps[i])
+            if k >= n_total:
+                continue  # the episode is over (next step auto-resets)
+            x = obs2[i, :9]
+            if self.mode == "receding" and k > 0 and k % self.replan_every == 0 \
+                    and self._plans[i].offset != k:
+                self._replan(i, x, k)
+            plan = self._plans[i]
+            j = k - plan.offset
+            sol = plan.solution
+            u = sol.controls[j].copy()
+            if self.mode != "open_loop":
+                u += sol.gains[j] @ (x - sol.states[j])
+            actions[i] = u
+        bound = getattr(self._base, "action_bound", None)
+        if bound is not None:
+            np.clip(actions, -bound, bound, out=actions)
+        return (actions[0] if single else actions), state
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        return self.predict(observation)[0]
