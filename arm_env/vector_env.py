@@ -3,11 +3,12 @@ r"""Native batched ``ArmHoldingRod-v0``: ``n`` arms stepped together (like ``Car
 ``gym.make_vec("ArmHoldingRod-v0", num_envs=n, vectorization_mode="vector_entry_point")``.
 Each sub-environment behaves exactly as :class:`arm_env.env.ArmHoldingRodEnv` (same kwargs,
 same rewards (3.5) and infos, its own random generator seeded ``seed + i`` as
-``SyncVectorEnv`` does), so it matches ``n`` single environments step for step. The Euler step
-(3.4) runs in one numba kernel over the batch (optionally ``prange``) when numba is available, in batched
-numpy otherwise. Costs come from the :class:`arm_env.tasks.Task` methods evaluated on the
-``(n, 9)`` batch: sub-environments whose tasks share a structure and weights are evaluated in
-one call, with the tasks' parameters (targets, obstacles) stacked so they broadcast.
+``SyncVectorEnv`` does), so it matches ``n`` single environments step for step. The Euler
+step (3.4) runs in one numba kernel over the batch (optionally ``prange``) when numba is
+available, in batched numpy otherwise. Costs come from the :class:`arm_env.tasks.Task`
+methods evaluated on the ``(n, 9)`` batch: sub-environments whose tasks share a structure and
+weights are evaluated in one call, with the tasks' parameters (targets, obstacles) stacked so
+they broadcast.
 """
 
 from __future__ import annotations
