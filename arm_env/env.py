@@ -12,7 +12,6 @@ available (see :mod:`arm_env._jit`), the same kernel in numpy otherwise.
 from __future__ import annotations
 
 import math
-import types
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -45,48 +44,12 @@ _OK, _ACTION_NONFINITE, _ACTION_BOUND, _DIVERGED = 0, 1, 2, 3
 
 
 # ---------------------------------------------------------------------------- kernels
-def _rebind_njit(names: tuple[str, ...]) -> dict[str, Any]:
-    """Compile ``dynamics`` kernels so that calls between them resolve to compiled kernels.
-
-    ``dynamics._step_nb`` is ``njit(_step_kernel)``, but ``_step_kernel`` calls the *Python*
-    ``_accel_kernel`` (and that ``_trig``, ``_mass_inverse``), which numba cannot type. Each
-    function is compiled from its own code object with those names bound to the compiled
-    versions: the same formulas, no copy of them.
-    """
-    import numba
-
-    compiled: dict[str, Any] = {}
-    for name in names:
-        fn = getattr(dynamics, name)
-        glb = {**fn.__globals__, **compiled}
-        clone = types.FunctionType(fn.__code__, glb, fn.__name__, fn.__defaults__,
-                                   fn.__closure__)
-        compiled[name] = numba.njit(clone)
-    return compiled
-
-
 _KERNELS: dict[str, Any] = {}
 
 
 def compiled_step_kernel() -> Any:
-    """The numba-compiled Euler step (3.4) ``(x, u, k, dt, out) -> out``, or ``None``.
-
-    ``dynamics._step_nb`` is used when it compiles; otherwise the rebound compilation of
-    :func:`_rebind_njit`. ``None`` without numba.
-    """
-    if not HAVE_NUMBA:
-        return None
-    if "step" not in _KERNELS:
-        x, u, out = np.zeros(STATE_DIM), np.zeros(CONTROL_DIM), np.empty(STATE_DIM)
-        k = ArmParams().constants
-        try:
-            dynamics._step_nb(x, u, k, 1e-3, out)
-            step = dynamics._step_nb
-        except Exception:  # numba TypingError: helpers not compiled (see _rebind_njit)
-            step = _rebind_njit(("_trig", "_mass_inverse", "_accel_kernel",
-                                 "_step_kernel"))["_step_kernel"]
-        _KERNELS["step"] = step
-    return _KERNELS["step"]
+    """The numba-compiled Euler step (3.4) ``(x, u, k, dt, out) -> out``, or ``None``."""
+    return dynamics._step_nb if HAVE_NUMBA else None
 
 
 def _guarded_step_factory(step_kernel: Any) -> Any:

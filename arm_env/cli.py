@@ -1,0 +1,70 @@
+"""``arm-rod``: the project's command line.
+
+``arm-rod main`` runs the main job (environment demo, thesis reproduction, quick leaderboard);
+each other subcommand forwards its arguments to one module's ``main(argv)``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import time
+from collections.abc import Sequence
+
+COMMANDS: dict[str, tuple[str, str]] = {
+    "demo": ("arm_env.demo", "make the env, run a random and a zero policy, save a frame strip"),
+    "reproduce": ("arm_env.baselines.reproduce", "reproduce the thesis figures 2-9"),
+    "demos": ("arm_env.train.demos", "generate expert demonstrations (Minari dataset)"),
+    "bc": ("arm_env.train.bc", "behaviour cloning on a demonstration dataset"),
+    "ppo": ("arm_env.train.ppo", "train PPO (stable-baselines3)"),
+    "leaderboard": ("arm_env.train.leaderboard", "evaluate policies on the frozen suite"),
+}
+
+
+def _run(command: str, argv: Sequence[str]) -> int:
+    module = importlib.import_module(COMMANDS[command][0])
+    return int(module.main(list(argv)) or 0)
+
+
+def run_main_job(quick: bool, out: str) -> int:
+    """Environment demo, thesis reproduction and a quick leaderboard, in that order."""
+    steps = [
+        ("demo", ["--out", out]),
+        ("reproduce", ["--out", out] + (["--quick"] if quick else [])),
+        ("leaderboard", ["--quick", "--out", f"{out}/quick"]),
+    ]
+    for name, argv in steps:
+        t0 = time.perf_counter()
+        print(f"\n=== arm-rod {name} {' '.join(argv)}", flush=True)
+        rc = _run(name, argv)
+        print(f"=== {name}: done in {time.perf_counter() - t0:.1f} s (exit {rc})", flush=True)
+        if rc:
+            return rc
+    print(f"\nResults: {out}/demo.png, {out}/reproduction.md, {out}/quick/leaderboard.md")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = argparse.ArgumentParser(
+        prog="arm-rod", description="ArmHoldingRod-v0: environment, iLQR expert, training.",
+        epilog="Run 'arm-rod <command> --help' for the options of each command.")
+    sub = parser.add_subparsers(dest="command", metavar="command")
+    main_p = sub.add_parser("main", help="demo + thesis reproduction + quick leaderboard")
+    main_p.add_argument("--quick", action="store_true",
+                        help="coarse dt for the reproduction too (seconds instead of minutes)")
+    main_p.add_argument("--out", default="results", help="output folder (default: results)")
+    for name, (_, help_text) in COMMANDS.items():
+        sub.add_parser(name, help=help_text, add_help=False)
+    if not argv or argv[0] in ("-h", "--help"):
+        parser.print_help()
+        return 0 if argv else 2
+    if argv[0] in COMMANDS:
+        return _run(argv[0], argv[1:])
+    args = parser.parse_args(argv)
+    return run_main_job(args.quick, args.out)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
