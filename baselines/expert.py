@@ -10,6 +10,7 @@ expansion and the ``"expected"`` stop rule makes it a converged stationary point
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import time
 from collections.abc import Sequence
@@ -89,6 +90,25 @@ def solve_experts(tasks: Sequence[Task], params: ArmParams | None = None,
 
 def solve_expert(task: Task, params: ArmParams | None = None, config: ILQRConfig | None = None,
                  starts: Sequence[str] = START_KINDS, hessians: Sequence[str] = HESSIANS,
-                 polish: bool = True) -> ILQRSolution:
-    """Best iLQR solution of one task (see :func:`solve_experts`)."""
-    return solve_experts([task], params, config, starts, hessians, polish)[0]
+                 polish: bool = True, cache: bool = True) -> ILQRSolution:
+    """Best iLQR solution of one task (see :func:`solve_experts`).
+
+    With ``cache`` the solution of an identical problem (task, parameters and search
+    settings are frozen dataclasses) is reused within the process: the leaderboard's
+    reference and its three iLQR rows plan each task once.
+    """
+    params = params or ArmParams()
+    config = config or ILQRConfig()
+    key = (task, params, config, tuple(starts), tuple(hessians), polish)
+    if cache and key in _CACHE:
+        return copy.deepcopy(_CACHE[key])
+    sol = solve_experts([task], params, config, starts, hessians, polish)[0]
+    if cache:
+        if len(_CACHE) >= _CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = copy.deepcopy(sol)
+    return sol
+
+
+_CACHE: dict[tuple, ILQRSolution] = {}
+_CACHE_SIZE = 256

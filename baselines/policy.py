@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from arm_env.baselines.expert import START_KINDS, solve_experts
+from arm_env.baselines.expert import START_KINDS, solve_expert, solve_experts
 from arm_env.baselines.ilqr import ILQRConfig, ILQRSolution, solve, solve_batch
 from arm_env.params import ArmParams
 from arm_env.tasks import Task
@@ -91,7 +91,9 @@ class ILQRPolicy:
 
     # ------------------------------------------------------------------ planning
     def _first_plans(self, tasks: list[Task]) -> list[ILQRSolution]:
-        if self.search == "expert":
+        if self.search == "expert" and len(tasks) == 1:
+            sols = [solve_expert(tasks[0], self.params, self.config, starts=self.starts)]
+        elif self.search == "expert":
             sols = solve_experts(tasks, self.params, self.config, starts=self.starts)
         else:
             from arm_env.baselines.warm_start import best_warm_start

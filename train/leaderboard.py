@@ -49,6 +49,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from arm_env.train.common import (
     env_task,
     episode_seed,
@@ -275,9 +276,12 @@ def run_episode(entry: PolicyEntry, task: Any, seed: int, track: str,
 
 
 def references(suite: dict[str, Any]) -> dict[str, dict[str, float]]:
-    """Per suite episode: the nominal iLQR optimum ``-J*`` and the zero policy's return."""
-    from arm_env.baselines.ilqr import solve
+    """Per suite episode: the nominal iLQR optimum ``-J*`` and the zero policy's return.
 
+    ``J*`` is the expert's (multi-start best, :func:`arm_env.baselines.expert.solve_expert`),
+    the same plan the iLQR rows act on, so the undisturbed iLQR rows score exactly 1.
+    """
+    from arm_env.baselines.expert import solve_expert
     from arm_env.params import ArmParams
 
     params = ArmParams(dt=suite["env"]["dt"], horizon=suite["env"]["horizon"])
@@ -285,7 +289,7 @@ def references(suite: dict[str, Any]) -> dict[str, dict[str, float]]:
     out = {}
     for ep in suite["episodes"]:
         task = task_from_dict(ep["task"], params)
-        sol = solve(task, params)
+        sol = solve_expert(task, params)
         z = run_episode(zero, task, ep["seed"], "nominal", suite["env"])
         out[ep["id"]] = {"optimal_return": -float(sol.cost), "zero_return": z["return"]}
     return out
