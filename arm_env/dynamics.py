@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from arm_env._jit import jitable, njit
+from arm_env._jit import HAVE_NUMBA, jitable, njit, prange
 from arm_env.params import ArmParams
 
 STATE_DIM = 9
@@ -265,3 +265,33 @@ def energy(params: ArmParams, x: np.ndarray) -> np.ndarray:
     dth = x[..., 3:6]
     kinetic = 0.5 * np.einsum("...i,...ij,...j->...", dth, M, dth)
     return kinetic + (params.constants[9:12] * np.sin(x[..., :3])).sum(-1)
+
+
+@njit(parallel=True)
+def _accel_jacobians_batch(X, k, out):
+    for b in prange(X.shape[0]):
+        for t in range(X.shape[1]):
+            _accel_jacobian_kernel(X[b, t], k, out[b, t])
+
+
+@njit
+def _accel_jacobians_serial(X, k, out):
+    for b in range(X.shape[0]):
+        for t in range(X.shape[1]):
+            _accel_jacobian_kernel(X[b, t], k, out[b, t])
+
+
+def acceleration_jacobians(params: ArmParams, x: np.ndarray, parallel: bool = False) -> np.ndarray:
+    """``d ddtheta / dx`` (..., 3, 9) of (2.4): the nontrivial rows of ``f_x`` (3.4).
+
+    Compiled over a ``(B, T, 9)`` batch when numba is installed (in parallel over ``B`` with
+    ``parallel``), batched numpy otherwise.
+    """
+    x = _as_state(x)
+    out = np.empty(x.shape[:-1] + (3, STATE_DIM))
+    if HAVE_NUMBA and x.ndim == 3:
+        kernel = _accel_jacobians_batch if parallel else _accel_jacobians_serial
+        kernel(np.ascontiguousarray(x), params.constants, out)
+    else:
+        _accel_jacobian_kernel(x, params.constants, out)
+    return out

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from arm_env._jit import HAVE_NUMBA, njit, prange
+from arm_env.baselines.riccati import PARALLEL_MIN_BATCH
 from arm_env.dynamics import _step_kernel, _step_nb
 
 
@@ -41,7 +42,13 @@ def _forward_batch(x0, xbar, ubar, K, d, eta, k, dt, X, U, ok):
         ok[b] = _forward_one(x0[b], xbar[b], ubar[b], K[b], d[b], eta[b], k, dt, X[b], U[b])
 
 
-def forward_pass(x0, xbar, ubar, K, d, eta, constants, dt, backend="auto"):
+@njit
+def _forward_serial(x0, xbar, ubar, K, d, eta, k, dt, X, U, ok):
+    for b in range(x0.shape[0]):
+        ok[b] = _forward_one(x0[b], xbar[b], ubar[b], K[b], d[b], eta[b], k, dt, X[b], U[b])
+
+
+def forward_pass(x0, xbar, ubar, K, d, eta, constants, dt, backend="auto", parallel=True):
     """Closed-loop rollout for a batch of problems.
 
     Shapes: ``x0 (B,9)``, ``xbar (B,N+1,9)``, ``ubar (B,N,3)``, ``K (B,N,3,9)``, ``d (B,N,3)``,
@@ -54,7 +61,8 @@ def forward_pass(x0, xbar, ubar, K, d, eta, constants, dt, backend="auto"):
     ok = np.ones(B, dtype=np.bool_)
     eta = np.asarray(eta, dtype=np.float64)
     if backend == "numba" or (backend == "auto" and HAVE_NUMBA):
-        _forward_batch(x0, xbar, ubar, K, d, eta, constants, dt, X, U, ok)
+        kernel = _forward_batch if parallel and B >= PARALLEL_MIN_BATCH else _forward_serial
+        kernel(x0, xbar, ubar, K, d, eta, constants, dt, X, U, ok)
         return X, U, ok
     X[:, 0] = x0
     with np.errstate(all="ignore"):

@@ -29,9 +29,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from arm_env._jit import HAVE_NUMBA
 from arm_env.baselines.forward import forward_pass
-from arm_env.baselines.riccati import backward_pass
-from arm_env.dynamics import rollout, step_jacobians
+from arm_env.baselines.riccati import PARALLEL_MIN_BATCH, backward_pass, backward_pass_arm
+from arm_env.dynamics import acceleration_jacobians, rollout, step_jacobians
 from arm_env.params import ArmParams
 from arm_env.tasks import Task
 
@@ -57,6 +58,8 @@ class ILQRConfig:
         eta_min: smallest step tried before the line search counts as failed.
         max_iter: iteration limit.
         backend: ``"auto"`` (numba if installed), ``"numba"`` or ``"numpy"``.
+        parallel: run the compiled passes of a batch of problems in parallel (numba threads,
+            for batches of at least ``riccati.PARALLEL_MIN_BATCH`` problems).
         hessian: ``"exact"`` (the second-order expansion (4.3) as the thesis writes it) or
             ``"gauss_newton"`` (positive semi-definite cost Hessians; same optimum).
         regularization: ``"control"`` (``Q_uu + mu I``, (4.12)) or ``"state"`` (``S + mu I``
@@ -77,6 +80,7 @@ class ILQRConfig:
     max_iter: int = 500
     backend: str = "auto"
     hessian: str = "exact"
+    parallel: bool = True
     regularization: str = "control"
     keep_history: bool = False
 
@@ -229,12 +233,20 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
     K = np.zeros((B, N, 3, 9))
     expected = np.full(B, np.nan)
     k_consts, dt = params.constants, params.dt
+    if config.backend == "numba" and not HAVE_NUMBA:
+        raise ValueError("backend='numba' needs numba: pip install arm-holding-rod[fast]")
+    compiled = HAVE_NUMBA and config.backend != "numpy"
+    par = config.parallel
 
     for _ in range(int(config.max_iter)):
         idx = np.flatnonzero(active)
         if idx.size == 0:
             break
-        fx, fu = linearize(params, X[idx])
+        if compiled:
+            jac = acceleration_jacobians(params, X[idx][:, :-1],
+                                         parallel=par and idx.size >= PARALLEL_MIN_BATCH)
+        else:
+            fx, fu = linearize(params, X[idx])
         quad = [quadratize(tasks[b], params, X[b], U[b], config.hessian == "gauss_newton")
                 for b in idx]
         lx, lxx, lu, luu, vN, SN = (np.stack([q[i] for q in quad]) for i in range(6))
@@ -246,9 +258,14 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
         dv2 = np.zeros(idx.size)
         while todo.size:
             sel = todo
-            res = backward_pass(fx[sel], fu[sel], lx[sel], lxx[sel], lu[sel], luu[sel], vN[sel],
-                                SN[sel], mu[idx[sel]], backend=config.backend,
-                                reg_state=config.regularization == "state")
+            reg_state = config.regularization == "state"
+            if compiled:
+                res = backward_pass_arm(jac[sel], dt, lx[sel], lxx[sel], lu[sel], luu[sel],
+                                        vN[sel], SN[sel], mu[idx[sel]], reg_state, par)
+            else:
+                res = backward_pass(fx[sel], fu[sel], lx[sel], lxx[sel], lu[sel], luu[sel],
+                                    vN[sel], SN[sel], mu[idx[sel]], backend="numpy",
+                                    reg_state=reg_state)
             Kb[sel], db[sel], dv1[sel], dv2[sel] = res[0], res[1], res[3], res[4]
             failed = res[2] >= 0
             mu[idx[sel[failed]]] *= config.mu_growth
@@ -279,7 +296,7 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
         while pending.size:
             p = pending
             Xn, Un, ok = forward_pass(x0[idx[p]], X[idx[p]], U[idx[p]], Kb[p], db[p], eta[p],
-                                      k_consts, dt, backend=config.backend)
+                                      k_consts, dt, backend=config.backend, parallel=par)
             still = []
             for j, (xs, us, fine) in enumerate(zip(Xn, Un, ok)):
                 q = p[j]

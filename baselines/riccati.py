@@ -251,3 +251,141 @@ def backward_pass(*args, backend: str = "auto", reg_state: bool = False):
     if backend not in ("numpy", "auto"):
         raise ValueError(f"unknown backend {backend!r}; choose 'auto', 'numba' or 'numpy'")
     return backward_pass_numpy(*args, reg_state=reg_state)
+
+
+# --------------------------------------------------------------------------- arm structure
+@njit
+def _backward_arm_one(jac, dt, lx, lxx, lu, luu, vN, SN, mu, reg_state, K, d):
+    """:func:`_backward_one` for the arm's step (3.4), exploiting its structure.
+
+    ``f_x = I + dt E`` with ``E = [[0, I, 0], [jac], [0, 0, 0]]`` (``jac = d ddtheta / dx``,
+    3 x 9) and ``f_u = dt [0; 0; I]``, so ``S f_x``, ``f_x' S f_x`` and the ``f_u`` products
+    cost a third of the dense ones. Same recursion and results (to rounding).
+    """
+    n_steps = jac.shape[0]
+    nx, nu = 9, 3
+    v = vN.copy()
+    S = SN.copy()
+    SA = np.empty((nx, nx))
+    Qx = np.empty(nx)
+    Qu = np.empty(nu)
+    Qxx = np.empty((nx, nx))
+    Quu = np.empty((nu, nu))
+    Qux = np.empty((nu, nx))
+    Qreg = np.empty((nu, nu))
+    rhs = np.empty((nu, nx + 1))
+    sol = np.empty((nu, nx + 1))
+    dv1 = 0.0
+    dv2 = 0.0
+    for k in range(n_steps - 1, -1, -1):
+        J = jac[k]
+        # SA = S (I + dt E);  (S E)[:, j] = S[:, j-3] (3 <= j < 6) + sum_r S[:, 3+r] J[r, j]
+        for i in range(nx):
+            for j in range(nx):
+                acc = S[i, 3] * J[0, j] + S[i, 4] * J[1, j] + S[i, 5] * J[2, j]
+                if 3 <= j < 6:
+                    acc += S[i, j - 3]
+                SA[i, j] = S[i, j] + dt * acc
+        # Qxx = lxx + SA + dt E' SA, (E' M)[i, :] = M[i-3, :] (3 <= i < 6) + sum_r J[r, i] M[3+r, :]
+        for i in range(nx):
+            ev = J[0, i] * v[3] + J[1, i] * v[4] + J[2, i] * v[5]
+            if 3 <= i < 6:
+                ev += v[i - 3]
+            Qx[i] = lx[k, i] + v[i] + dt * ev
+            for j in range(i, nx):
+                acc = J[0, i] * SA[3, j] + J[1, i] * SA[4, j] + J[2, i] * SA[5, j]
+                if 3 <= i < 6:
+                    acc += SA[i - 3, j]
+                val = lxx[k, i, j] + SA[i, j] + dt * acc
+                Qxx[i, j] = val
+                Qxx[j, i] = val
+        for i in range(nu):
+            Qu[i] = lu[k, i] + dt * v[6 + i]
+            for j in range(nu):
+                Quu[i, j] = luu[k, i, j] + dt * dt * S[6 + i, 6 + j]
+            for j in range(nx):
+                Qux[i, j] = dt * SA[6 + i, j]
+        for i in range(nu):
+            for j in range(nx):
+                rhs[i, j] = Qux[i, j]
+            if reg_state:  # + mu f_u' f_x = mu dt [0 0 I]
+                rhs[i, 6 + i] += mu * dt
+            rhs[i, nx] = Qu[i]
+            for j in range(nu):
+                Qreg[i, j] = Quu[i, j]
+            Qreg[i, i] += mu * dt * dt if reg_state else mu
+        if not _cholesky_solve3(Qreg, rhs, sol):
+            return k, dv1, dv2
+        for i in range(nu):
+            for j in range(nx):
+                K[k, i, j] = -sol[i, j]
+            d[k, i] = -sol[i, nx]
+        for i in range(nu):
+            dv1 += d[k, i] * Qu[i]
+            acc = 0.0
+            for j in range(nu):
+                acc += Quu[i, j] * d[k, j]
+            dv2 += 0.5 * d[k, i] * acc
+        for i in range(nu):
+            acc = Qu[i]
+            for j in range(nu):
+                acc += Quu[i, j] * d[k, j]
+            rhs[i, nx] = acc
+            for j in range(nx):
+                acc = Qux[i, j]
+                for m in range(nu):
+                    acc += Quu[i, m] * K[k, m, j]
+                rhs[i, j] = acc
+        for i in range(nx):
+            acc = Qx[i]
+            for m in range(nu):
+                acc += K[k, m, i] * rhs[m, nx] + Qux[m, i] * d[k, m]
+            v[i] = acc
+            for j in range(i, nx):
+                acc = Qxx[i, j]
+                for m in range(nu):
+                    acc += K[k, m, i] * rhs[m, j] + Qux[m, i] * K[k, m, j]
+                S[i, j] = acc
+        for i in range(nx):
+            for j in range(i):
+                S[i, j] = S[j, i]
+    return -1, dv1, dv2
+
+
+@njit(parallel=True)
+def _backward_arm_batch(jac, dt, lx, lxx, lu, luu, vN, SN, mu, reg_state, K, d, fail, dv1,
+                        dv2):
+    for b in prange(jac.shape[0]):
+        fail[b], dv1[b], dv2[b] = _backward_arm_one(jac[b], dt, lx[b], lxx[b], lu[b], luu[b],
+                                                    vN[b], SN[b], mu[b], reg_state, K[b], d[b])
+
+
+@njit
+def _backward_arm_serial(jac, dt, lx, lxx, lu, luu, vN, SN, mu, reg_state, K, d, fail, dv1,
+                         dv2):
+    for b in range(jac.shape[0]):
+        fail[b], dv1[b], dv2[b] = _backward_arm_one(jac[b], dt, lx[b], lxx[b], lu[b], luu[b],
+                                                    vN[b], SN[b], mu[b], reg_state, K[b], d[b])
+
+
+PARALLEL_MIN_BATCH = 4
+"""Batches smaller than this run serially: numba's thread pool costs more than it saves on
+one or two problems (and much more on a busy machine)."""
+
+
+def backward_pass_arm(jac, dt, lx, lxx, lu, luu, vN, SN, mu, reg_state=False, parallel=True):
+    """Compiled backward pass given ``jac = d ddtheta / dx`` (B, N, 3, 9) instead of ``f_x, f_u``.
+
+    Same outputs as :func:`backward_pass_numba` on the arm's ``f_x, f_u`` (3.4). Problems run
+    in parallel when ``parallel`` and ``B >= PARALLEL_MIN_BATCH``.
+    """
+    B, N = jac.shape[:2]
+    K = np.zeros((B, N, 3, 9))
+    d = np.zeros((B, N, 3))
+    fail = np.empty(B, dtype=np.int64)
+    dv1 = np.empty(B)
+    dv2 = np.empty(B)
+    kernel = _backward_arm_batch if parallel and B >= PARALLEL_MIN_BATCH else _backward_arm_serial
+    kernel(jac, float(dt), lx, lxx, lu, luu, vN, SN, np.asarray(mu, dtype=np.float64),
+           bool(reg_state), K, d, fail, dv1, dv2)
+    return K, d, fail, dv1, dv2
