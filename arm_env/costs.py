@@ -72,31 +72,33 @@ def _gripper_velocity_jet(params: ArmParams, x: np.ndarray):
     return v, J, H
 
 
-def _chain(value, g_e, H_e, J, H2, order, gauss_newton=False):
+def _chain(value, g_e, H_e, J, H2, order, gauss_newton=False, cols=6):
     """Derivatives of ``phi(e(x))`` from those of ``phi`` in ``e`` and of ``e`` in ``x``.
 
-    ``J`` is nonzero only in its first six columns (angles and angular velocities).
+    ``J`` and ``H2`` are nonzero only in their first ``cols`` columns (3: the angles, for the
+    gripper position; 6: angles and angular velocities, for its velocity).
     """
     if order == 0:
         return value, None, None
-    grad = np.einsum("...a,...ai->...i", g_e, J)
+    Jc = J[..., :cols]
+    grad = np.zeros(value.shape + (9,))
+    grad[..., :cols] = (g_e[..., :, None] * Jc).sum(-2)
     if order == 1:
         return value, grad, None
-    J6 = J[..., :6]
     hess = np.zeros(value.shape + (9, 9))
-    HJ = np.einsum("...ab,...bj->...aj", H_e, J6)
-    h6 = np.einsum("...ai,...aj->...ij", J6, HJ)
+    HJ = np.einsum("...ab,...bj->...aj", H_e, Jc)
+    hc = np.einsum("...ai,...aj->...ij", Jc, HJ)
     if not gauss_newton:
-        h6 = h6 + np.einsum("...a,...aij->...ij", g_e, H2[..., :6, :6])
-    hess[..., :6, :6] = h6
+        hc += np.einsum("...a,...aij->...ij", g_e, H2[..., :cols, :cols])
+    hess[..., :cols, :cols] = hc
     return value, grad, hess
 
 
-def _squared_error(y, J, H2, target, order, gauss_newton):
+def _squared_error(y, J, H2, target, order, gauss_newton, cols):
     d = y - target
     value = (d * d).sum(-1)
     H_e = np.broadcast_to(2.0 * np.eye(2), d.shape + (2,))
-    return _chain(value, 2.0 * d, H_e, J, H2, order, gauss_newton)
+    return _chain(value, 2.0 * d, H_e, J, H2, order, gauss_newton, cols)
 
 
 @dataclass(frozen=True)
@@ -126,7 +128,7 @@ class GripperPointError(CostTerm):
             d = gripper_position(params, x) - np.asarray(self.target)
             return (d * d).sum(-1), None, None
         e, J, H2 = _gripper_position_jet(params, x)
-        return _squared_error(e, J, H2, np.asarray(self.target), order, gauss_newton)
+        return _squared_error(e, J, H2, np.asarray(self.target), order, gauss_newton, 3)
 
 
 @dataclass(frozen=True)
@@ -141,7 +143,7 @@ class GripperVelocityError(CostTerm):
             d = gripper_velocity(params, x) - np.asarray(self.target)
             return (d * d).sum(-1), None, None
         v, J, H2 = _gripper_velocity_jet(params, x)
-        return _squared_error(v, J, H2, np.asarray(self.target), order, gauss_newton)
+        return _squared_error(v, J, H2, np.asarray(self.target), order, gauss_newton, 6)
 
 
 _TWIST_Q = np.array([[2.0, -1.0, 0.0], [-1.0, 2.0, -1.0], [0.0, -1.0, 1.0]])
@@ -206,7 +208,7 @@ class ObstacleBarrier(CostTerm):
         H_e = (4.0 * curv)[..., None, None] * outer
         if not gauss_newton:
             H_e = H_e + (2.0 * slope)[..., None, None] * np.eye(2)
-        return _chain(value, g_e, H_e, J, H2, order, gauss_newton)
+        return _chain(value, g_e, H_e, J, H2, order, gauss_newton, 3)
 
 
 @dataclass(frozen=True)

@@ -79,24 +79,27 @@ class Task:
         return self.running_derivatives(params, x, order=0)[0]
 
     def running_derivatives(self, params: ArmParams, x: np.ndarray, order: int = 2,
-                            gauss_newton: bool = False):
+                            gauss_newton: bool = False, scale: float = 1.0):
         """Value, gradient and Hessian of the running state cost (without ``dt``).
 
-        ``gauss_newton``: positive semi-definite Hessians (see :class:`CostTerm`)."""
+        ``gauss_newton``: positive semi-definite Hessians (see :class:`CostTerm`). ``scale``
+        multiplies all three (the solver passes ``dt``), saving a pass over the arrays."""
         x = np.asarray(x, dtype=np.float64)
-        value = np.zeros(x.shape[:-1])
-        grad = np.zeros(x.shape) if order >= 1 else None
-        hess = np.zeros(x.shape + (9,)) if order >= 2 else None
+        parts = [None, None, None]
         for weight, term in ((self.w1, self.running), (self.w_twist, self._twist)):
             if term is None or weight == 0.0:
                 continue
-            v, g, h = term.derivatives(params, x, order, gauss_newton)
-            value = value + weight * v
-            if order >= 1:
-                grad += weight * g
-            if order >= 2:
-                hess += weight * h
-        return value, grad, hess
+            w = weight * scale
+            for i, arr in enumerate(term.derivatives(params, x, order, gauss_newton)):
+                if arr is None:
+                    continue
+                if parts[i] is None:
+                    parts[i] = np.multiply(arr, w)
+                else:
+                    parts[i] += w * arr
+        shapes = (x.shape[:-1], x.shape, x.shape + (9,))
+        return tuple(np.zeros(shapes[i]) if parts[i] is None and i <= order else parts[i]
+                     for i in range(3))
 
     def terminal_cost(self, params: ArmParams, x: np.ndarray) -> np.ndarray:
         """``w_final q_final(x)``."""

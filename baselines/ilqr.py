@@ -60,6 +60,7 @@ class ILQRConfig:
         backend: ``"auto"`` (numba if installed), ``"numba"`` or ``"numpy"``.
         parallel: run the compiled passes of a batch of problems in parallel (numba threads,
             for batches of at least ``riccati.PARALLEL_MIN_BATCH`` problems).
+        batch_chunk: :func:`solve_batch` runs at most this many problems in lock-step.
         hessian: ``"exact"`` (the second-order expansion (4.3) as the thesis writes it) or
             ``"gauss_newton"`` (positive semi-definite cost Hessians; same optimum).
         regularization: ``"control"`` (``Q_uu + mu I``, (4.12)) or ``"state"`` (``S + mu I``
@@ -81,6 +82,7 @@ class ILQRConfig:
     backend: str = "auto"
     hessian: str = "exact"
     parallel: bool = True
+    batch_chunk: int = 8
     regularization: str = "control"
     keep_history: bool = False
 
@@ -96,6 +98,8 @@ class ILQRConfig:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.mu_growth <= 1:
             raise ValueError(f"mu_growth must be > 1, got {self.mu_growth}")
+        if int(self.batch_chunk) < 1:
+            raise ValueError(f"batch_chunk must be >= 1, got {self.batch_chunk}")
         if int(self.max_iter) < 0:
             raise ValueError(f"max_iter must be >= 0, got {self.max_iter}")
         if self.regularization not in ("control", "state"):
@@ -166,11 +170,12 @@ def quadratize(task: Task, params: ArmParams, states: np.ndarray, controls: np.n
     ``x^{N+1}``.
     """
     dt = params.dt
-    _, lx, lxx = task.running_derivatives(params, states[:-1], gauss_newton=gauss_newton)
+    _, lx, lxx = task.running_derivatives(params, states[:-1], gauss_newton=gauss_newton,
+                                          scale=dt)
     _, vN, SN = task.terminal_derivatives(params, states[-1], gauss_newton=gauss_newton)
     lu = 2.0 * task.w2 * dt * controls
     luu = np.broadcast_to(2.0 * task.w2 * dt * np.eye(3), controls.shape + (3,))
-    return lx * dt, lxx * dt, lu, luu, vN, SN
+    return lx, lxx, lu, luu, vN, SN
 
 
 def evaluate(task: Task, params: ArmParams, states: np.ndarray, controls: np.ndarray) -> float:
@@ -205,6 +210,16 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
     tasks = list(tasks)
     if not tasks:
         return []
+    chunk = int(config.batch_chunk)
+    if len(tasks) > chunk:  # lock-step in cache-sized chunks: (B, N, 9, 9) Hessians add up
+        inits = list(initial_controls) if initial_controls is not None else [None] * len(tasks)
+        names_ = list(starts) if starts is not None else [None] * len(tasks)
+        out: list[ILQRSolution] = []
+        for i in range(0, len(tasks), chunk):
+            sub_names = names_[i:i + chunk]
+            out += solve_batch(tasks[i:i + chunk], params, inits[i:i + chunk], config,
+                               None if starts is None else sub_names)
+        return out
     for t in tasks:
         if not isinstance(t, Task):
             raise TypeError(f"tasks must be arm_env.tasks.Task instances, got {type(t).__name__}")
