@@ -46,6 +46,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from arm_env.train.common import ENV_ID, THREAD_VARS, env_task, episode_seed, make_env
 
 TMP_PREFIX = ".arm-rod-tmp-"
@@ -66,6 +67,7 @@ class DemoConfig:
         horizon: movement duration [s]; ``None``: the default (1 s).
         workers: parallel workers (``None``: all CPUs).
         backend: ``"process"`` or ``"ray"``.
+        search: ``"expert"`` (multi-start best plan) or ``"single"`` (one iLQR solve).
         overwrite: replace an existing dataset with the same id.
         progress: show a tqdm progress bar.
     """
@@ -79,6 +81,7 @@ class DemoConfig:
     horizon: float | None = None
     workers: int | None = None
     backend: str = "process"
+    search: str = "expert"
     overwrite: bool = False
     progress: bool = True
 
@@ -134,23 +137,31 @@ def _stack_infos(infos: list[dict[str, Any]]) -> dict[str, np.ndarray]:
     return out
 
 
-def expert_episode(env_kwargs: dict[str, Any], seed: int) -> dict[str, Any]:
+def expert_episode(env_kwargs: dict[str, Any], seed: int, search: str = "expert"
+                   ) -> dict[str, Any]:
     """Run the iLQR expert (closed loop) and the zero policy on the task drawn by ``seed``.
+
+    ``search="expert"`` plans with the multi-start expert
+    (:func:`arm_env.baselines.expert.solve_expert`), ``"single"`` with one iLQR solve from
+    zero control (faster, possibly a worse local minimum).
 
     Returns:
         dict with ``observations`` (N+1, d), ``actions`` (N, 3), ``rewards`` (N),
         ``terminations``, ``truncations`` (N), ``infos`` (dict of (N+1, ...) arrays), ``seed``,
         ``expert_return``, ``zero_return``, ``solve_time`` [s] and ``ilqr_cost``.
     """
+    from arm_env.baselines.expert import solve_expert
     from arm_env.baselines.ilqr import solve
 
+    if search not in ("expert", "single"):
+        raise ValueError(f"unknown search {search!r}; choose 'expert' or 'single'")
     env = make_env(**env_kwargs)
     try:
         obs, info = env.reset(seed=seed)
         base = env.unwrapped
         task, params = env_task(env), base.params
         t0 = time.perf_counter()
-        sol = solve(task, params)
+        sol = solve_expert(task, params) if search == "expert" else solve(task, params)
         solve_time = time.perf_counter() - t0
         n = sol.controls.shape[0]
         low, high = env.action_space.low, env.action_space.high
@@ -198,9 +209,9 @@ def _worker_init() -> None:
         os.environ[var] = "1"
 
 
-def _job(args: tuple[dict[str, Any], int, int]) -> tuple[int, dict[str, Any]]:
-    env_kwargs, index, seed = args
-    return index, expert_episode(env_kwargs, seed)
+def _job(args: tuple[dict[str, Any], int, int, str]) -> tuple[int, dict[str, Any]]:
+    env_kwargs, index, seed, search = args
+    return index, expert_episode(env_kwargs, seed, search)
 
 
 # ---------------------------------------------------------------------- parallel backends
@@ -219,7 +230,7 @@ def _thread_env(n: int = 1) -> Iterator[None]:
                 os.environ[var] = val
 
 
-def _run_process(jobs: list[tuple[dict[str, Any], int, int]], workers: int,
+def _run_process(jobs: list[tuple[dict[str, Any], int, int, str]], workers: int,
                  bar: Any) -> list[dict[str, Any]]:
     results: dict[int, dict[str, Any]] = {}
     if workers <= 1:
@@ -246,7 +257,7 @@ def _run_process(jobs: list[tuple[dict[str, Any], int, int]], workers: int,
     return [results[i] for i in sorted(results)]
 
 
-def _run_ray(jobs: list[tuple[dict[str, Any], int, int]], workers: int,
+def _run_ray(jobs: list[tuple[dict[str, Any], int, int, str]], workers: int,
              bar: Any) -> list[dict[str, Any]]:
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     try:
@@ -431,7 +442,7 @@ def generate(cfg: DemoConfig) -> dict[str, Any]:
     clean_stale_tmp(datasets_root())
     workers = max(1, min(cfg.workers or os.cpu_count() or 1, cfg.episodes))
     env_kwargs = cfg.env_kwargs()
-    jobs = [(env_kwargs, i, episode_seed(cfg.seed, i)) for i in range(cfg.episodes)]
+    jobs = [(env_kwargs, i, episode_seed(cfg.seed, i), cfg.search) for i in range(cfg.episodes)]
     from tqdm.auto import tqdm
 
     t0 = time.perf_counter()
@@ -470,6 +481,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--workers", "-j", type=int, default=None,
                         help="parallel workers (default: all CPUs)")
     parser.add_argument("--backend", choices=("process", "ray"), default=d.backend)
+    parser.add_argument("--search", choices=("expert", "single"), default=d.search,
+                        help="multi-start expert plan (default) or a single iLQR solve")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace an existing dataset with the same id")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -490,7 +503,8 @@ def config_from_args(args: argparse.Namespace) -> DemoConfig:
     return DemoConfig(task=args.task, episodes=args.episodes, seed=args.seed,
                       dataset_id=args.dataset_id, observation=args.observation, dt=args.dt,
                       horizon=args.horizon, workers=args.workers, backend=args.backend,
-                      overwrite=args.overwrite, progress=not args.no_progress)
+                      search=args.search, overwrite=args.overwrite,
+                      progress=not args.no_progress)
 
 
 def run_from_args(args: argparse.Namespace) -> int:
