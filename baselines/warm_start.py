@@ -50,8 +50,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from arm_env.baselines.kinematics import ELBOWS, ik_targets
 
+from arm_env.baselines.kinematics import ELBOWS, ik_targets
 from arm_env.dynamics import bias_forces, mass_matrix, rollout
 from arm_env.params import ArmParams
 from arm_env.tasks import Task

@@ -9,6 +9,7 @@ import textwrap
 
 import numpy as np
 import pytest
+
 from arm_env.train import leaderboard as lb
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
+from arm_env import ArmParams, make_task
 from arm_env.baselines.kinematics import (
     ELBOWS,
     inverse_kinematics,
@@ -20,8 +22,6 @@ from arm_env.baselines.warm_start import (
     warm_start,
     warm_starts,
 )
-
-from arm_env import ArmParams, make_task
 from arm_env.dynamics import gripper_position, gripper_velocity, rollout
 from arm_env.tasks import TASK_NAMES
 

@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from arm_env.train.common import atomic_write, limit_threads
 
 

@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from arm_env.train.common import ENV_ID, atomic_write, limit_threads, save_figure, write_json
 
 CONFIG_PATH = Path(__file__).with_name("ppo.yaml")

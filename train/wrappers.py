@@ -27,6 +27,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+
 from arm_env.train.common import env_dt, env_task
 
 TORQUE = slice(6, 9)
