@@ -216,7 +216,7 @@ def _extra(problem: Problem, sol: ILQRSolution) -> str:
     """Task-specific quality of a solution: state error, speed error or obstacle clearance."""
     t, p, x = problem.task, problem.params, sol.states
     if t.target_state is not None:
-        return f"|x−x_final| = {np.linalg.norm(x[-1] - np.asarray(t.target_state)):.3g}"
+        return f"‖x−x_final‖ = {np.linalg.norm(x[-1] - np.asarray(t.target_state)):.3g}"
     if t.target_velocity is not None:
         v = gripper_velocity(p, x[-1])
         return (f"speed error {t.speed_error(p, x[-1]):.3g} m/s "
@@ -394,6 +394,12 @@ def point_task_notes(figure: str, problem: Problem, free: Problem | None = None)
                  f"{format_cm(_min_clearance(t, p, e.states) or 0.0)} from the circle at the "
                  f"closest (w1 = {t.w1:g}). The barrier acts on the gripper only: the rod may "
                  f"sweep through the disc.")
+        clear = _min_clearance(t, p, e.states) or 0.0
+        if clear > 0.1:
+            text += (f" **The optimum does not skim the obstacle**: it takes another route "
+                     f"(J {format_cost(free.expert.cost) if free else '?'} without obstacle "
+                     f"→ {format_cost(e.cost)}) that stays {format_cm(clear)} away, so this "
+                     f"default instance does not show avoidance in the thesis's sense.")
         notes.append(text)
     return notes
 
