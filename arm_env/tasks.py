@@ -215,7 +215,7 @@ DEFAULT_WEIGHTS: dict[str, dict[str, float]] = {
     "reach_point": {"w_final": 1000.0, "w2": 1e-2, "w1": 0.0},
     "reach_speed": {"w_final": 1000.0, "w2": 1e-2, "w1": 0.0},
     "obstacle": {"w_final": 1000.0, "w2": 1e-2, "w1": 1e-2},
-    "obstacle_less": {"w_final": 1000.0, "w2": 1e-2, "w1": 1e-3},
+    "obstacle_less": {"w_final": 1000.0, "w2": 1e-2, "w1": 1e-4},
 }
 # The thesis as written: w_final = 1, w2 = 1e-2 (Appendix A); w1 is "??" there.
 THESIS_WEIGHTS: dict[str, dict[str, float]] = {

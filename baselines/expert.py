@@ -44,8 +44,12 @@ def initial_guesses(task: Task, params: ArmParams,
 
 def solve_experts(tasks: Sequence[Task], params: ArmParams | None = None,
                   config: ILQRConfig | None = None, starts: Sequence[str] = START_KINDS,
-                  hessians: Sequence[str] = HESSIANS, polish: bool = True) -> list[ILQRSolution]:
+                  hessians: Sequence[str] = HESSIANS, polish: bool = True,
+                  search_max_iter: int = 150) -> list[ILQRSolution]:
     """Best iLQR solution of each task over ``starts x hessians`` (see module docstring).
+
+    Each start runs at most ``search_max_iter`` iterations (a start that has not converged
+    by then is rarely the best); the polish of the winner runs to ``config.max_iter``.
 
     The returned solutions carry ``start`` = ``"<start>/<hessian>"`` of the winner and
     ``time_s`` = the wall time of the whole search divided by the number of tasks.
@@ -67,7 +71,8 @@ def solve_experts(tasks: Sequence[Task], params: ArmParams | None = None,
             names.append(name)
     best: list[ILQRSolution | None] = [None] * len(tasks)
     for h in hessians:
-        cfg = dataclasses.replace(config, hessian=h, keep_history=False)
+        cfg = dataclasses.replace(config, hessian=h, keep_history=False,
+                                  max_iter=min(config.max_iter, search_max_iter))
         sols = solve_batch([tasks[i] for i in owners], params, inits, cfg,
                            [f"{n}/{h}" for n in names])
         for i, sol in zip(owners, sols):
