@@ -67,15 +67,25 @@ def bench_convention(inertia: str, args: argparse.Namespace) -> dict[str, Any]:
         _set_threads(1)
         r["t_ours_1thread"] = best_of(lambda: solve(task, params), args.repeat)[0]
         _set_threads(_thread_counts()[-1])
-    # one backward pass alone, along the solution
+    # one backward pass alone, along the solution (contiguous arrays, as the solver stacks them)
     fx, fu = linearize(params, sol.states)
     q = quadratize(task, params, sol.states, sol.controls)
-    arrays = [a[None] for a in (fx, fu, *q)]
+    arrays = [np.ascontiguousarray(a[None]) for a in (fx, fu, *q)]
     mu = np.full(1, ILQRConfig().mu)
     for backend in ("numba", "numpy") if HAVE_NUMBA else ("numpy",):
         backward_pass(*arrays, mu, backend=backend)
         r[f"t_backward_{backend}"] = best_of(
             lambda b=backend: backward_pass(*arrays, mu, backend=b), 3 * args.repeat)[0]
+    structured = _structured_backward()
+    if structured is not None and HAVE_NUMBA:  # the pass the compiled solver runs
+        accel_jac, backward_arm = structured
+        jac = np.ascontiguousarray(accel_jac(params, sol.states[None, :-1]))
+
+        def run() -> Any:
+            return backward_arm(jac, params.dt, *arrays[2:], mu)
+
+        run()
+        r["t_backward_arm"] = best_of(run, 3 * args.repeat)[0]
     r["t_linearize"] = best_of(lambda: (linearize(params, sol.states),
                                         quadratize(task, params, sol.states, sol.controls)),
                                args.repeat)[0]
@@ -108,6 +118,17 @@ def bench_convention(inertia: str, args: argparse.Namespace) -> dict[str, Any]:
             best = cand if best is None or cand < best else best
         r["ipopt"] = best
     return r
+
+
+def _structured_backward() -> tuple[Callable[..., Any], Callable[..., Any]] | None:
+    """``(acceleration_jacobians, backward_pass_arm)`` where the package has them (the
+    structured pass that uses ``f_x = I + dt [...]``, ``f_u = dt [0; 0; I]``), else ``None``."""
+    try:
+        from arm_env.baselines.riccati import backward_pass_arm
+        from arm_env.dynamics import acceleration_jacobians
+    except ImportError:
+        return None
+    return acceleration_jacobians, backward_pass_arm
 
 
 def _rollout(params: ArmParams, task: Any, u: np.ndarray) -> np.ndarray:
@@ -192,8 +213,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"| ours (numba, 1 thread), full solve | {t1 * 1e3:.1f} ms | {t1 / t:.2f} | "
                   f"{r['J']:.8g} | {r['iterations']} | "
                   f"{t1 / max(1, r['iterations']) * 1e3:.2f} ms/iteration |")
-        for key, label in (("t_backward_numba", "backward pass alone (numba)"),
-                           ("t_backward_numpy", "backward pass alone (numpy)"),
+        for key, label in (("t_backward_arm", "backward pass alone (structured, numba; "
+                            "the solver's)"),
+                           ("t_backward_numba", "backward pass alone (generic, numba)"),
+                           ("t_backward_numpy", "backward pass alone (generic, numpy)"),
                            ("t_linearize", "linearize + quadratize")):
             if key in r:
                 print(f"| {label} | {r[key] * 1e3:.2f} ms | {r[key] / t:.3f} | | 1 | |")
