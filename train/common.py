@@ -18,7 +18,10 @@ from typing import Any
 import numpy as np
 
 ENV_ID = "ArmHoldingRod-v0"
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+"""Thread variables a process may set for itself and its children. ``NUMBA_NUM_THREADS`` is not
+among them: numba refuses a change of it once its thread pool runs, so a running process uses
+``numba.set_num_threads`` and only fresh worker processes set the variable."""
 
 
 # ---------------------------------------------------------------------- atomic writes
@@ -86,6 +89,10 @@ def limit_threads(n: int = 1) -> None:
     """
     for var in THREAD_VARS:
         os.environ[var] = str(n)
+    with contextlib.suppress(ImportError, ValueError):
+        import numba
+
+        numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
     try:
         import torch
     except ImportError:  # pragma: no cover - torch is a train extra

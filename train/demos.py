@@ -47,7 +47,14 @@ from typing import Any
 
 import numpy as np
 
-from arm_env.train.common import ENV_ID, THREAD_VARS, env_task, episode_seed, make_env
+from arm_env.train.common import (
+    ENV_ID,
+    THREAD_VARS,
+    env_task,
+    episode_seed,
+    limit_threads,
+    make_env,
+)
 
 TMP_PREFIX = ".arm-rod-tmp-"
 DEFAULT_NAMESPACE = "arm"
@@ -204,9 +211,8 @@ def expert_episode(env_kwargs: dict[str, Any], seed: int, search: str = "expert"
 
 
 def _worker_init() -> None:
-    """Process-pool initializer: one thread per worker."""
-    for var in THREAD_VARS:
-        os.environ[var] = "1"
+    """Process-pool initializer: one thread per worker (see :func:`common.limit_threads`)."""
+    limit_threads(1)
 
 
 def _job(args: tuple[dict[str, Any], int, int, str]) -> tuple[int, dict[str, Any]]:
