@@ -171,7 +171,9 @@ def solution_figure(params: ArmParams, states: np.ndarray, history: Sequence[np.
                     title: str, target: Sequence[float] | None = None,
                     velocity: Sequence[float] | None = None,
                     obstacle: Sequence[float] | None = None,
-                    target_state: np.ndarray | None = None, n_poses: int = 11) -> Figure:
+                    target_state: np.ndarray | None = None, n_poses: int = 11,
+                    expert_states: np.ndarray | None = None,
+                    expert_label: str = "expert optimum") -> Figure:
     """Thesis Fig. 3/4 layout: left, postures of the final solution; right, gripper paths.
 
     Args:
@@ -181,11 +183,15 @@ def solution_figure(params: ArmParams, states: np.ndarray, history: Sequence[np.
         title: figure title (task, setup, iterations).
         target, velocity, obstacle: the task's gripper target, target velocity, obstacle.
         target_state: ``x_final`` of the reach_state task, drawn as a dashed posture.
+        expert_states: another trajectory (the expert's) drawn dashed on the right panel.
+        expert_label: its legend label.
     """
     states = np.asarray(states)
     history = list(history) if len(history) else [states]
     pts = [joint_positions(params, states[pose_indices(len(states), n_poses)]).reshape(-1, 2)]
     pts += [gripper_position(params, np.asarray(h)) for h in history]
+    if expert_states is not None:
+        pts.append(gripper_position(params, np.asarray(expert_states)))
     if target_state is not None:
         pts.append(joint_positions(params, np.asarray(target_state)))
     if target is not None:
@@ -204,12 +210,17 @@ def solution_figure(params: ArmParams, states: np.ndarray, history: Sequence[np.
     _scene(left, target, velocity, obstacle)
     finish_axes(left, f"arm, t = 0 .. {params.horizon:g} s (earlier paler)", allpts)
     draw_gripper_paths(right, params, history)
+    if expert_states is not None:
+        e = gripper_position(params, np.asarray(expert_states))
+        right.plot(e[:, 0], e[:, 1], color="tab:orange", lw=2, ls="--", zorder=4)
     _scene(right, target, velocity, obstacle)
     finish_axes(right, f"gripper path, {len(history) - 1} iterations (earlier paler)", allpts)
     handles = [Line2D([], [], color=colormaps[PATH_CMAP](0.35), ls=":", label="initial"),
                Line2D([], [], color=colormaps[PATH_CMAP](0.7), label="iterations"),
                Line2D([], [], color="k", lw=2, label="final"),
                Line2D([], [], color="k", marker="o", mfc="w", ls="", label="start")]
+    if expert_states is not None:
+        handles.append(Line2D([], [], color="tab:orange", lw=2, ls="--", label=expert_label))
     if target is not None:
         handles.append(Line2D([], [], color=TARGET_COLOUR, marker="x", mew=2, ls="",
                               label="target"))

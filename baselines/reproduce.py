@@ -271,10 +271,14 @@ class FigureRow:
 def _solution_png(out: Path, name: str, problem: Problem, key: str, title: str) -> str:
     sol = problem.runs[key]
     t = problem.task
+    e = problem.expert
+    better = e.cost < sol.cost * (1 - 1e-6)
     fig = plots.solution_figure(
         problem.params, sol.states, sol.state_history, title, target=t.target_point,
         velocity=t.target_velocity, obstacle=t.obstacle,
-        target_state=None if t.target_state is None else np.asarray(t.target_state))
+        target_state=None if t.target_state is None else np.asarray(t.target_state),
+        expert_states=e.states if better else None,
+        expert_label=f"expert optimum, J = {format_cost(e.cost)}")
     plots.save_figure(fig, out / name)
     return name
 
