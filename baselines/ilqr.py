@@ -355,9 +355,14 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
 
 
 def _rollout_fast(params: ArmParams, x0: np.ndarray, U: np.ndarray, backend: str) -> np.ndarray:
-    """Open-loop rollout through the forward-pass kernel (``K = 0``, ``d = 0``)."""
+    """Open-loop rollout through the forward-pass kernel (``K = 0``, ``d = 0``).
+
+    Where the compiled kernel stopped on divergence the later states are unwritten: they are
+    set to ``inf`` so that the cost is ``inf`` (never leftover memory).
+    """
     B, N, _ = U.shape
     zeros_k = np.zeros((B, N, 3, 9))
-    X, _, _ = forward_pass(x0, np.zeros((B, N + 1, 9)), U, zeros_k, np.zeros((B, N, 3)),
-                           np.zeros(B), params.constants, params.dt, backend=backend)
+    X, _, ok = forward_pass(x0, np.zeros((B, N + 1, 9)), U, zeros_k, np.zeros((B, N, 3)),
+                            np.zeros(B), params.constants, params.dt, backend=backend)
+    X[~ok] = np.inf
     return X

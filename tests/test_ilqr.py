@@ -81,11 +81,7 @@ def test_bad_initial_controls_raise() -> None:
 @pytest.mark.parametrize("backend", [
     "numpy",
     pytest.param("numba", marks=[
-        pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed"),
-        pytest.mark.xfail(strict=False, reason=(
-            "ilqr._rollout_fast ignores forward_pass's ok flag: the compiled rollout stops at "
-            "|x| > 1e8 and leaves later states unwritten (np.empty), so J is whatever that "
-            "memory holds: finite garbage, sometimes inf (non-strict: it depends on memory)"))]),
+        pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")]),
 ])
 @pytest.mark.parametrize("scale", [1e5, 1e12])
 def test_diverging_initial_controls_raise(backend: str, scale: float) -> None:
