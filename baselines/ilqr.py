@@ -32,7 +32,7 @@ import numpy as np
 from arm_env._jit import HAVE_NUMBA
 from arm_env.baselines.forward import forward_pass
 from arm_env.baselines.riccati import PARALLEL_MIN_BATCH, backward_pass, backward_pass_arm
-from arm_env.dynamics import acceleration_jacobians, rollout, step_jacobians
+from arm_env.dynamics import acceleration_jacobians, step_jacobians
 from arm_env.params import ArmParams
 from arm_env.tasks import Task
 
@@ -234,8 +234,7 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
     U = np.stack([np.zeros((N, 3)) if u is None else _check_controls(u, N, "initial_controls")
                   for u in initial_controls])
     x0 = np.stack([np.asarray(t.x_start, dtype=np.float64) for t in tasks])
-    X = rollout(params, x0, U) if config.backend == "numpy" else _rollout_fast(params, x0, U,
-                                                                                config.backend)
+    X = open_loop_rollout(params, x0, U, config.backend)
     J = np.array([evaluate(t, params, X[b], U[b]) for b, t in enumerate(tasks)])
     if not np.all(np.isfinite(J)):
         raise ValueError("the initial controls make the arm diverge (non-finite cost)")
@@ -354,8 +353,11 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
     return out
 
 
-def _rollout_fast(params: ArmParams, x0: np.ndarray, U: np.ndarray, backend: str) -> np.ndarray:
-    """Open-loop rollout through the forward-pass kernel (``K = 0``, ``d = 0``).
+def open_loop_rollout(params: ArmParams, x0: np.ndarray, U: np.ndarray,
+                      backend: str = "auto") -> np.ndarray:
+    """Batched open-loop rollout (3.4) through the forward-pass kernel (``K = 0``, ``d = 0``).
+
+    ``x0`` (B, 9), ``U`` (B, N, 3) -> states (B, N+1, 9).
 
     Where the compiled kernel stopped on divergence the later states are unwritten: they are
     set to ``inf`` so that the cost is ``inf`` (never leftover memory).

@@ -47,12 +47,13 @@ Recipes (:data:`RECIPES`):
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
 from arm_env.baselines.kinematics import ELBOWS, ik_targets
-from arm_env.dynamics import bias_forces, mass_matrix, rollout
+from arm_env.dynamics import bias_forces, mass_matrix
 from arm_env.params import ArmParams
 from arm_env.tasks import Task
 
@@ -117,26 +118,45 @@ def lq_backward(A: np.ndarray, B: np.ndarray, Q: np.ndarray, w1: float, w2: floa
                 P: np.ndarray, x_final: np.ndarray, n_steps: int):
     """Riccati recursion (5.11)-(5.12) and gains (5.10) of Theorem 3, with the erratum fixed.
 
+    The recursion for ``S`` does not involve ``x_final`` and ``v`` is linear in it
+    (``v^{N+1} = -P x_final``), so :func:`_lq_riccati` computes, once per problem size and
+    weights, the gains and the matrices ``C_k`` with ``dhat^k = C_k x_final``.
+
     Returns:
         ``Lhat`` (N, 3, n) and ``dhat`` (N, 3): ``uhat^k = Lhat_k xhat^k + dhat^k``.
     """
-    n = A.shape[0]
+    key = (A.tobytes(), B.tobytes(), Q.tobytes(), float(w1), float(w2),
+           np.asarray(P, dtype=np.float64).tobytes(), A.shape[0], int(n_steps))
+    gains, C = _lq_riccati(key)
+    return gains, C @ np.asarray(x_final, dtype=np.float64)
+
+
+@functools.lru_cache(maxsize=32)
+def _lq_riccati(key: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """Gains ``Lhat_k`` and offset maps ``C_k`` of (5.10)-(5.12) (see :func:`lq_backward`)."""
+    a_bytes, b_bytes, q_bytes, w1, w2, p_bytes, n, n_steps = key
+    A = np.frombuffer(a_bytes).reshape(n, n)
+    B = np.frombuffer(b_bytes).reshape(n, -1)
+    Q = np.frombuffer(q_bytes).reshape(n, n)
+    P = np.frombuffer(p_bytes).reshape(n, n)
     eye = np.eye(n)
     BBt = B @ B.T / w2
-    S = np.array(P, dtype=np.float64)
-    v = -S @ x_final
-    gains = np.empty((n_steps, 3, n))
-    offsets = np.empty((n_steps, 3))
+    S = P.copy()
+    V = -P.copy()  # v = V x_final
+    gains = np.empty((n_steps, B.shape[1], n))
+    C = np.empty((n_steps, B.shape[1], n))
     wQ = w1 * Q
     for k in range(n_steps - 1, -1, -1):
         SKinv = S @ np.linalg.inv(eye + BBt @ S)  # S_{k+1} K_k^-1
         G = eye - SKinv @ BBt  # I - S K^-1 BB' / w2
         gains[k] = -(B.T @ SKinv @ A) / w2
-        offsets[k] = -(B.T @ G @ v) / w2
+        C[k] = -(B.T @ G @ V) / w2
         S = wQ + A.T @ SKinv @ A
         S = 0.5 * (S + S.T)
-        v = A.T @ G @ v
-    return gains, offsets
+        V = A.T @ G @ V
+    gains.flags.writeable = False
+    C.flags.writeable = False
+    return gains, C
 
 
 def lq_solve(A: np.ndarray, B: np.ndarray, Q: np.ndarray, w1: float, w2: float,
@@ -259,13 +279,15 @@ def warm_starts(task: Task, params: ArmParams | None = None,
 def best_warm_start(task: Task, params: ArmParams | None = None,
                     recipe: str | WarmStartRecipe = "thesis") -> tuple[str, np.ndarray]:
     """The warm start of lowest cost ``J`` (3.5) on the model, as the thesis selects (§6.1)."""
+    from arm_env.baselines.ilqr import open_loop_rollout
+
     params = params or ArmParams()
     starts = warm_starts(task, params, recipe)
-    x0 = np.asarray(task.x_start, dtype=np.float64)
-
-    def cost(u: np.ndarray) -> float:
-        j = float(task.total_cost(params, rollout(params, x0, u), u))
-        return j if np.isfinite(j) else np.inf
-
-    key = min(starts, key=lambda k: cost(starts[k]))
+    keys = list(starts)
+    U = np.stack([starts[k] for k in keys])
+    x0 = np.broadcast_to(np.asarray(task.x_start, dtype=np.float64), (len(keys), 9))
+    with np.errstate(all="ignore"):
+        J = np.asarray(task.total_cost(params, open_loop_rollout(params, x0, U), U), dtype=float)
+    J[~np.isfinite(J)] = np.inf
+    key = keys[int(np.argmin(J))]
     return key, starts[key]
