@@ -8,26 +8,18 @@ from __future__ import annotations
 
 import argparse
 import os
-import tempfile
 from collections.abc import Sequence
 
 import gymnasium as gym
 import numpy as np
 
 import arm_env  # noqa: F401  (registers ArmHoldingRod-v0)
+from arm_env.atomic import atomic_write
 
 
 def _save_atomic(image, path: str, **kwargs) -> None:
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, suffix=os.path.splitext(path)[1])
-    os.close(fd)
-    try:
-        image.save(tmp, **kwargs)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    fmt = os.path.splitext(path)[1].lstrip(".").upper()
+    atomic_write(path, lambda tmp: image.save(tmp, format=fmt, **kwargs))
 
 
 def run_episode(env: gym.Env, policy, seed: int, every: int) -> tuple[float, list[np.ndarray]]:

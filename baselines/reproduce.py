@@ -29,7 +29,6 @@ import argparse
 import math
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -37,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from arm_env.atomic import write_text
 from arm_env.baselines import plots
 from arm_env.baselines.expert import solve_expert
 from arm_env.baselines.ilqr import ILQRConfig, ILQRSolution, solve
@@ -568,18 +568,8 @@ def render_markdown(result: Reproduction, ff_image: str, conv_image: str) -> str
 
 
 def _write_text(path: Path, text: str) -> None:
-    """Write ``text`` atomically (temporary file in the same folder, then ``os.replace``)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Write ``text`` atomically (:func:`arm_env.atomic.write_text`)."""
+    write_text(path, text)
 
 
 def reproduce(out_dir: str | os.PathLike[str] = "results", quick: bool = False,
