@@ -57,6 +57,57 @@ def _cholesky_solve3(Q, rhs, out):
 
 
 @njit
+def _gains_and_value(k, Qx, Qu, Qxx, Quu, Qux, Qreg, rhs, sol, K, d, v, S):
+    """Step ``k`` of (4.8)-(4.10) from its Q-function: gains ``K^k, d^k`` (from the regularized
+    ``Qreg`` and ``rhs = [Q_ux | Q_u]``), the expected-decrease terms, and ``v, S`` in place.
+
+    Returns ``(ok, d'Q_u, d'Q_uu d / 2)``; ``ok`` is False where ``Qreg`` is not positive
+    definite.
+    """
+    nx, nu = Qx.shape[0], Qu.shape[0]
+    if not _cholesky_solve3(Qreg, rhs, sol):
+        return False, 0.0, 0.0
+    dv1 = 0.0
+    dv2 = 0.0
+    for i in range(nu):
+        for j in range(nx):
+            K[k, i, j] = -sol[i, j]
+        d[k, i] = -sol[i, nx]
+    # expected decrease
+    for i in range(nu):
+        dv1 += d[k, i] * Qu[i]
+        acc = 0.0
+        for j in range(nu):
+            acc += Quu[i, j] * d[k, j]
+        dv2 += 0.5 * d[k, i] * acc
+    # value function: v = Qx + K'(Quu d + Qu) + Qux' d;  S = Qxx + K'Quu K + K'Qux + Qux'K
+    for i in range(nu):
+        acc = Qu[i]
+        for j in range(nu):
+            acc += Quu[i, j] * d[k, j]
+        rhs[i, nx] = acc
+        for j in range(nx):
+            acc = Qux[i, j]
+            for m in range(nu):
+                acc += Quu[i, m] * K[k, m, j]
+            rhs[i, j] = acc  # Quu K + Qux
+    for i in range(nx):
+        acc = Qx[i]
+        for m in range(nu):
+            acc += K[k, m, i] * rhs[m, nx] + Qux[m, i] * d[k, m]
+        v[i] = acc
+        for j in range(i, nx):
+            acc = Qxx[i, j]
+            for m in range(nu):
+                acc += K[k, m, i] * rhs[m, j] + Qux[m, i] * K[k, m, j]
+            S[i, j] = acc
+    for i in range(nx):
+        for j in range(i):
+            S[i, j] = S[j, i]
+    return True, dv1, dv2
+
+
+@njit
 def _backward_one(fx, fu, lx, lxx, lu, luu, vN, SN, mu, reg_state, K, d):
     n_steps = fx.shape[0]
     nx, nu = fx.shape[1], fu.shape[2]
@@ -132,43 +183,11 @@ def _backward_one(fx, fu, lx, lxx, lu, luu, vN, SN, mu, reg_state, K, d):
                 elif i == j:
                     acc += mu
                 Qreg[i, j] = acc
-        if not _cholesky_solve3(Qreg, rhs, sol):
+        ok, ddv1, ddv2 = _gains_and_value(k, Qx, Qu, Qxx, Quu, Qux, Qreg, rhs, sol, K, d, v, S)
+        if not ok:
             return k, dv1, dv2
-        for i in range(nu):
-            for j in range(nx):
-                K[k, i, j] = -sol[i, j]
-            d[k, i] = -sol[i, nx]
-        # expected decrease
-        for i in range(nu):
-            dv1 += d[k, i] * Qu[i]
-            acc = 0.0
-            for j in range(nu):
-                acc += Quu[i, j] * d[k, j]
-            dv2 += 0.5 * d[k, i] * acc
-        # value function: v = Qx + K'(Quu d + Qu) + Qux' d;  S = Qxx + K'Quu K + K'Qux + Qux'K
-        for i in range(nu):
-            acc = Qu[i]
-            for j in range(nu):
-                acc += Quu[i, j] * d[k, j]
-            rhs[i, nx] = acc
-            for j in range(nx):
-                acc = Qux[i, j]
-                for m in range(nu):
-                    acc += Quu[i, m] * K[k, m, j]
-                rhs[i, j] = acc  # Quu K + Qux
-        for i in range(nx):
-            acc = Qx[i]
-            for m in range(nu):
-                acc += K[k, m, i] * rhs[m, nx] + Qux[m, i] * d[k, m]
-            v[i] = acc
-            for j in range(i, nx):
-                acc = Qxx[i, j]
-                for m in range(nu):
-                    acc += K[k, m, i] * rhs[m, j] + Qux[m, i] * K[k, m, j]
-                S[i, j] = acc
-        for i in range(nx):
-            for j in range(i):
-                S[i, j] = S[j, i]
+        dv1 += ddv1
+        dv2 += ddv2
     return -1, dv1, dv2
 
 
@@ -314,41 +333,11 @@ def _backward_arm_one(jac, dt, lx, lxx, lu, luu, vN, SN, mu, reg_state, K, d):
             for j in range(nu):
                 Qreg[i, j] = Quu[i, j]
             Qreg[i, i] += mu * dt * dt if reg_state else mu
-        if not _cholesky_solve3(Qreg, rhs, sol):
+        ok, ddv1, ddv2 = _gains_and_value(k, Qx, Qu, Qxx, Quu, Qux, Qreg, rhs, sol, K, d, v, S)
+        if not ok:
             return k, dv1, dv2
-        for i in range(nu):
-            for j in range(nx):
-                K[k, i, j] = -sol[i, j]
-            d[k, i] = -sol[i, nx]
-        for i in range(nu):
-            dv1 += d[k, i] * Qu[i]
-            acc = 0.0
-            for j in range(nu):
-                acc += Quu[i, j] * d[k, j]
-            dv2 += 0.5 * d[k, i] * acc
-        for i in range(nu):
-            acc = Qu[i]
-            for j in range(nu):
-                acc += Quu[i, j] * d[k, j]
-            rhs[i, nx] = acc
-            for j in range(nx):
-                acc = Qux[i, j]
-                for m in range(nu):
-                    acc += Quu[i, m] * K[k, m, j]
-                rhs[i, j] = acc
-        for i in range(nx):
-            acc = Qx[i]
-            for m in range(nu):
-                acc += K[k, m, i] * rhs[m, nx] + Qux[m, i] * d[k, m]
-            v[i] = acc
-            for j in range(i, nx):
-                acc = Qxx[i, j]
-                for m in range(nu):
-                    acc += K[k, m, i] * rhs[m, j] + Qux[m, i] * K[k, m, j]
-                S[i, j] = acc
-        for i in range(nx):
-            for j in range(i):
-                S[i, j] = S[j, i]
+        dv1 += ddv1
+        dv2 += ddv2
     return -1, dv1, dv2
 
 
