@@ -34,7 +34,7 @@ DEFAULT_DIVERGENCE_PENALTY = 1e4
 
 # keyword arguments of make_task that describe the task's geometry (not its weights)
 _GEOMETRY_KEYS = ("x_start", "target", "target_state", "target_velocity", "obstacle")
-_WEIGHT_KEYS = ("w1", "w2", "w_final", "w_twist", "obstacle_eps", "success_radius")
+_WEIGHT_KEYS = ("w1", "w2", "w_final", "w_twist", "obstacle_delta", "success_radius")
 _TASK_KEYS = _GEOMETRY_KEYS + _WEIGHT_KEYS
 _RESET_KEYS = ("task",) + _TASK_KEYS
 _PARAM_KEYS = ("lengths", "masses", "g", "inertia", "dt", "horizon")
@@ -342,7 +342,7 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
       ``"thesis"`` (``w_final = 1``, ``w2 = 1e-2``, as the thesis states).
     * task options passed to :func:`make_task`: ``x_start``, ``target``, ``target_state``,
       ``target_velocity``, ``obstacle``, ``w1``, ``w2``, ``w_final``, ``w_twist``,
-      ``obstacle_eps``, ``success_radius``.
+      ``obstacle_delta``, ``success_radius``.
     * ``random_task``: draw a task instance per episode (weights may still be given).
     * arm parameters (:class:`ArmParams`): ``lengths``, ``masses``, ``g``, ``inertia``
       (``"physical"`` or ``"thesis"``), ``dt``, ``horizon``; or ``params=ArmParams(...)``.
