@@ -17,7 +17,16 @@ def test_suite_is_frozen_and_round_trips() -> None:
     suite = lb.load_suite()
     assert suite["version"] == 1 and len(suite["episodes"]) == 20
     regenerated = lb.generate_suite()
-    assert regenerated["episodes"] == suite["episodes"]
+    # The frozen file keeps the cost weights it was drawn with; the task defaults may move
+    # since (obstacle_less's barrier weight did), so only the draws must regenerate.
+    weights = ("w1", "w2", "w_final", "w_twist", "success_radius")
+
+    def draws(episodes):
+        return [{**ep, "task": {k: v for k, v in ep["task"].items() if k not in weights}}
+                for ep in episodes]
+
+    assert draws(regenerated["episodes"]) == draws(suite["episodes"])
+    assert all(set(ep["task"]) >= set(weights) for ep in suite["episodes"])
     for ep in suite["episodes"]:
         assert lb.task_to_dict(lb.task_from_dict(ep["task"])) == ep["task"]
     quick = lb.load_suite(quick=True)

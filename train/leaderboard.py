@@ -26,7 +26,12 @@
    within the task's radius), cost gap to iLQR ``(J - J*) / J*`` %, wall time per episode.
 5. **Outputs** (``--out``, default ``results/``; all atomic): ``leaderboard.md``,
    ``leaderboard.csv``, ``leaderboard.json``, ``leaderboard_paths.png`` (gripper paths of each
-   policy on the same tasks) and ``leaderboard_scores.png`` (normalized scores).
+   policy on the same tasks), ``leaderboard_scores.png`` (normalized scores per track, task
+   and policy) and, with a PPO row trained here, ``leaderboard_ppo_curves.png``. The
+   Markdown and JSON record the command, date, commit, training budgets (demonstrations, BC
+   demo counts, PPO timesteps per task: ``--ppo-timesteps`` / ``--ppo-config``) and wall
+   times. Models, datasets and ``records.pkl`` (every episode with its path, to redraw the
+   figures) go to ``--work`` (default ``OUT/models``, git-ignored for ``results/``).
 
 ``--quick`` evaluates the first instance of two tasks at ``dt = 1e-2`` (``N = 100``) with tiny
 training budgets (BC from 3 demonstrations, PPO for 1024 steps): a smoke test of the whole
@@ -38,10 +43,12 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
+import datetime
 import importlib
 import io
 import json
 import os
+import shlex
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -51,6 +58,7 @@ from typing import Any
 import numpy as np
 
 from arm_env.train.common import (
+    atomic_write,
     env_task,
     episode_seed,
     make_env,
@@ -348,8 +356,57 @@ def summarize(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 # ---------------------------------------------------------------------- reports
+def _run_lines(run: dict[str, Any]) -> list[str]:
+    """The "Run" section: command, date, budgets and wall times."""
+    lines = ["## Run", "", f"* Command: `{run.get('command', 'arm-rod leaderboard')}`",
+             f"* Date: {run.get('date', '?')}; git commit `{run.get('git_commit')}`; "
+             f"{run.get('cpus')} CPUs (torch 1 thread)"]
+    tr = run.get("training", {})
+    if "demos" in tr:
+        d = tr["demos"]
+        walls = {t: v["wall_s"] for t, v in d["tasks"].items()}
+        reused = [t for t, v in d["tasks"].items() if v["reused"]]
+        lines.append(f"* Demonstrations: {d['episodes_per_task']} multi-start iLQR expert "
+                     f"episodes per task (seed {d['seed']}, random task instances, not the "
+                     f"suite's), {sum(walls.values()):.0f} s"
+                     + (f" (reused: {', '.join(reused)})" if reused else ""))
+    if "bc" in tr:
+        b = tr["bc"]
+        wall = sum(v["wall_s"] for v in b["models"].values())
+        lines.append(f"* BC: demo counts N = {', '.join(map(str, b['demo_counts']))} per task "
+                     f"({'quick' if b['quick'] else 'default'} BCConfig), {len(b['models'])} "
+                     f"models, {wall:.0f} s")
+    if "ppo" in tr:
+        q = tr["ppo"]
+        per = ", ".join(f"{t} {v['timesteps']:,} ({v['wall_s']:.0f} s, "
+                        f"{v['timesteps_per_s']:.0f}/s)" for t, v in q["tasks"].items())
+        wall = sum(v["wall_s"] or 0 for v in q["tasks"].values())
+        over = (f", --ppo-timesteps {q['timesteps_override']}"
+                if q["timesteps_override"] is not None else "")
+        lines.append(f"* PPO: `{Path(q['config']).name}`{over}{' (quick)' if q['quick'] else ''}"
+                     f"; timesteps per task: {per}; {wall:.0f} s of training")
+    if "wall_s" in tr:
+        lines.append(f"* Wall time: training {tr['wall_s']:.0f} s, evaluation (references "
+                     f"included) {run.get('evaluation_wall_s', float('nan')):.0f} s, total "
+                     f"{run.get('total_wall_s', float('nan')):.0f} s "
+                     f"({run.get('total_wall_s', float('nan')) / 60:.1f} min)")
+    elif "total_wall_s" in run:
+        lines.append(f"* Wall time: {run['total_wall_s']:.0f} s")
+    return lines + [""]
+
+
+def _gap(v: float) -> str:
+    """A cost gap [%] for a table: 0 below round-off, thousands separated above 100."""
+    if not np.isfinite(v):
+        return "nan"
+    if abs(v) < 1e-6:
+        return "0"
+    return f"{v:,.0f}" if abs(v) >= 100 else f"{v:.2g}"
+
+
 def _markdown(rows: list[dict[str, Any]], entries: Sequence[PolicyEntry],
-              suite: dict[str, Any]) -> str:
+              suite: dict[str, Any], run: dict[str, Any] | None = None,
+              episodes: list[dict[str, Any]] | None = None) -> str:
     tracks = list(dict.fromkeys(r["track"] for r in rows))
     tasks = list(dict.fromkeys(r["task"] for r in rows))
     policies = [e.name for e in entries]
@@ -357,7 +414,44 @@ def _markdown(rows: list[dict[str, Any]], entries: Sequence[PolicyEntry],
              f"{', quick' if suite.get('quick') else ''})", "",
              f"{len(suite['episodes'])} task instances, dt = {suite['env']['dt']:g} s, "
              f"horizon {suite['env']['horizon']:g} s. Return = -J (3.5). Normalized score: "
-             "zero policy = 0, nominal iLQR optimum = 1. Cost gap: (J - J*) / J*.", ""]
+             "zero policy = 0, nominal iLQR optimum = 1 (per episode, then averaged). "
+             "Cost gap: (J - J*) / J*. Under a perturbation the reference stays the nominal "
+             "optimum, and a policy is charged only the effort it commanded, so a score "
+             "slightly above 1 there is possible.", ""]
+    if run:
+        lines += _run_lines(run)
+
+    def mean_score(track: str, p: str) -> float:
+        vals = [r["normalized_score"] for r in rows if r["track"] == track and
+                r["policy"] == p]
+        return float(np.mean(vals)) if vals else float("nan")
+
+    def success(track: str, p: str) -> float:
+        vals = [r["success_pct"] for r in rows if r["track"] == track and r["policy"] == p]
+        return float(np.mean(vals)) if vals else float("nan")
+
+    lines += ["## Summary: mean normalized score over tasks (success %)", "",
+              "| policy | " + " | ".join(tracks) + " |", "|---|" + "---:|" * len(tracks)]
+    for p in policies:
+        lines.append(f"| {p} | " + " | ".join(
+            f"{mean_score(t, p):.3f} ({success(t, p):.0f})" for t in tracks) + " |")
+    lines.append("")
+    if episodes:
+        def med(track: str, p: str, key: str) -> float:
+            vals = [e[key] for e in episodes if e["track"] == track and e["policy"] == p]
+            return float(np.median(vals)) if vals else float("nan")
+
+        lines += ["## Summary over episodes: median normalized score / median cost gap %", "",
+                  "The zero policy's cost is 10^3 to 10^5 times the optimum, so a normalized "
+                  "score of 0.99 can still be a cost several times the optimal one, and a "
+                  "few diverging episodes dominate a mean; medians over the "
+                  f"{len(suite['episodes'])} episodes and the cost gap show both.", "",
+                  "| policy | " + " | ".join(tracks) + " |", "|---|" + "---:|" * len(tracks)]
+        for p in policies:
+            lines.append(f"| {p} | " + " | ".join(
+                f"{med(t, p, 'normalized_score'):.3f} / {_gap(med(t, p, 'cost_gap_pct'))}"
+                for t in tracks) + " |")
+        lines.append("")
     for track in tracks:
         lines += [f"## Normalized score, {track}", "",
                   "| policy | " + " | ".join(tasks) + " | mean |",
@@ -388,8 +482,45 @@ def _csv(rows: list[dict[str, Any]]) -> str:
     return buf.getvalue()
 
 
-def plot_paths(records: list[dict[str, Any]], suite: dict[str, Any], path: Path) -> Path:
-    """Gripper paths of every policy on the first instance of each task (nominal track)."""
+_ILQR_STYLES = {"ilqr-open": dict(color="#1f77b4", lw=4.0, alpha=0.35, ls="-"),
+                "ilqr-closed": dict(color="#1f77b4", lw=1.6, alpha=1.0, ls="--"),
+                "ilqr-receding": dict(color="#17becf", lw=1.6, alpha=1.0, ls=":")}
+
+
+def _styles(names: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """A fixed line style per policy: iLQR in blues (their nominal paths coincide, so they
+    differ by width and dash), BC rows in oranges/reds by demo count, PPO green, others grey
+    or tab10 colours."""
+    import matplotlib
+
+    out: dict[str, dict[str, Any]] = {}
+    bcs = [n for n in names if n.startswith("bc-")]
+    reds = matplotlib.colormaps["YlOrRd"]
+    others = iter(["#9467bd", "#8c564b", "#e377c2", "#bcbd22", "#7f7f7f", "#d62728"] * 4)
+    for n in names:
+        if n in _ILQR_STYLES:
+            out[n] = dict(_ILQR_STYLES[n])
+        elif n == "zero":
+            out[n] = dict(color="#555555", lw=1.4, alpha=1.0, ls="-")
+        elif n == "random":
+            out[n] = dict(color="#aaaaaa", lw=0.8, alpha=0.8, ls="-")
+        elif n in bcs:
+            frac = 0.45 + 0.5 * (bcs.index(n) / max(1, len(bcs) - 1))
+            out[n] = dict(color=reds(frac), lw=1.1, alpha=0.9, ls="-")
+        elif n == "ppo":
+            out[n] = dict(color="#2ca02c", lw=1.3, alpha=0.9, ls="-")
+        else:
+            out[n] = dict(color=next(others), lw=1.2, alpha=0.9, ls="-")
+    return out
+
+
+def plot_paths(records: list[dict[str, Any]], suite: dict[str, Any], path: Path,
+               names: Sequence[str] | None = None, track: str = "nominal") -> Path:
+    """Gripper paths of every policy (but ``random``) on the first instance of each task.
+
+    One panel per task (3 per row), the reachable workspace (radius = arm + rod length) as
+    the axis limits, start (circle), target (star) and obstacle (grey disc); one shared legend.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -401,115 +532,277 @@ def plot_paths(records: list[dict[str, Any]], suite: dict[str, Any], path: Path)
     for ep in suite["episodes"]:
         firsts.setdefault(ep["task"]["name"], ep)
     params = ArmParams(dt=suite["env"]["dt"], horizon=suite["env"]["horizon"])
+    reach = float(sum(params.lengths))
+    names = list(names) if names is not None else list(dict.fromkeys(
+        r["policy"] for r in records))
+    names = [n for n in names if n != "random"]
+    styles = _styles(names)
     n = len(firsts)
-    fig, axes = plt.subplots(1, n, figsize=(4 * n, 4), constrained_layout=True, squeeze=False)
-    for ax, (name, ep) in zip(axes[0], firsts.items(), strict=True):
+    cols = min(3, n)
+    rows_ = -(-(n + 1) // cols)
+    fig, axes = plt.subplots(rows_, cols, figsize=(3.6 * cols, 3.6 * rows_),
+                             constrained_layout=True, squeeze=False)
+    flat = list(axes.flat)
+    handles: dict[str, Any] = {}
+    for ax, (name, ep) in zip(flat, firsts.items()):
         task = task_from_dict(ep["task"], params)
-        for r in records:
-            if r["track"] == "nominal" and r["episode"] == ep["id"] and r["policy"] != "random":
-                ax.plot(r["path"][:, 0], r["path"][:, 1], label=r["policy"], lw=1.2)
-        ax.plot(*task.target_point, "k*", ms=12, label="target")
+        ax.add_patch(plt.Circle((0, 0), reach, fill=False, color="0.8", lw=0.8, ls="--"))
+        by_policy = {r["policy"]: r for r in records
+                     if r["track"] == track and r["episode"] == ep["id"]}
+        start = None
+        for p in names:
+            r = by_policy.get(p)
+            if r is None:
+                continue
+            (line,) = ax.plot(r["path"][:, 0], r["path"][:, 1], **styles[p],
+                              label=f"{p}")
+            handles.setdefault(p, line)
+            start = r["path"][0]
         if task.obstacle is not None:
             cx, cy, rad = task.obstacle
-            ax.add_patch(plt.Circle((cx, cy), rad, color="grey", alpha=0.4))
-        ax.set_title(f"{name} ({ep['id']})")
+            handles.setdefault("obstacle", ax.add_patch(
+                plt.Circle((cx, cy), rad, color="grey", alpha=0.45, label="obstacle")))
+        if start is not None:
+            handles.setdefault("start", ax.plot(*start, "ko", ms=5, mfc="white",
+                                                label="start")[0])
+        handles.setdefault("target", ax.plot(*task.target_point, "k*", ms=12,
+                                             label="target")[0])
+        ax.set_title(f"{name} ({ep['id']})", fontsize=10)
+        ax.set_xlim(-reach - 0.2, reach + 0.2)
+        ax.set_ylim(-reach - 0.2, reach + 0.2)
         ax.set_aspect("equal")
+        ax.tick_params(labelsize=8)
         ax.grid(alpha=0.3)
-    axes[0][0].legend(fontsize=7, loc="best")
+    for ax in flat[n:]:
+        ax.axis("off")
+    legend_ax = flat[n] if n < len(flat) else flat[-1]
+    legend_ax.legend(list(handles.values()), list(handles), loc="center", fontsize=9,
+                     frameon=False, title=f"gripper paths, {track} track\n(nominal iLQR "
+                     "rows coincide)")
     try:
-        return save_figure(fig, path, dpi=110)
+        return save_figure(fig, path, dpi=100)
     finally:
         plt.close(fig)
 
 
-def plot_scores(rows: list[dict[str, Any]], entries: Sequence[PolicyEntry], path: Path) -> Path:
-    """Bar chart: mean normalized score over tasks per policy and track."""
+def plot_scores(rows: list[dict[str, Any]], entries: Sequence[PolicyEntry], path: Path,
+                floor: float = -1.0) -> Path:
+    """Bar chart of normalized scores: one panel per track, per policy one bar per task.
+
+    Bars below ``floor`` are cut there, hatched and labelled with their value; the black
+    diamond is the mean over tasks (also cut at ``floor``).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     tracks = list(dict.fromkeys(r["track"] for r in rows))
+    tasks = list(dict.fromkeys(r["task"] for r in rows))
     names = [e.name for e in entries]
-    fig, ax = plt.subplots(figsize=(1.2 * len(names) + 2, 4), constrained_layout=True)
-    width = 0.8 / len(tracks)
-    for i, track in enumerate(tracks):
-        vals = [np.mean([r["normalized_score"] for r in rows if r["track"] == track and
-                         r["policy"] == p]) for p in names]
-        ax.bar(np.arange(len(names)) + (i - (len(tracks) - 1) / 2) * width,
-               np.clip(vals, -1.0, None), width, label=track)
-    ax.axhline(1.0, color="k", lw=0.8, ls="--")
-    ax.set_xticks(np.arange(len(names)), names, rotation=20)
-    ax.set_ylabel("normalized score (zero = 0, iLQR = 1; clipped at -1)")
-    ax.legend()
+    colors = matplotlib.colormaps["tab10"]
+    score = {(r["track"], r["policy"], r["task"]): r["normalized_score"] for r in rows}
+    fig, axes = plt.subplots(len(tracks), 1, figsize=(max(7.0, 1.05 * len(names) + 2.5),
+                                                      2.9 * len(tracks)),
+                             constrained_layout=True, squeeze=False, sharex=True)
+    width = 0.8 / len(tasks)
+    x = np.arange(len(names))
+    for ax, track in zip(axes[:, 0], tracks):
+        for j, task in enumerate(tasks):
+            vals = np.array([score.get((track, p, task), np.nan) for p in names])
+            pos = x + (j - (len(tasks) - 1) / 2) * width
+            cut = vals < floor
+            ax.bar(pos, np.where(cut, floor, vals), width, color=colors(j), label=task,
+                   hatch=None)
+            if cut.any():
+                ax.bar(pos[cut], np.full(cut.sum(), floor), width, color=colors(j),
+                       hatch="////", edgecolor="white", lw=0)
+                for xp, v in zip(pos[cut], vals[cut]):
+                    ax.text(xp, floor + 0.04, f"{v:.3g}", rotation=90, ha="center",
+                            va="bottom", fontsize=7, color="black",
+                            bbox=dict(boxstyle="round,pad=0.1", fc="white", ec="none",
+                                      alpha=0.8))
+        means = np.array([np.nanmean([score.get((track, p, t), np.nan) for t in tasks])
+                          for p in names])
+        ax.plot(x, np.maximum(means, floor), "kD", ms=5, label="mean over tasks")
+        ax.axhline(1.0, color="k", lw=0.8, ls="--")
+        ax.axhline(0.0, color="k", lw=0.6)
+        ax.set_ylim(floor - 0.08, 1.2)
+        ax.set_ylabel("normalized score")
+        ax.set_title(f"{track} (zero policy = 0, nominal iLQR optimum = 1; bars cut at "
+                     f"{floor:g}, hatched, value printed)", fontsize=9)
+        ax.grid(axis="y", alpha=0.3)
+    axes[0, 0].legend(fontsize=7, ncol=len(tasks) + 1, loc="lower center",
+                      bbox_to_anchor=(0.5, 1.12), frameon=False)
+    axes[-1, 0].set_xticks(x, names, rotation=20)
     try:
-        return save_figure(fig, path, dpi=110)
+        return save_figure(fig, path, dpi=100)
+    finally:
+        plt.close(fig)
+
+
+def plot_ppo_curves(work: Path, tasks: Sequence[str], path: Path) -> Path | None:
+    """PPO training curves of the per-task models under ``work/ppo`` (``None`` if none)."""
+    curves = {t: json.loads((work / "ppo" / t / "curve.json").read_text()) for t in tasks
+              if (work / "ppo" / t / "curve.json").exists()}
+    if not curves:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(curves)
+    cols = min(3, n)
+    rows_ = -(-n // cols)
+    fig, axes = plt.subplots(rows_, cols, figsize=(3.8 * cols, 3.0 * rows_),
+                             constrained_layout=True, squeeze=False)
+    for ax, (task, c) in zip(axes.flat, curves.items()):
+        if c["train_return"]:
+            ax.plot(c["train_timesteps"], c["train_return"], ".", ms=1.5, alpha=0.25,
+                    color="C0", label="training episodes")
+            k = max(1, len(c["train_return"]) // 30)
+            smooth = np.convolve(c["train_return"], np.ones(k) / k, mode="valid")
+            ax.plot(c["train_timesteps"][k - 1:], smooth, "-", lw=1.2, color="C0",
+                    label=f"training, running mean of {k}")
+        if c["eval_return"]:
+            ax.plot(c["eval_timesteps"], c["eval_return"], "o-", ms=3, color="C1",
+                    label="evaluation mean")
+        ax.set_yscale("symlog", linthresh=10.0)
+        ax.set_title(task, fontsize=10)
+        ax.set_xlabel("timesteps", fontsize=8)
+        ax.set_ylabel("return = -J", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    axes[0, 0].legend(fontsize=7, loc="lower right")
+    metas = [work / "ppo" / t / "meta.json" for t in curves]
+    dts = {json.loads(m.read_text()).get("control_dt") for m in metas if m.exists()}
+    dt_txt = ", ".join(f"{d:g}" for d in sorted(d for d in dts if d)) or "?"
+    fig.suptitle(f"PPO training curves (random task instances, control dt = {dt_txt} s)",
+                 fontsize=10)
+    try:
+        return save_figure(fig, path, dpi=100)
     finally:
         plt.close(fig)
 
 
 def write_reports(records: list[dict[str, Any]], refs: dict[str, Any],
                   entries: Sequence[PolicyEntry], suite: dict[str, Any],
-                  out: str | Path) -> dict[str, Path]:
-    """Write the Markdown, CSV and JSON tables and the two figures (atomically)."""
+                  out: str | Path, run: dict[str, Any] | None = None) -> dict[str, Path]:
+    """Write the Markdown, CSV and JSON tables and the two figures (atomically).
+
+    ``run`` (command, date, budgets, wall times) goes into the Markdown and the JSON.
+    """
     out = Path(out)
     rows = summarize(records)
     paths = {
-        "md": write_text(out / "leaderboard.md", _markdown(rows, entries, suite)),
+        "md": write_text(out / "leaderboard.md", _markdown(rows, entries, suite, run,
+                                                             records)),
         "csv": write_text(out / "leaderboard.csv", _csv(rows)),
         "json": write_json(out / "leaderboard.json", {
             "suite_version": suite["version"], "quick": bool(suite.get("quick")),
-            "env": suite["env"], "references": refs, "rows": rows,
+            "env": suite["env"], "run": run or {}, "references": refs, "rows": rows,
             "episodes": [{k: v for k, v in r.items() if k != "path"} for r in records],
             "policies": {e.name: e.description for e in entries}}),
-        "paths_png": plot_paths(records, suite, out / "leaderboard_paths.png"),
+        "paths_png": plot_paths(records, suite, out / "leaderboard_paths.png",
+                                [e.name for e in entries]),
         "scores_png": plot_scores(rows, entries, out / "leaderboard_scores.png"),
     }
+    if run and run.get("work") and "ppo" in run.get("training", {}):
+        curves = plot_ppo_curves(Path(run["work"]), list(run["training"]["ppo"]["tasks"]),
+                                 out / "leaderboard_ppo_curves.png")
+        if curves is not None:
+            paths["ppo_curves_png"] = curves
     return paths
 
 
 # ---------------------------------------------------------------------- training rows
 def train_rows(suite: dict[str, Any], work: Path, bc_demos: Sequence[int], ppo: bool,
-               quick: bool, seed: int = 0, progress: bool = True) -> list[PolicyEntry]:
+               quick: bool, seed: int = 0, progress: bool = True,
+               ppo_timesteps: int | None = None, ppo_config: str | Path | None = None,
+               info: dict[str, Any] | None = None) -> list[PolicyEntry]:
     """Generate demonstrations, train BC (per demo count) and PPO per task of the suite.
 
     Models land under ``work`` (``bc/<task>-N<n>.pt``, ``ppo/<task>/``); the Minari datasets
-    under ``work/minari`` unless ``$MINARI_DATASETS_PATH`` is set. Existing models are reused.
+    under ``work/minari`` unless ``$MINARI_DATASETS_PATH`` is set. Existing models are reused
+    (an existing PPO model only if it was trained with the requested number of timesteps).
+    ``ppo_timesteps`` overrides ``n_timesteps`` of ``ppo_config`` (default ``train/ppo.yaml``)
+    for every task. ``info`` (if given) receives the budgets and wall times of each stage.
     """
     from arm_env.train import bc as bc_mod
     from arm_env.train import demos as demos_mod
     from arm_env.train import ppo as ppo_mod
 
+    info = {} if info is None else info
+    ppo_config = Path(ppo_config) if ppo_config else ppo_mod.CONFIG_PATH
     tasks = list(dict.fromkeys(ep["task"]["name"] for ep in suite["episodes"]))
     os.environ.setdefault("MINARI_DATASETS_PATH", str((work / "minari").resolve()))
     dt = suite["env"]["dt"]
     entries = []
     if bc_demos:
         n_max = max(bc_demos)
+        demo_info: dict[str, Any] = {}
+        bc_info: dict[str, Any] = {}
+        info["demos"] = {"episodes_per_task": n_max, "search": "expert", "seed": seed + 1,
+                         "tasks": demo_info}
+        info["bc"] = {"demo_counts": list(bc_demos), "quick": quick, "models": bc_info}
         for task in tasks:
             tag = f"{dt:g}".replace(".", "p").replace("-", "m")
             dataset_id = f"arm/{task.replace('_', '-')}-leaderboard-dt{tag}-n{n_max}-v0"
-            if not (demos_mod.datasets_root() / dataset_id).exists():
+            t0 = time.perf_counter()
+            reused = (demos_mod.datasets_root() / dataset_id).exists()
+            if not reused:
                 demos_mod.generate(demos_mod.DemoConfig(
                     task=task, episodes=n_max, seed=seed + 1, dataset_id=dataset_id, dt=dt,
                     horizon=suite["env"]["horizon"], progress=progress))
+            demo_info[task] = {"dataset_id": dataset_id, "reused": reused,
+                               "wall_s": time.perf_counter() - t0}
             for n in bc_demos:
                 out = work / "bc" / f"{task}-N{n}.pt"
-                if not out.exists():
+                t0 = time.perf_counter()
+                reused = out.exists()
+                if not reused:
                     cfg_cls = bc_mod.BCConfig.quick if quick else bc_mod.BCConfig
                     bc_mod.train(cfg_cls(datasets=[dataset_id], out=str(out), max_episodes=n,
                                          seed=seed, progress=progress))
+                hist = bc_mod.BCPolicy.load(out).meta.get("history", [])
+                vals = [h["val_loss"] for h in hist if np.isfinite(h["val_loss"])]
+                bc_info[f"{task}-N{n}"] = {"reused": reused,
+                                           "wall_s": time.perf_counter() - t0,
+                                           "best_val_loss": min(vals) if vals else None}
         for n in bc_demos:
             entries.append(entry_from_spec(f"bc-{n}", {t: str(work / "bc" / f"{t}-N{n}.pt")
                                                        for t in tasks}))
-            entries[-1].description = f"behaviour cloning from {n} iLQR demos per task"
+            entries[-1].description = (f"behaviour cloning from {n} iLQR demos per task "
+                                       f"(80/20 episode split for validation)")
     if ppo:
+        ppo_info: dict[str, Any] = {}
+        info["ppo"] = {"config": str(ppo_config), "timesteps_override": ppo_timesteps,
+                       "quick": quick, "tasks": ppo_info}
         for task in tasks:
             out = work / "ppo" / task
-            if not (out / "model.zip").exists():
-                ppo_mod.train(task, out, quick=quick, seed=seed, progress=progress)
+            hp = ppo_mod.load_hyperparams(task, quick, ppo_config)
+            want = int(ppo_timesteps if ppo_timesteps is not None else hp["n_timesteps"])
+            meta_path = out / "meta.json"
+            meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+            reused = (out / "model.zip").exists() and meta.get("timesteps", -1) >= want \
+                and meta.get("quick") == quick
+            if not reused:
+                ppo_mod.train(task, out, quick=quick, timesteps=want, seed=seed,
+                              progress=progress, config_path=ppo_config)
+                meta = json.loads(meta_path.read_text())
+            ppo_info[task] = {"timesteps": meta.get("timesteps"), "wall_s": meta.get("wall_s"),
+                              "timesteps_per_s": meta.get("timesteps_per_s"),
+                              "n_envs": meta.get("hyperparams", {}).get("n_envs"),
+                              "control_dt": meta.get("control_dt"), "reused": reused}
+        total = sum(int(v["timesteps"] or 0) for v in ppo_info.values())
+        cdt = next(iter(ppo_info.values()))["control_dt"]
         entries.append(entry_from_spec("ppo", {t: str(work / "ppo" / t) for t in tasks}))
-        entries[-1].description = "SB3 PPO per task (train/ppo.yaml)"
+        entries[-1].description = (f"SB3 PPO per task ({ppo_config.name}, "
+                                   f"{total // max(1, len(tasks)):,} timesteps per task at "
+                                   f"dt = {cdt:g} s, final model)")
     return entries
 
 
@@ -527,12 +820,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--bc-demos", type=int, nargs="*", default=None,
                         help="BC rows from N demos per task (default 10 50; quick: 3)")
     parser.add_argument("--no-ppo", action="store_true", help="skip the PPO row")
+    parser.add_argument("--ppo-timesteps", type=int, default=None, metavar="N",
+                        help="PPO timesteps per task (default: n_timesteps of the config)")
+    parser.add_argument("--ppo-config", default=None, metavar="YAML",
+                        help="PPO hyperparameters (default train/ppo.yaml)")
     parser.add_argument("--no-train", action="store_true", help="no BC / PPO rows")
     parser.add_argument("--tracks", nargs="+", default=list(ROBUSTNESS_TRACKS),
                         choices=list(ROBUSTNESS_TRACKS))
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--generate-suite", action="store_true",
                         help="write a new suite to --suite (refuses to overwrite) and exit")
+    parser.add_argument("--redraw", action="store_true",
+                        help="rewrite the reports from WORK/records.pkl of an earlier run and exit")
     parser.add_argument("--no-progress", action="store_true")
     parser.set_defaults(func=run_from_args)
     return parser
@@ -556,20 +855,34 @@ def run_from_args(args: argparse.Namespace) -> int:
         write_json(path, generate_suite())
         print(f"wrote {path}")
         return 0
+    if args.redraw:
+        work = Path(args.work) if args.work else Path(args.out) / "models"
+        paths = redraw(work, args.out)
+        print("wrote " + ", ".join(str(p) for p in paths.values()))
+        return 0
     from arm_env.train.common import limit_threads
 
     limit_threads(1)
+    t_run = time.perf_counter()
     progress = not args.no_progress
     suite = load_suite(args.suite, quick=args.quick)
     out = Path(args.out)
     work = Path(args.work) if args.work else out / "models"
     entries = builtin_entries()
+    run_info: dict[str, Any] = {
+        "command": getattr(args, "command", None) or "arm-rod leaderboard",
+        "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        "git_commit": _git_commit(), "cpus": os.cpu_count(), "suite": str(args.suite),
+        "tracks": list(args.tracks), "training": {}}
     try:
         if not args.no_train:
             bc_demos = args.bc_demos if args.bc_demos is not None else (
                 [3] if args.quick else [10, 50])
+            t0 = time.perf_counter()
             entries += train_rows(suite, work, bc_demos, not args.no_ppo, args.quick,
-                                  args.seed, progress)
+                                  args.seed, progress, ppo_timesteps=args.ppo_timesteps,
+                                  ppo_config=args.ppo_config, info=run_info["training"])
+            run_info["training"]["wall_s"] = time.perf_counter() - t0
         for spec in args.policy:
             name, sep, value = spec.partition("=")
             if not sep:
@@ -580,11 +893,55 @@ def run_from_args(args: argparse.Namespace) -> int:
         return 2
     t0 = time.perf_counter()
     records, refs = evaluate(entries, suite, args.tracks, progress)
-    paths = write_reports(records, refs, entries, suite, out)
+    run_info["evaluation_wall_s"] = time.perf_counter() - t0
+    run_info["total_wall_s"] = time.perf_counter() - t_run
+    run_info["work"] = str(work)
+    _save_records(work / "records.pkl", records, refs, entries, suite, run_info)
+    paths = write_reports(records, refs, entries, suite, out, run_info)
     print(f"evaluated {len(entries)} policies x {len(suite['episodes'])} episodes x "
-          f"{len(args.tracks)} tracks in {time.perf_counter() - t0:.1f} s; wrote "
+          f"{len(args.tracks)} tracks in {run_info['evaluation_wall_s']:.1f} s (total "
+          f"{run_info['total_wall_s']:.1f} s); wrote "
           + ", ".join(str(p) for p in paths.values()))
     return 0
+
+
+def _save_records(path: Path, records: list[dict[str, Any]], refs: dict[str, Any],
+                  entries: Sequence[PolicyEntry], suite: dict[str, Any],
+                  run: dict[str, Any]) -> Path:
+    """Pickle everything :func:`write_reports` needs (paths included), to redraw the figures."""
+    import pickle
+
+    rows = [{"name": e.name, "observation": e.observation, "control_dt": e.control_dt,
+             "description": e.description} for e in entries]
+    payload = {"records": records, "refs": refs, "entries": rows, "suite": suite, "run": run}
+    return atomic_write(path, lambda p: p.write_bytes(pickle.dumps(payload)))
+
+
+def redraw(work: str | Path, out: str | Path) -> dict[str, Path]:
+    """Rewrite the reports of ``out`` from ``work/records.pkl`` (no training, no evaluation)."""
+    import pickle
+
+    payload = pickle.loads((Path(work) / "records.pkl").read_bytes())
+    entries = [PolicyEntry(e["name"], lambda env: None, e["observation"], e["control_dt"],
+                           e["description"]) for e in payload["entries"]]
+    return write_reports(payload["records"], payload["refs"], entries, payload["suite"], out,
+                         payload["run"])
+
+
+def _git_commit() -> str | None:
+    """The checkout's ``HEAD`` (with ``-dirty`` for uncommitted changes), if in git."""
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, check=True,
+                              capture_output=True, text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=root, check=True, capture_output=True, text=True,
+                               timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head + ("-dirty" if dirty else "")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -592,7 +949,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="arm-rod leaderboard", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(parser)
-    return run_from_args(parser.parse_args(argv))
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(argv)
+    args.command = shlex.join(["arm-rod", "leaderboard", *argv])
+    return run_from_args(args)
 
 
 if __name__ == "__main__":
