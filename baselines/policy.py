@@ -7,8 +7,9 @@ starts, then acts from observations:
 * ``"closed_loop"``: ``u = ubar^k + K^k (x - xbar^k)`` with the gains of the last backward pass
   (4.8), the locally optimal feedback law;
 * ``"receding"``: closed loop, and every ``replan_every`` steps a new iLQR solve from the
-  current state over the remaining horizon, warm-started with the rest of the old plan (for
-  starts and disturbances it was not planned for).
+  current state over the remaining horizon, warm-started with the closed-loop continuation of
+  the old plan (for starts and disturbances it was not planned for); since iLQR only accepts
+  decreasing steps, a re-plan never predicts a higher cost than keeping the feedback law.
 
 The policy reads the current task and step counter from the environment it was given
 (``env.unwrapped.task`` / ``elapsed_steps`` for a single env, ``tasks`` / ``elapsed_steps`` for
@@ -27,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from arm_env.baselines.expert import START_KINDS, solve_expert, solve_experts
+from arm_env.baselines.forward import forward_pass
 from arm_env.baselines.ilqr import ILQRConfig, ILQRSolution, solve, solve_batch
 from arm_env.params import ArmParams
 from arm_env.tasks import Task
@@ -104,17 +106,25 @@ class ILQRPolicy:
         return sols
 
     def _replan(self, i: int, x: np.ndarray, k: int) -> None:
+        """Re-solve from ``x`` over the remaining horizon, warm-started with the closed-loop
+        continuation of the current plan, so the new plan is never worse than following the
+        old feedback law (iLQR only accepts decreasing steps)."""
         plan = self._plans[i]
         assert plan is not None
-        n_total = self.params.n_steps
-        remaining = n_total - k
+        remaining = self.params.n_steps - k
         if remaining < 2:
             return
         params = self.params.replace(horizon=remaining * self.params.dt)
         task = plan.task.replace(x_start=tuple(float(v) for v in x))
+        old = plan.solution
         j = k - plan.offset
-        init = plan.solution.controls[j:j + remaining]
-        sol = solve(task, params, init, self.config, start="receding")
+        _, init, ok = forward_pass(
+            x[None], old.states[None, j:j + remaining + 1], old.controls[None, j:j + remaining],
+            old.gains[None, j:j + remaining], np.zeros((1, remaining, 3)), np.zeros(1),
+            self.params.constants, self.params.dt, backend=self.config.backend)
+        if not ok[0]:
+            init = old.controls[None, j:j + remaining]
+        sol = solve(task, params, init[0], self.config, start="receding")
         self.solve_count += 1
         self._plans[i] = _Plan(plan.task, k, sol)
 
