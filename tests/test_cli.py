@@ -40,3 +40,13 @@ def test_console_script_entry_point() -> None:
     res = subprocess.run([sys.executable, "-m", "arm_env.cli", "--help"], capture_output=True,
                          text=True, timeout=120)
     assert res.returncode == 0 and "leaderboard" in res.stdout
+
+
+def test_module_prefixed_id_registers_without_import() -> None:
+    """Gymnasium 1.x has no plugin entry points; ``arm_env:ArmHoldingRod-v0`` imports us."""
+    code = ("import gymnasium as gym; env = gym.make('arm_env:ArmHoldingRod-v0'); "
+            "print(env.spec.id, env.observation_space.shape)")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert "ArmHoldingRod-v0 (9,)" in res.stdout
