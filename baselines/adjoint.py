@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from arm_env._jit import HAVE_NUMBA, njit
-from arm_env.baselines.forward import forward_pass
+from arm_env.baselines.ilqr import open_loop_rollout
 from arm_env.dynamics import CONTROL_DIM, STATE_DIM, rollout, step_jacobians
 from arm_env.params import ArmParams
 from arm_env.tasks import Task
@@ -62,19 +62,12 @@ def _check(task: Task, params: ArmParams, controls: np.ndarray) -> np.ndarray:
 def simulate(task: Task, params: ArmParams, controls: np.ndarray) -> np.ndarray:
     """States ``x^1..x^{N+1}`` (N+1, 9) of (3.4) from ``task.x_start`` (compiled if possible).
 
-    A rollout that diverges (a state beyond ``1e8`` or non-finite) comes back as NaN."""
+    A rollout that diverges (a state beyond ``1e8`` or non-finite) comes back non-finite."""
     u = _check(task, params, controls)
     x0 = np.asarray(task.x_start, dtype=np.float64)
     if not HAVE_NUMBA:
         return rollout(params, x0, u)
-    n = params.n_steps
-    X, _, ok = forward_pass(x0[None], np.zeros((1, n + 1, STATE_DIM)), u[None],
-                            np.zeros((1, n, CONTROL_DIM, STATE_DIM)),
-                            np.zeros((1, n, CONTROL_DIM)), np.zeros(1), params.constants,
-                            params.dt)
-    if not ok[0]:  # the compiled pass stops at |x| > 1e8 and leaves the rest unwritten
-        X[0, 1:] = np.nan
-    return X[0]
+    return open_loop_rollout(params, x0[None], u[None])[0]
 
 
 def costate(task: Task, params: ArmParams, states: np.ndarray) -> np.ndarray:
