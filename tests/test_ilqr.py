@@ -230,3 +230,15 @@ def test_tiny_horizon_matches_scipy(name: str) -> None:
     assert sol.cost == pytest.approx(res.fun, rel=1e-8)
     np.testing.assert_allclose(sol.controls, res.x.reshape(n, 3), rtol=0,
                                atol=1e-4 * np.abs(sol.controls).max())
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+def test_parallel_and_chunked_batches_give_the_same_solutions() -> None:
+    rng = np.random.default_rng(11)
+    tasks = [sample_task(name, rng, SHORT) for name in TASK_NAMES for _ in range(2)]
+    ref = solve_batch(tasks, SHORT, config=ILQRConfig(parallel=False, batch_chunk=100))
+    for cfg in (ILQRConfig(parallel=True, batch_chunk=100), ILQRConfig(batch_chunk=3)):
+        for a, b in zip(ref, solve_batch(tasks, SHORT, config=cfg), strict=True):
+            assert b.iterations == a.iterations
+            assert b.cost == pytest.approx(a.cost, rel=1e-12)
+            np.testing.assert_allclose(b.controls, a.controls, rtol=0, atol=1e-9)
