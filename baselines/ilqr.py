@@ -263,13 +263,13 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
             fx, fu = linearize(params, X[idx])
         quad = [quadratize(tasks[b], params, X[b], U[b], config.hessian == "gauss_newton")
                 for b in idx]
-        lx, lxx, lu, luu, vN, SN = (np.stack([q[i] for q in quad]) for i in range(6))
+        if len(quad) == 1:  # views, no copies
+            lx, lxx, lu, luu, vN, SN = (np.asarray(a)[None] for a in quad[0])
+        else:
+            lx, lxx, lu, luu, vN, SN = (np.stack([q[i] for q in quad]) for i in range(6))
         # backward pass, raising mu where Q_uu is not positive definite
         todo = np.arange(idx.size)
-        Kb = np.zeros((idx.size, N, 3, 9))
-        db = np.zeros((idx.size, N, 3))
-        dv1 = np.zeros(idx.size)
-        dv2 = np.zeros(idx.size)
+        Kb = db = dv1 = dv2 = None
         while todo.size:
             sel = todo
             reg_state = config.regularization == "state"
@@ -280,7 +280,10 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
                 res = backward_pass(fx[sel], fu[sel], lx[sel], lxx[sel], lu[sel], luu[sel],
                                     vN[sel], SN[sel], mu[idx[sel]], backend="numpy",
                                     reg_state=reg_state)
-            Kb[sel], db[sel], dv1[sel], dv2[sel] = res[0], res[1], res[3], res[4]
+            if Kb is None:  # first pass: all problems
+                Kb, db, dv1, dv2 = res[0], res[1], res[3], res[4]
+            else:
+                Kb[sel], db[sel], dv1[sel], dv2[sel] = res[0], res[1], res[3], res[4]
             failed = res[2] >= 0
             mu[idx[sel[failed]]] *= config.mu_growth
             over = sel[failed][mu[idx[sel[failed]]] > config.mu_max]
