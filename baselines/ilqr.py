@@ -257,10 +257,10 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
         if idx.size == 0:
             break
         if compiled:
-            jac = acceleration_jacobians(params, X[idx][:, :-1],
+            jac = acceleration_jacobians(params, _take(X, idx)[:, :-1],
                                          parallel=par and idx.size >= PARALLEL_MIN_BATCH)
         else:
-            fx, fu = linearize(params, X[idx])
+            fx, fu = linearize(params, _take(X, idx))
         quad = [quadratize(tasks[b], params, X[b], U[b], config.hessian == "gauss_newton")
                 for b in idx]
         if len(quad) == 1:  # views, no copies
@@ -312,8 +312,10 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
         pending = np.arange(idx.size)
         while pending.size:
             p = pending
-            Xn, Un, ok = forward_pass(x0[idx[p]], X[idx[p]], U[idx[p]], Kb[p], db[p], eta[p],
-                                      k_consts, dt, backend=config.backend, parallel=par)
+            ip = idx[p]
+            Xn, Un, ok = forward_pass(_take(x0, ip), _take(X, ip), _take(U, ip), _take(Kb, p),
+                                      _take(db, p), eta[p], k_consts, dt,
+                                      backend=config.backend, parallel=par)
             still = []
             for j, (xs, us, fine) in enumerate(zip(Xn, Un, ok)):
                 q = p[j]
@@ -354,6 +356,14 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
             iterations=int(iterations[b]), stop_reason=reasons[b], time_s=elapsed,
             start=names[b], expected_decrease=float(expected[b]), state_history=state_hist[b]))
     return out
+
+
+def _take(a: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """``a[index]``, without the copy when ``index`` is ``0, 1, ..., len(a) - 1``."""
+    if index.size == a.shape[0] and (index.size == 0 or (index[0] == 0 and
+                                                         index[-1] == index.size - 1)):
+        return a
+    return a[index]
 
 
 def open_loop_rollout(params: ArmParams, x0: np.ndarray, U: np.ndarray,
