@@ -144,7 +144,8 @@ class EnvConfig:
             raise ValueError(f"observation must be one of {OBSERVATION_MODES}, "
                              f"got {observation!r}")
         for name, val in (("action_bound", action_bound), ("divergence_limit", divergence_limit)):
-            if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
+            if not (isinstance(val, (int, float, np.integer, np.floating))
+                    and math.isfinite(val) and val > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {val!r}")
         if not (math.isfinite(divergence_penalty) and divergence_penalty >= 0):
             raise ValueError(f"divergence_penalty must be finite and >= 0, "
@@ -267,8 +268,9 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ``Box(-action_bound, action_bound, (3,), float64)``: the torque rates ``u = dtau/dt``
     [N·m/s] of the three joints. The default bound, 1000 N·m/s, leaves room for the optimal
-    controls (the optimal Fig. 3 torque rates peak near 75 N·m/s; larger terminal weights need
-    more). An action of the wrong shape, with a NaN or inf entry, or outside the bounds raises
+    controls of the default tasks (they peak near 60-90 N·m/s on the §6 tasks and 320 N·m/s on
+    ``reach_state``; 75 N·m/s with the thesis's weights); shorter horizons or larger terminal
+    weights need more (``action_bound=``; :class:`ILQRPolicy` warns when its plan exceeds it). An action of the wrong shape, with a NaN or inf entry, or outside the bounds raises
     ``ValueError`` naming the problem (actions are not clipped). Any float dtype is accepted
     and used in float64.
 

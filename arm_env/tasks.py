@@ -306,6 +306,10 @@ def make_task(
             raise ValueError(f"obstacle radius must be > 0, got {obs[2]}")
         if math.hypot(point[0] - obs[0], point[1] - obs[1]) <= obs[2]:
             raise ValueError(f"target {point} lies inside the obstacle {obs}")
+        start = gripper_position(params, np.asarray(xs))
+        if math.hypot(start[0] - obs[0], start[1] - obs[1]) <= obs[2]:
+            raise ValueError(f"the start gripper {tuple(round(float(v), 3) for v in start)} lies "
+                             f"inside the obstacle {obs}")
         running = ObstacleBarrier((obs[0], obs[1]), obs[2], _check_weight(
             obstacle_delta, "obstacle_delta", positive=True))
     elif obstacle is not None:
@@ -324,11 +328,14 @@ def sample_task(name: str, rng: np.random.Generator, params: ArmParams | None = 
     * start: ``theta_i = -1.4 + U(-0.2, 0.2)``, ``dtheta = tau = 0``;
     * ``reach_state``: ``theta_final = Fig. 3 + U(-0.3, 0.3)``,
       ``dtheta_final = -5 + U(-1, 1)``, ``tau_final = 0``;
-    * point targets: polar, radius ``U(1.2, 2.7)`` m, angle ``U(-pi/3, pi/2)`` from ``+x``;
+    * point targets: polar, radius ``U(0.4, 0.9)`` times the arm's reach (``U(1.2, 2.7)`` m for
+      the default arm; at least 5 % of the reach outside the inner workspace radius), angle
+      ``U(-pi/3, pi/2)`` from ``+x``;
     * ``reach_speed``: velocity of norm ``U(0, 2)`` m/s in a uniform direction;
     * obstacles: centre on the straight segment from the start gripper to the target at a
-      fraction ``U(0.35, 0.65)`` of it, radius ``U(0.15, 0.3)`` m, redrawn until the start
-      and the target are at least ``r + 0.1`` m outside it.
+      fraction ``U(0.35, 0.65)`` of it, radius ``U(0.05, 0.1)`` times the reach
+      (``U(0.15, 0.3)`` m), redrawn until the start and the target are at least
+      ``r + reach / 30`` (``r + 0.1`` m) outside it.
 
     Keyword ``overrides`` (e.g. ``w_final``) are passed to :func:`make_task`.
     """
@@ -341,7 +348,8 @@ def sample_task(name: str, rng: np.random.Generator, params: ArmParams | None = 
         xf = np.concatenate([np.asarray(FIG3_THETA_FINAL) + rng.uniform(-0.3, 0.3, 3),
                              np.asarray(FIG3_DTHETA_FINAL) + rng.uniform(-1, 1, 3), np.zeros(3)])
         return make_task(name, params, preset=preset, x_start=xs, target_state=xf, **overrides)
-    radius = rng.uniform(1.2, 2.7)
+    inner, outer = (round(r, 12) for r in workspace_radii(params))
+    radius = rng.uniform(max(outer * 4 / 10, inner + outer / 20), outer * 9 / 10)
     angle = rng.uniform(-np.pi / 3, np.pi / 2)
     target = (radius * np.cos(angle), radius * np.sin(angle))
     kwargs: dict[str, Any] = {}
@@ -350,11 +358,16 @@ def sample_task(name: str, rng: np.random.Generator, params: ArmParams | None = 
         kwargs["target_velocity"] = (speed * np.cos(direction), speed * np.sin(direction))
     if name in ("obstacle", "obstacle_less"):
         start = gripper_position(params, xs)
+        margin = outer / 30  # 0.1 m for the default arm
         for _ in range(1000):
-            frac, r = rng.uniform(0.35, 0.65), rng.uniform(0.15, 0.3)
+            frac, r = rng.uniform(0.35, 0.65), rng.uniform(outer * 5 / 100, outer * 10 / 100)
             c = start + frac * (np.asarray(target) - start)
-            if (np.hypot(*(start - c)) > r + 0.1 and np.hypot(*(np.asarray(target) - c)) > r + 0.1):
+            if (np.hypot(*(start - c)) > r + margin
+                    and np.hypot(*(np.asarray(target) - c)) > r + margin):
                 break
+        else:
+            raise ValueError(f"could not place an obstacle between the start gripper {start} "
+                             f"and the target {target} in 1000 draws")
         kwargs["obstacle"] = (float(c[0]), float(c[1]), float(r))
     return make_task(name, params, preset=preset, x_start=xs, target=target, **kwargs,
                      **overrides)

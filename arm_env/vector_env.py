@@ -327,8 +327,10 @@ class ArmHoldingRodVectorEnv(VectorEnv):
     def reset(self, *, seed: int | Sequence[int] | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset all sub-environments (or those of ``options["reset_mask"]``)."""
-        super().reset(seed=seed)
         n = self.num_envs
+        # the base class seeds self.np_random with an int only; per-env seeds are handled here
+        super().reset(seed=seed if seed is None or isinstance(seed, (int, np.integer))
+                      else int(np.random.SeedSequence(list(seed)).generate_state(1)[0]))
         if seed is None:
             seeds: list[int | None] = [None] * n
         elif isinstance(seed, (int, np.integer)):

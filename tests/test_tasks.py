@@ -288,3 +288,17 @@ def test_distance_speed_and_clearance():
     assert ob.speed_error(PARAMS, x) is None
     assert make_task("reach_point").obstacle_clearance(PARAMS, x) is None
     np.testing.assert_array_equal(ob.goal(), [1.6, 1.2, 0.0, 0.0, 2.0, 0.0, 0.5])
+
+
+def test_random_targets_scale_with_the_arm() -> None:
+    small = ArmParams(lengths=(0.3, 0.3, 0.3))
+    rng = np.random.default_rng(0)
+    for name in ("reach_point", "reach_speed", "obstacle"):
+        for _ in range(20):
+            task = sample_task(name, rng, small)
+            assert 0.4 * 0.9 - 1e-12 <= np.hypot(*task.target_point) <= 0.9 * 0.9 + 1e-12
+
+
+def test_obstacle_containing_the_start_gripper_is_rejected() -> None:
+    with pytest.raises(ValueError, match="start gripper .* inside the obstacle"):
+        make_task("obstacle", obstacle=(0.5, -2.9, 0.3))

@@ -150,3 +150,13 @@ def test_rgb_render() -> None:
     vec.step(np.zeros((2, 3)))
     frames = vec.render()
     assert len(frames) == 2 and frames[0].shape == (500, 500, 3)
+
+
+def test_reset_accepts_one_seed_per_env() -> None:
+    venv = gym.make_vec("ArmHoldingRod-v0", num_envs=3, vectorization_mode="vector_entry_point",
+                        random_task=True)
+    a, _ = venv.reset(seed=[4, 5, 6])
+    b, _ = venv.reset(seed=[4, 5, 6])
+    c, _ = venv.reset(seed=[4, 5, 7])
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a[2], c[2]) and np.array_equal(a[:2], c[:2])
