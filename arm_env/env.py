@@ -270,7 +270,8 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
     [N·m/s] of the three joints. The default bound, 1000 N·m/s, leaves room for the optimal
     controls of the default tasks (they peak near 60-90 N·m/s on the §6 tasks and 320 N·m/s on
     ``reach_state``; 75 N·m/s with the thesis's weights); shorter horizons or larger terminal
-    weights need more (``action_bound=``; :class:`ILQRPolicy` warns when its plan exceeds it). An action of the wrong shape, with a NaN or inf entry, or outside the bounds raises
+    weights need more (``action_bound=``; :class:`ILQRPolicy` warns when its plan exceeds
+    it). An action of the wrong shape, with a NaN or inf entry, or outside the bounds raises
     ``ValueError`` naming the problem (actions are not clipped). Any float dtype is accepted
     and used in float64.
 
