@@ -22,6 +22,7 @@ the native vector env), so scripts can use it like any SB3 model::
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -74,6 +75,19 @@ class ILQRPolicy:
         self.config = config or ILQRConfig()
         self.starts = starts
         base = getattr(env, "unwrapped", env)
+        if not hasattr(base, "params") or not (hasattr(base, "task") or hasattr(base, "tasks")):
+            raise TypeError(
+                f"ILQRPolicy needs an ArmHoldingRod-v0 env or its native vector env "
+                f"(gym.make_vec(..., vectorization_mode='vector_entry_point')), got "
+                f"{type(base).__name__}; for Sync/AsyncVectorEnv use one policy per sub-env")
+        space = getattr(env, "single_action_space", None) or getattr(env, "action_space", None)
+        bound = getattr(base, "action_bound", None)
+        if space is not None and bound is not None and hasattr(space, "high") \
+                and not np.allclose(np.asarray(space.high, dtype=float), bound):
+            raise ValueError(
+                f"the env's action space {space} is not the torque rate in N·m/s "
+                f"(+-{bound:g}): ILQRPolicy acts in N·m/s, so give it the env without "
+                f"action wrappers such as RescaleAction")
         self._base = base
         self.params: ArmParams = base.params
         self.vectorized = hasattr(base, "num_envs") and hasattr(base, "tasks")
@@ -103,7 +117,19 @@ class ILQRPolicy:
             inits = [best_warm_start(t, self.params, recipe="tuned")[1] for t in tasks]
             sols = solve_batch(tasks, self.params, inits, self.config)
         self.solve_count += len(tasks)
+        for sol in sols:
+            self._check_bound(sol)
         return sols
+
+    def _check_bound(self, sol: ILQRSolution) -> None:
+        bound = getattr(self._base, "action_bound", None)
+        peak = float(np.abs(sol.controls).max())
+        if bound is not None and peak > bound:
+            warnings.warn(
+                f"the iLQR plan for {sol.task.name} needs torque rates up to {peak:.4g} N·m/s, "
+                f"beyond the env's action_bound = {bound:g}: the actions are clipped, so the "
+                f"episode's return will not be -J; make the env with a larger action_bound",
+                RuntimeWarning, stacklevel=3)
 
     def _replan(self, i: int, x: np.ndarray, k: int) -> None:
         """Re-solve from ``x`` over the remaining horizon, warm-started with the closed-loop
@@ -126,6 +152,7 @@ class ILQRPolicy:
             init = old.controls[None, j:j + remaining]
         sol = solve(task, params, init[0], self.config, start="receding")
         self.solve_count += 1
+        self._check_bound(sol)
         self._plans[i] = _Plan(plan.task, k, sol)
 
     def plan_for(self, i: int = 0) -> ILQRSolution | None:

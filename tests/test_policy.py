@@ -87,3 +87,15 @@ def test_bad_arguments() -> None:
     env.reset(seed=0)
     with pytest.raises(ValueError, match="observation must have shape"):
         policy.predict(np.zeros(4))
+
+
+def test_clear_errors_for_unsupported_envs_and_a_warning_for_infeasible_plans() -> None:
+    with pytest.raises(TypeError, match="native vector env"):
+        ILQRPolicy(gym.make_vec("ArmHoldingRod-v0", num_envs=2, vectorization_mode="sync"))
+    with pytest.raises(ValueError, match="RescaleAction"):
+        ILQRPolicy(gym.wrappers.RescaleAction(gym.make("ArmHoldingRod-v0", **KW), -1.0, 1.0))
+    env = gym.make("ArmHoldingRod-v0", **KW, action_bound=5.0)
+    policy = ILQRPolicy(env, search="single")
+    obs, _ = env.reset(seed=0)
+    with pytest.warns(RuntimeWarning, match="beyond the env's action_bound"):
+        policy.predict(obs)
