@@ -44,9 +44,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--frames", type=int, default=6, help="frames per strip row")
     parser.add_argument("--no-expert", action="store_true", help="skip the iLQR row")
     args = parser.parse_args(argv)
+    if args.frames < 2:
+        parser.error(f"--frames must be >= 2, got {args.frames}")
     from PIL import Image
 
-    env = gym.make("ArmHoldingRod-v0", task=args.task, render_mode="rgb_array")
+    try:
+        env = gym.make("ArmHoldingRod-v0", task=args.task, render_mode="rgb_array")
+    except ValueError as exc:
+        parser.error(str(exc))
     space = env.action_space
     space.seed(args.seed)
     scale = 0.1 * space.high  # a random policy at 10% of the action bound

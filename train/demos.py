@@ -5,7 +5,9 @@
 1. Episode ``i`` of a run with ``--seed s`` resets ``ArmHoldingRod-v0`` (``random_task=True``)
    with the seed ``SeedSequence([s, i])``: the environment draws the target, obstacle and
    start state from :func:`arm_env.tasks.sample_task` exactly as it does for any user.
-2. The iLQR expert (:func:`arm_env.baselines.ilqr.solve`) solves that task and acts in the
+2. The iLQR expert (:func:`arm_env.baselines.expert.solve_expert`, multi-start; or one
+   :func:`arm_env.baselines.ilqr.solve` from zero control with ``--search single``) solves
+   that task and acts in the
    environment with its feedback law ``u_k = u*_k + K_k (x_k - x*_k)`` (closed loop; with no
    noise this is the optimal open-loop control). Every transition is recorded: observations
    (``N + 1``), actions, rewards, terminations, truncations and the infos of the reset and of
@@ -172,6 +174,12 @@ def expert_episode(env_kwargs: dict[str, Any], seed: int, search: str = "expert"
         solve_time = time.perf_counter() - t0
         n = sol.controls.shape[0]
         low, high = env.action_space.low, env.action_space.high
+        peak = float(np.abs(sol.controls).max())
+        if peak > float(np.min(high)):
+            warnings.warn(f"episode seed {seed}: the expert's plan needs torque rates up to "
+                          f"{peak:.4g} N·m/s, beyond the action bound {float(np.min(high)):g}; "
+                          f"its actions are clipped, so this episode is not optimal (raise the "
+                          f"env's action_bound)", RuntimeWarning, stacklevel=2)
         observations, actions, rewards, terms, truncs, infos = [obs], [], [], [], [], [info]
         for k in range(n):
             x = np.asarray(base.state, dtype=np.float64)
@@ -423,12 +431,22 @@ def validate(cfg: DemoConfig) -> None:
         raise ValueError(f"unknown task {cfg.task!r}; choose one of {list(TASK_NAMES)}")
     if cfg.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {cfg.episodes}")
+    if cfg.workers is not None and cfg.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {cfg.workers}")
+    if cfg.search not in ("expert", "single"):
+        raise ValueError(f"unknown search {cfg.search!r}; choose 'expert' or 'single'")
+    from arm_env.params import ArmParams
+
+    ArmParams(**{k: v for k, v in (("dt", cfg.dt), ("horizon", cfg.horizon)) if v is not None})
     if cfg.backend not in ("process", "ray"):
         raise ValueError(f"unknown backend {cfg.backend!r}; choose 'process' or 'ray'")
     if cfg.observation not in ("goal", "state"):
         raise ValueError(f"unknown observation {cfg.observation!r}; choose 'goal' or 'state'")
     dataset_id = cfg.resolved_id()
-    namespace, _, version = parse_dataset_id(dataset_id)
+    try:
+        namespace, _, version = parse_dataset_id(dataset_id)
+    except (TypeError, ValueError, AttributeError):  # minari's parser fails on some shapes
+        namespace, version = None, None
     if version is None or namespace is None or len(namespace) < 2:
         raise ValueError(f"dataset id {dataset_id!r} needs a namespace of >= 2 characters and "
                          f"a version, like 'arm/reach-point-expert-v0'")
