@@ -13,7 +13,7 @@ import time
 from collections.abc import Sequence
 
 COMMANDS: dict[str, tuple[str, str]] = {
-    "demo": ("arm_env.demo", "make the env, run a random, the zero and the iLQR policy, save frames"),
+    "demo": ("arm_env.demo", "run a random, the zero and the iLQR policy; save frames"),
     "reproduce": ("arm_env.baselines.reproduce", "reproduce the thesis figures 2-9"),
     "demos": ("arm_env.train.demos", "generate expert demonstrations (Minari dataset)"),
     "bc": ("arm_env.train.bc", "behaviour cloning on a demonstration dataset"),
