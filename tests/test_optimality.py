@@ -23,6 +23,7 @@ from arm_env.baselines.adjoint import cost_and_gradient, relative_gradient_norm
 from arm_env.baselines.expert import solve_experts
 from arm_env.baselines.ilqr import ILQRConfig, ILQRSolution, solve, solve_batch
 from arm_env.baselines.verify import verify_optimality
+from arm_env.costs import ObstacleBarrier
 from arm_env.dynamics import gripper_position, rollout
 
 SHORT = ArmParams(dt=1e-2)  # N = 100
@@ -68,8 +69,10 @@ def _gradient_tasks():
     e = gripper_position(params, np.array([-1.4, -1.4, -1.4] + [0.0] * 6))
     for offset, tag in ((0.36, "outside"), (0.2, "inside")):
         obs = (float(e[0] + offset), float(e[1]), 0.3)
-        yield pytest.param(make_task("obstacle", params, obstacle=obs, w1=1.0), params,
-                           id=f"obstacle-near-{tag}")
+        # make_task refuses a start inside the obstacle; build that case from a valid task
+        task = make_task("obstacle", params, obstacle=(obs[0] + 1.0, obs[1], 0.3), w1=1.0)
+        task = task.replace(obstacle=obs, running=ObstacleBarrier(obs[:2], obs[2]))
+        yield pytest.param(task, params, id=f"obstacle-near-{tag}")
     yield pytest.param(make_task("reach_state", params.replace(inertia="thesis")),
                        params.replace(inertia="thesis"), id="reach_state-thesis-inertia")
 
