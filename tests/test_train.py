@@ -129,6 +129,8 @@ def test_bc_quick(dataset: str, tmp_path) -> None:
     np.testing.assert_allclose(loaded.predict(obs)[0], policy.predict(obs)[0])
     assert loaded.predict(obs[0])[0].shape == (3,)
     assert loaded.env_kwargs["observation"] == "goal"
+    with pytest.raises(ValueError, match=r"shape \(17,\).*observation='goal'"):
+        loaded.predict(np.zeros(9))
 
 
 def test_ppo_quick(tmp_path) -> None:

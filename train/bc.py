@@ -191,6 +191,11 @@ class BCPolicy:
 
         obs = np.asarray(observation, dtype=np.float32)
         single = obs.ndim == 1
+        dim = int(np.size(self.obs_mean))
+        if obs.ndim not in (1, 2) or obs.shape[-1] != dim:
+            mode = self.env_kwargs.get("observation", "?")
+            raise ValueError(f"this BC model takes observations of shape ({dim},) or (n, {dim}) "
+                             f"(observation={mode!r}), got shape {obs.shape}")
         z = (np.atleast_2d(obs) - self.obs_mean) / self.obs_std
         with torch.no_grad():
             out = self.net(torch.from_numpy(z.astype(np.float32))).numpy()
