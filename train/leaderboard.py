@@ -814,7 +814,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--suite", default=str(SUITE_PATH), help="evaluation suite JSON")
     parser.add_argument("--out", default="results", help="output folder")
     parser.add_argument("--work", default=None,
-                        help="folder for trained models and datasets (default OUT/models)")
+                        help="folder for trained models (default OUT/models) and, unless "
+                             "$MINARI_DATASETS_PATH is set, the demonstration datasets")
     parser.add_argument("--policy", action="append", default=[], metavar="NAME=SPEC",
                         help="extra row: model file, SB3 folder or module:callable")
     parser.add_argument("--bc-demos", type=int, nargs="*", default=None,
