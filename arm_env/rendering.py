@@ -55,7 +55,7 @@ class ArmRenderer:
         self.render_mode = render_mode
         self.size = int(size)
         self.fps = int(fps)
-        self.scale = self.size / (2.0 * 1.05 * params.reach)  # px per metre
+        self.scale = self.size / (2.0 * 1.1 * params.reach)  # px per metre
         self.trail: list[tuple[float, float]] = []
         self._surface: Any = None
         self._window: Any = None
