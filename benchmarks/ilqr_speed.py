@@ -39,6 +39,7 @@ from arm_env._jit import HAVE_NUMBA
 from arm_env.baselines.ilqr import ILQRConfig, linearize, quadratize, solve, solve_batch
 from arm_env.baselines.riccati import backward_pass
 from arm_env.baselines.verify import run_ipopt, run_lbfgs
+from arm_env.baselines.warm_start import best_warm_start
 
 FULL_SOLVE_TARGET_S = 0.1
 BATCH_TARGET_PER_S = 50.0
@@ -154,7 +155,10 @@ def _set_threads(n: int) -> None:
 
 
 def bench_batch(args: argparse.Namespace) -> list[tuple[str, int, int, float, float, int, float]]:
-    """``(label, numba threads, batch, time, solves/s, median iterations, sequential /s)``."""
+    """``(label, numba threads, batch, time, solves/s, median iterations, sequential /s)``.
+
+    Each task kind runs from zero control and from the tuned warm start (its time included).
+    """
     params = ArmParams()
     rng = np.random.default_rng(0)
     out = []
@@ -162,6 +166,11 @@ def bench_batch(args: argparse.Namespace) -> list[tuple[str, int, int, float, fl
         sample_task("reach_state", rng, params, preset="thesis") for _ in range(args.batch)],
         "reach_point (default preset)": [
         sample_task("reach_point", rng, params) for _ in range(args.batch)]}
+    def warm_batch(ts: list[Any]) -> list[Any]:
+        """Tuned warm start (§5, ours) for each task, then the lock-step batch; both timed."""
+        inits = [best_warm_start(t, params, recipe="tuned")[1] for t in ts]
+        return solve_batch(ts, params, inits)
+
     for threads in _thread_counts():
         _set_threads(threads)
         for label, tasks in kinds.items():
@@ -169,6 +178,12 @@ def bench_batch(args: argparse.Namespace) -> list[tuple[str, int, int, float, fl
             t, sols = best_of(lambda ts=tasks: solve_batch(ts, params), args.batch_repeat)
             its = [s.iterations for s in sols]
             t_seq = sum(best_of(lambda tk=tk: solve(tk, params), 1)[0] for tk in tasks[:8]) / 8
+            out.append((label, threads, len(tasks), t, len(tasks) / t, int(np.median(its)),
+                        1.0 / t_seq))
+            t, sols = best_of(lambda ts=tasks: warm_batch(ts), args.batch_repeat)
+            its = [s.iterations for s in sols]
+            label = f"{label}, tuned warm start (included)"
+            t_seq = sum(best_of(lambda tk=tk: warm_batch([tk]), 1)[0] for tk in tasks[:8]) / 8
             out.append((label, threads, len(tasks), t, len(tasks) / t, int(np.median(its)),
                         1.0 / t_seq))
     _set_threads(_thread_counts()[-1])
@@ -234,7 +249,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"target full solve < {FULL_SOLVE_TARGET_S * 1e3:.0f} ms: "
               f"{'MET' if t < FULL_SOLVE_TARGET_S else 'NOT MET'} ({t * 1e3:.1f} ms)\n",
               flush=True)
-    print("## batched solving (solve_batch, lock-step; N = 1000, from zeros)")
+    print("## batched solving (solve_batch, lock-step; N = 1000, from zeros unless stated)")
     print("| tasks | numba threads | batch | time | solves/s | median iterations | "
           "one at a time, solves/s |")
     print("|---|---|---|---|---|---|---|")
