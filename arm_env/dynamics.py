@@ -122,7 +122,16 @@ def _accel_jacobian_kernel(x, k, out):
     return a0, a1, a2
 
 
+@jitable
+def _gripper_kernel(x, k):
+    """Gripper ``e^3`` (2.1) from the angles ``x[..., 0:3]`` (``k[0:3]`` are the lengths)."""
+    th0, th1, th2 = x[..., 0], x[..., 1], x[..., 2]
+    return (k[0] * np.cos(th0) + k[1] * np.cos(th1) + k[2] * np.cos(th2),
+            k[0] * np.sin(th0) + k[1] * np.sin(th1) + k[2] * np.sin(th2))
+
+
 _accel_nb = njit(_accel_kernel)
+_gripper_nb = njit(_gripper_kernel)
 _step_nb = njit(_step_kernel)
 _accel_jacobian_nb = njit(_accel_jacobian_kernel)
 
@@ -235,9 +244,8 @@ def rollout(params: ArmParams, x0: np.ndarray, controls: np.ndarray) -> np.ndarr
 
 def gripper_position(params: ArmParams, x: np.ndarray) -> np.ndarray:
     """Gripper ``e^3 = sum_k l_k (cos th_k, sin th_k)`` (2.1), shape ``(..., 2)``."""
-    theta = np.asarray(x, dtype=np.float64)[..., :3]
-    l = np.asarray(params.lengths)
-    return np.stack([(l * np.cos(theta)).sum(-1), (l * np.sin(theta)).sum(-1)], axis=-1)
+    gx, gy = _gripper_kernel(np.asarray(x, dtype=np.float64), params.constants)
+    return np.stack([gx, gy], axis=-1)
 
 
 def joint_positions(params: ArmParams, x: np.ndarray) -> np.ndarray:

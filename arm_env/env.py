@@ -101,11 +101,11 @@ def _guarded_step_numpy(x: np.ndarray, u: np.ndarray, k: np.ndarray, dt: float, 
 
 
 def gripper_xy(params: ArmParams, x: np.ndarray) -> tuple[float, float]:
-    """Gripper ``e^3`` (2.1) of one state as two floats (``dynamics.gripper_position``, scalar)."""
-    l0, l1, l2 = params.lengths
-    th0, th1, th2 = float(x[0]), float(x[1]), float(x[2])
-    return (l0 * math.cos(th0) + l1 * math.cos(th1) + l2 * math.cos(th2),
-            l0 * math.sin(th0) + l1 * math.sin(th1) + l2 * math.sin(th2))
+    """Gripper ``e^3`` (2.1) of one state as two floats (the kernel of
+    ``dynamics.gripper_position``, compiled when numba is installed)."""
+    kernel = dynamics._gripper_nb if HAVE_NUMBA else dynamics._gripper_kernel
+    gx, gy = kernel(x, params.constants)
+    return float(gx), float(gy)
 
 
 # ---------------------------------------------------------------------------- configuration

@@ -14,7 +14,6 @@ they broadcast.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -41,6 +40,8 @@ _KERNELS: dict[str, Any] = {}
 def _batch_step_factory(step_kernel: Any, parallel: bool) -> Any:
     import numba
 
+    gripper_kernel = dynamics._gripper_kernel
+
     @numba.njit(parallel=parallel)
     def batch_step(X, U, k, dt, bound, limit, check, out, diverged, gripper):
         # pragma: no cover - compiled
@@ -57,11 +58,8 @@ def _batch_step_factory(step_kernel: Any, parallel: bool) -> Any:
                 if not abs(out[i, j]) <= limit:
                     bad = True
             diverged[i] = bad
-            # gripper e^3 (2.1) of the new state, as dynamics.gripper_position
-            gx = gy = 0.0
-            for j in range(3):
-                gx += k[j] * math.cos(out[i, j])
-                gy += k[j] * math.sin(out[i, j])
+            # gripper e^3 (2.1) of the new state: the kernel of dynamics.gripper_position
+            gx, gy = gripper_kernel(out[i], k)
             gripper[i, 0] = gx
             gripper[i, 1] = gy
         return -1
