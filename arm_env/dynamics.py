@@ -123,6 +123,88 @@ def _accel_jacobian_kernel(x, k, out):
 
 
 @jitable
+def _accel_hessian_kernel(x, p, k, jac, out):
+    """out[..., 9, 9] = sum_r p[..., r] * d^2 a_r / dx dx  (full symmetric 9x9), where
+    a = ddtheta = M^-1 (tau - L) (2.4); jac is d a / dx (..., 3, 9) as written by
+    _accel_jacobian_kernel at the same x. Returns out.
+
+    With ``y = M^-1 p`` (``p . a = y . r``), ``z_i = (dM/dth_i) y`` (zero for ``i >= 3``) and
+    ``a_j = jac[..., :, j]``:
+    ``H_ij = -z_i . a_j - z_j . a_i + y . d2r/dx_i dx_j - y . (d2M/dth_i dth_j) a``.
+    The tau-tau, dtheta-tau and off-diagonal dtheta-dtheta blocks are zero.
+    """
+    cs = _trig(x)
+    c0, c1, c2 = cs[0], cs[1], cs[2]
+    c01, c02, c12, s01, s02, s12 = cs[6], cs[7], cs[8], cs[9], cs[10], cs[11]
+    w0, w1, w2 = x[..., 3], x[..., 4], x[..., 5]
+    q0, q1, q2 = w0 * w0, w1 * w1, w2 * w2
+    A01, A02, A12 = k[6], k[7], k[8]
+    e01, e02, e12 = A01 * s01, A02 * s02, A12 * s12  # -dM_pq/dth_p
+    g01, g02, g12 = A01 * c01, A02 * c02, A12 * c12  # M_pq
+    # acceleration (as _accel_kernel, sharing the trigonometry)
+    r0 = x[..., 6] - (e01 * q1 + e02 * q2 + k[9] * c0)
+    r1 = x[..., 7] - (-e01 * q0 + e12 * q2 + k[10] * c1)
+    r2 = x[..., 8] - (-e02 * q0 - e12 * q1 + k[11] * c2)
+    i00, i01, i02, i11, i12, i22 = _mass_inverse(k, c01, c02, c12)
+    a0 = i00 * r0 + i01 * r1 + i02 * r2
+    a1 = i01 * r0 + i11 * r1 + i12 * r2
+    a2 = i02 * r0 + i12 * r1 + i22 * r2
+    p0, p1, p2 = p[..., 0], p[..., 1], p[..., 2]
+    y0 = i00 * p0 + i01 * p1 + i02 * p2
+    y1 = i01 * p0 + i11 * p1 + i12 * p2
+    y2 = i02 * p0 + i12 * p1 + i22 * p2
+    # z_i . v = y . (dM/dth_i) v; coefficients of v0, v1, v2
+    z00, z01, z02 = -(e01 * y1 + e02 * y2), -e01 * y0, -e02 * y0
+    z10, z11, z12 = e01 * y1, e01 * y0 - e12 * y2, -e12 * y1
+    z20, z21, z22 = e02 * y2, e12 * y2, e02 * y0 + e12 * y1
+    # -z_i . a_j into rows 0..2 (all columns)
+    for j in range(STATE_DIM):
+        v0, v1, v2 = jac[..., 0, j], jac[..., 1, j], jac[..., 2, j]
+        out[..., 0, j] = -(z00 * v0 + z01 * v1 + z02 * v2)
+        out[..., 1, j] = -(z10 * v0 + z11 * v1 + z12 * v2)
+        out[..., 2, j] = -(z20 * v0 + z21 * v1 + z22 * v2)
+    # theta-theta: -y . (d2L + d2M a) = sum_pairs Q_pq u_pq u_pq' + diag(y_i G_i c_i)
+    Q01 = e01 * (y0 * q1 - y1 * q0) + g01 * (y0 * a1 + y1 * a0)
+    Q02 = e02 * (y0 * q2 - y2 * q0) + g02 * (y0 * a2 + y2 * a0)
+    Q12 = e12 * (y1 * q2 - y2 * q1) + g12 * (y1 * a2 + y2 * a1)
+    out[..., 0, 0] = Q01 + Q02 + y0 * k[9] * c0 + 2.0 * out[..., 0, 0]
+    out[..., 1, 1] = Q01 + Q12 + y1 * k[10] * c1 + 2.0 * out[..., 1, 1]
+    out[..., 2, 2] = Q02 + Q12 + y2 * k[11] * c2 + 2.0 * out[..., 2, 2]
+    h01 = out[..., 0, 1] + out[..., 1, 0] - Q01
+    h02 = out[..., 0, 2] + out[..., 2, 0] - Q02
+    h12 = out[..., 1, 2] + out[..., 2, 1] - Q12
+    out[..., 0, 1] = h01
+    out[..., 1, 0] = h01
+    out[..., 0, 2] = h02
+    out[..., 2, 0] = h02
+    out[..., 1, 2] = h12
+    out[..., 2, 1] = h12
+    # theta-dtheta: -y . d2L/dth_i ddth_j
+    yg01, yg02, yg12 = y0 * g01, y0 * g02, y1 * g12
+    yg10, yg20, yg21 = y1 * g01, y2 * g02, y2 * g12
+    out[..., 0, 3] += 2.0 * w0 * (yg10 + yg20)
+    out[..., 1, 3] -= 2.0 * w0 * yg10
+    out[..., 2, 3] -= 2.0 * w0 * yg20
+    out[..., 0, 4] -= 2.0 * w1 * yg01
+    out[..., 1, 4] += 2.0 * w1 * (yg01 + yg21)
+    out[..., 2, 4] -= 2.0 * w1 * yg21
+    out[..., 0, 5] -= 2.0 * w2 * yg02
+    out[..., 1, 5] -= 2.0 * w2 * yg12
+    out[..., 2, 5] += 2.0 * w2 * (yg02 + yg12)
+    for i in range(3):
+        for j in range(3, STATE_DIM):
+            out[..., j, i] = out[..., i, j]
+    # dtheta-dtheta (diagonal), dtheta-tau and tau-tau
+    for i in range(3, STATE_DIM):
+        for j in range(3, STATE_DIM):
+            out[..., i, j] = 0.0
+    out[..., 3, 3] = 2.0 * (y1 * e01 + y2 * e02)
+    out[..., 4, 4] = 2.0 * (y2 * e12 - y0 * e01)
+    out[..., 5, 5] = -2.0 * (y0 * e02 + y1 * e12)
+    return out
+
+
+@jitable
 def _gripper_kernel(x, k):
     """Gripper ``e^3`` (2.1) from the angles ``x[..., 0:3]`` (``k[0:3]`` are the lengths)."""
     th0, th1, th2 = x[..., 0], x[..., 1], x[..., 2]
@@ -134,6 +216,7 @@ _accel_nb = njit(_accel_kernel)
 _gripper_nb = njit(_gripper_kernel)
 _step_nb = njit(_step_kernel)
 _accel_jacobian_nb = njit(_accel_jacobian_kernel)
+_accel_hessian_nb = njit(_accel_hessian_kernel)
 
 
 # --------------------------------------------------------------------------- public API
@@ -303,3 +386,17 @@ def acceleration_jacobians(params: ArmParams, x: np.ndarray, parallel: bool = Fa
     else:
         _accel_jacobian_kernel(x, params.constants, out)
     return out
+
+
+def acceleration_hessian(params: ArmParams, x: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """``sum_r p_r d^2 ddtheta_r / dx dx`` (..., 9, 9) of (2.4), symmetric.
+
+    The second-order dynamics term of DDP, contracted with the weights ``p`` (..., 3) (e.g.
+    ``dt`` times the value gradient w.r.t. ``dtheta``); ``x`` (..., 9) and ``p`` broadcast.
+    """
+    x, p = _as_state(x), _as_control(p, "p")
+    shape = np.broadcast_shapes(x.shape[:-1], p.shape[:-1])
+    jac = np.empty(x.shape[:-1] + (3, STATE_DIM))
+    _accel_jacobian_kernel(x, params.constants, jac)
+    out = np.empty(shape + (STATE_DIM, STATE_DIM))
+    return _accel_hessian_kernel(x, p, params.constants, jac, out)
