@@ -13,6 +13,8 @@ import os
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 try:  # pragma: no cover - exercised by whichever path is installed
     if os.environ.get("ARM_ROD_NUMBA", "1") == "0":
         raise ImportError("disabled by ARM_ROD_NUMBA=0")
@@ -46,3 +48,18 @@ def jitable(fn: Callable[..., Any]) -> Callable[..., Any]:
 
 prange = numba.prange if HAVE_NUMBA else range
 """``numba.prange`` inside jitted code (parallel loop), ``range`` without numba."""
+
+
+def any_nonzero(w):  # no annotations: numba matches the overload by signature
+    """Whether any entry of ``w`` is nonzero: a scalar test in compiled code, ``np.any`` on
+    the batched numpy path (where ``w`` may hold one weight per stacked task)."""
+    return bool(np.any(np.asarray(w) != 0.0))
+
+
+if HAVE_NUMBA:
+
+    @numba.extending.overload(any_nonzero)
+    def _any_nonzero_overload(w):
+        if isinstance(w, numba.types.Number):
+            return lambda w: w != 0.0
+        return lambda w: np.any(w != 0.0)

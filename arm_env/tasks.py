@@ -13,6 +13,7 @@ documented random distribution.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -27,6 +28,8 @@ from arm_env.costs import (
     StateError,
     SumOfTerms,
     TwistPenalty,
+    cost_derivatives,
+    pack,
 )
 from arm_env.dynamics import gripper_position, gripper_velocity
 from arm_env.params import ArmParams
@@ -74,6 +77,23 @@ class Task:
     _twist: TwistPenalty = field(default_factory=TwistPenalty, repr=False, compare=False)
 
     # ------------------------------------------------------------------ cost (3.5)
+    @functools.cached_property
+    def running_spec(self) -> np.ndarray | None:
+        """Cost vector (:mod:`arm_env.costs`) of ``w1 q + w_twist <x, Qhat x>``, or ``None``
+        where a term has no cost-vector form (a user-defined :class:`CostTerm`)."""
+        try:
+            return pack([(self.running, self.w1), (self._twist, self.w_twist)])
+        except (NotImplementedError, ValueError):
+            return None
+
+    @functools.cached_property
+    def terminal_spec(self) -> np.ndarray | None:
+        """Cost vector of ``w_final q_final`` (``None`` as for :attr:`running_spec`)."""
+        try:
+            return pack([(self.terminal, self.w_final)])
+        except (NotImplementedError, ValueError):
+            return None
+
     def running_cost(self, params: ArmParams, x: np.ndarray) -> np.ndarray:
         """``w1 q(x) + w_twist <x, Qhat x>`` (not yet multiplied by ``dt``)."""
         return self.running_derivatives(params, x, order=0)[0]
@@ -84,6 +104,9 @@ class Task:
 
         ``gauss_newton``: positive semi-definite Hessians (see :class:`CostTerm`). ``scale``
         multiplies all three (the solver passes ``dt``), saving a pass over the arrays."""
+        spec = self.running_spec
+        if spec is not None:
+            return cost_derivatives(params, spec, x, order, gauss_newton, scale)
         x = np.asarray(x, dtype=np.float64)
         parts = [None, None, None]
         for weight, term in ((self.w1, self.running), (self.w_twist, self._twist)):
@@ -103,11 +126,14 @@ class Task:
 
     def terminal_cost(self, params: ArmParams, x: np.ndarray) -> np.ndarray:
         """``w_final q_final(x)``."""
-        return self.w_final * self.terminal.value(params, np.asarray(x, dtype=np.float64))
+        return self.terminal_derivatives(params, x, order=0)[0]
 
     def terminal_derivatives(self, params: ArmParams, x: np.ndarray, order: int = 2,
                              gauss_newton: bool = False):
         """Value, gradient and Hessian of ``w_final q_final``."""
+        spec = self.terminal_spec
+        if spec is not None:
+            return cost_derivatives(params, spec, x, order, gauss_newton)
         v, g, h = self.terminal.derivatives(params, np.asarray(x, dtype=np.float64), order,
                                             gauss_newton)
         w = self.w_final
