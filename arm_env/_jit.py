@@ -34,6 +34,9 @@ def njit(fn: Callable[..., Any] | None = None, **kwargs: Any) -> Any:
         if not HAVE_NUMBA:
             return f
         kwargs.setdefault("cache", True)
+        # numpy's semantics (x / 0 -> inf, no ZeroDivisionError), as on the numpy path; it
+        # also spares the zero test before every division (~10 % on the solver's passes)
+        kwargs.setdefault("error_model", "numpy")
         return numba.njit(**kwargs)(f)
 
     return wrap(fn) if fn is not None else wrap

@@ -25,10 +25,14 @@ CONTROL_DIM = 3
 # --------------------------------------------------------------------------- kernels
 @jitable
 def _trig(x):
+    """Cosines and sines of the angles and of their differences (``cos(a - b) = ca cb + sa sb``,
+    ``sin(a - b) = sa cb - ca sb``: six transcendental calls instead of twelve)."""
     th0, th1, th2 = x[..., 0], x[..., 1], x[..., 2]
-    d01, d02, d12 = th0 - th1, th0 - th2, th1 - th2
-    return (np.cos(th0), np.cos(th1), np.cos(th2), np.sin(th0), np.sin(th1), np.sin(th2),
-            np.cos(d01), np.cos(d02), np.cos(d12), np.sin(d01), np.sin(d02), np.sin(d12))
+    c0, c1, c2 = np.cos(th0), np.cos(th1), np.cos(th2)
+    s0, s1, s2 = np.sin(th0), np.sin(th1), np.sin(th2)
+    return (c0, c1, c2, s0, s1, s2,
+            c0 * c1 + s0 * s1, c0 * c2 + s0 * s2, c1 * c2 + s1 * s2,
+            s0 * c1 - c0 * s1, s0 * c2 - c0 * s2, s1 * c2 - c1 * s2)
 
 
 @jitable
@@ -48,7 +52,12 @@ def _mass_inverse(k, c01, c02, c12):
 @jitable
 def _accel_kernel(x, k):
     """``ddtheta = M^-1 (tau - L)`` (2.4); returns the three components and ``M^-1``."""
-    cs = _trig(x)
+    return _accel_from_trig(x, k, _trig(x))
+
+
+@jitable
+def _accel_from_trig(x, k, cs):
+    """:func:`_accel_kernel` given ``cs = _trig(x)``."""
     c0, c1, c2, c01, c02, c12, s01, s02, s12 = cs[0], cs[1], cs[2], cs[6], cs[7], cs[8], \
         cs[9], cs[10], cs[11]
     w0, w1, w2 = x[..., 3], x[..., 4], x[..., 5]
@@ -84,10 +93,17 @@ def _accel_jacobian_kernel(x, k, out):
     ``da/dth_j = -M^-1 (dL/dth_j + (dM/dth_j) a)``.
     """
     cs = _trig(x)
+    return _accel_jacobian_from(x, k, cs, _accel_from_trig(x, k, cs), out)
+
+
+@jitable
+def _accel_jacobian_from(x, k, cs, am, out):
+    """:func:`_accel_jacobian_kernel` given ``cs = _trig(x)`` and
+    ``am = _accel_from_trig(x, k, cs)`` (the acceleration and ``M^-1``)."""
     s0, s1, s2 = cs[3], cs[4], cs[5]
     c01, c02, c12, s01, s02, s12 = cs[6], cs[7], cs[8], cs[9], cs[10], cs[11]
     w0, w1, w2 = x[..., 3], x[..., 4], x[..., 5]
-    a0, a1, a2, i00, i01, i02, i11, i12, i22 = _accel_kernel(x, k)
+    a0, a1, a2, i00, i01, i02, i11, i12, i22 = am
     A01, A02, A12 = k[6], k[7], k[8]
     # T[i][j] = dL_i/dth_j + (dM/dth_j a)_i
     T01 = -A01 * c01 * w1 * w1 + A01 * s01 * a1
@@ -134,6 +150,13 @@ def _accel_hessian_kernel(x, p, k, jac, out):
     The tau-tau, dtheta-tau and off-diagonal dtheta-dtheta blocks are zero.
     """
     cs = _trig(x)
+    return _accel_hessian_from(x, p, k, jac, cs, _accel_from_trig(x, k, cs), out)
+
+
+@jitable
+def _accel_hessian_from(x, p, k, jac, cs, am, out):
+    """:func:`_accel_hessian_kernel` given ``cs = _trig(x)`` and
+    ``am = _accel_from_trig(x, k, cs)`` (the solver computes both once per state)."""
     c0, c1, c2 = cs[0], cs[1], cs[2]
     c01, c02, c12, s01, s02, s12 = cs[6], cs[7], cs[8], cs[9], cs[10], cs[11]
     w0, w1, w2 = x[..., 3], x[..., 4], x[..., 5]
@@ -141,14 +164,7 @@ def _accel_hessian_kernel(x, p, k, jac, out):
     A01, A02, A12 = k[6], k[7], k[8]
     e01, e02, e12 = A01 * s01, A02 * s02, A12 * s12  # -dM_pq/dth_p
     g01, g02, g12 = A01 * c01, A02 * c02, A12 * c12  # M_pq
-    # acceleration (as _accel_kernel, sharing the trigonometry)
-    r0 = x[..., 6] - (e01 * q1 + e02 * q2 + k[9] * c0)
-    r1 = x[..., 7] - (-e01 * q0 + e12 * q2 + k[10] * c1)
-    r2 = x[..., 8] - (-e02 * q0 - e12 * q1 + k[11] * c2)
-    i00, i01, i02, i11, i12, i22 = _mass_inverse(k, c01, c02, c12)
-    a0 = i00 * r0 + i01 * r1 + i02 * r2
-    a1 = i01 * r0 + i11 * r1 + i12 * r2
-    a2 = i02 * r0 + i12 * r1 + i22 * r2
+    a0, a1, a2, i00, i01, i02, i11, i12, i22 = am
     p0, p1, p2 = p[..., 0], p[..., 1], p[..., 2]
     y0 = i00 * p0 + i01 * p1 + i02 * p2
     y1 = i01 * p0 + i11 * p1 + i12 * p2

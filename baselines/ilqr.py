@@ -1,38 +1,44 @@
-r"""The thesis's iLQR (§4) for the arm, batched over problems.
+r"""The thesis's iLQR (§4) for the arm, with DDP's second-order dynamics term as an option.
 
 Problem (3.5): minimize ``J(u) = w_final q_final(x^{N+1}) + sum_k (l(x^k) + w2 |u^k|^2) dt``
 over ``u^1..u^N`` subject to the Euler dynamics (3.4) from ``x^1``. Each iteration:
 
-1. :func:`linearize` the dynamics along the reference ``(xbar, ubar)`` (exact ``f_x, f_u``) and
-   :func:`quadratize` the cost (4.2)-(4.3) in ``dx, du``;
-2. :func:`~arm_env.baselines.riccati.backward_pass` (4.9)-(4.10) with the regularization
-   ``mu`` (4.12) gives ``du^k = K^k dx^k + d^k``;
-3. :func:`~arm_env.baselines.forward.forward_pass` on the nonlinear dynamics with
-   ``eta = 1, gamma, gamma^2, ...`` until the ratio of actual to expected decrease lies in
-   ``[xi1, xi2]`` (4.13);
+1. linearize the dynamics along the reference ``(xbar, ubar)`` (exact ``f_x, f_u``) and expand
+   the cost to second order (4.2)-(4.3) in ``dx, du``; with ``second_order`` (DDP, Mayne 1966)
+   add the dynamics' curvature ``sum_i v'_i f_i,xx`` to ``Q_xx``;
+2. the backward pass (4.9)-(4.10) with the regularization ``mu`` (4.12) gives
+   ``du^k = K^k dx^k + d^k``;
+3. the forward pass on the nonlinear dynamics with ``eta = 1, gamma, gamma^2, ...`` until the
+   ratio of actual to expected decrease lies in ``[xi1, xi2]`` (4.13);
 4. stop by (4.1) ``|J(ubar) - J(ubar + du)| < eps`` (``stop="thesis"``), or when the expected
    decrease of a full step falls below ``expected_tol * max(1, J)`` (``stop="expected"``, the
    default: (4.1) can fire on a plateau, SPEC §6).
 
-Where ``Q_uu + mu I`` is not positive definite (the obstacle barrier's Hessian is indefinite)
-or the line search fails, ``mu`` grows by ``mu_growth`` and the pass is repeated; after an
-accepted step it shrinks back towards ``config.mu``. Several problems are solved in lock-step
-(:func:`solve_batch`): linearization is one batched call, backward and forward passes run
-in parallel over problems.
+Where ``Q_uu + mu I`` is not positive definite (the obstacle barrier's Hessian and DDP's term
+are indefinite) or the line search fails, ``mu`` grows (``ILQRConfig.mu_growth``) and the pass
+is repeated; after an accepted step it shrinks back towards ``config.mu``.
+
+With numba, steps 1-2 are one compiled pass (:func:`~arm_env.baselines.riccati.backward_pass_arm`:
+Jacobians, cost expansion and Riccati recursion per time step, nothing stored) and step 3 one
+compiled rollout that also sums the cost; both release the GIL, so :func:`solve_batch` solves
+problems on parallel threads, each at its own pace. ``backend="numpy"`` runs the same
+iteration with batched numpy kernels and a per-step numpy Riccati recursion.
 """
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from arm_env._jit import HAVE_NUMBA
-from arm_env.baselines.forward import forward_pass
-from arm_env.baselines.riccati import PARALLEL_MIN_BATCH, backward_pass, backward_pass_arm
-from arm_env.dynamics import acceleration_jacobians, step_jacobians
+from arm_env.baselines.forward import forward_pass, forward_pass_arm
+from arm_env.baselines.riccati import backward_pass_arm, backward_pass_numpy
+from arm_env.dynamics import acceleration_hessian, step_jacobians
 from arm_env.params import ArmParams
 from arm_env.tasks import Task
 
@@ -50,17 +56,22 @@ class ILQRConfig:
             max(1, |J|)``) or ``"thesis"`` (stop rule (4.1) with ``eps``).
         expected_tol: relative tolerance of the ``"expected"`` rule.
         mu: regularization (4.12) (thesis ``1e-8``), also the floor of the adaptive ``mu``.
-        mu_growth: factor applied to ``mu`` when ``Q_uu`` is not positive definite or the
-            line search fails.
+        mu_growth: ``Delta_0`` of the adaptive ``mu``: where ``Q_uu + mu I`` is not positive
+            definite or the line search fails, ``Delta = max(Delta_0, Delta Delta_0)`` and
+            ``mu = max(mu Delta, r_uu)`` (Tassa, Erez & Todorov 2012, with a first jump to
+            ``r_uu = 2 w2 dt``, the effort Hessian, below which ``mu`` changes nothing); after
+            an accepted step ``Delta = 1``, ``mu = max(config.mu, mu / Delta_0)``.
         mu_max: give up (``stop_reason="regularization"``) beyond this ``mu``.
         xi1, xi2: acceptance interval (4.13) of the line search (thesis ``0.1, 10``).
         gamma: step shrink factor of the line search (``< 1``).
         eta_min: smallest step tried before the line search counts as failed.
         max_iter: iteration limit.
         backend: ``"auto"`` (numba if installed), ``"numba"`` or ``"numpy"``.
-        parallel: run the compiled passes of a batch of problems in parallel (numba threads,
-            for batches of at least ``riccati.PARALLEL_MIN_BATCH`` problems).
-        batch_chunk: :func:`solve_batch` runs at most this many problems in lock-step.
+        second_order: add DDP's second-order dynamics term ``sum_i v'_i f_i,xx`` to ``Q_xx``
+            (default; about half the iterations of iLQR on these problems, same optima).
+            ``False`` is the thesis's iLQR.
+        parallel: :func:`solve_batch` solves problems on parallel threads (compiled backend).
+        threads: number of threads (``0``: numba's thread count, else the CPU count).
         hessian: ``"exact"`` (the second-order expansion (4.3) as the thesis writes it) or
             ``"gauss_newton"`` (positive semi-definite cost Hessians; same optimum).
         regularization: ``"control"`` (``Q_uu + mu I``, (4.12)) or ``"state"`` (``S + mu I``
@@ -72,7 +83,7 @@ class ILQRConfig:
     stop: str = "expected"
     expected_tol: float = 1e-10
     mu: float = 1e-8
-    mu_growth: float = 10.0
+    mu_growth: float = 2.0
     mu_max: float = 1e10
     xi1: float = 0.1
     xi2: float = 10.0
@@ -80,9 +91,10 @@ class ILQRConfig:
     eta_min: float = 1e-8
     max_iter: int = 500
     backend: str = "auto"
+    second_order: bool = True
     hessian: str = "exact"
     parallel: bool = True
-    batch_chunk: int = 8
+    threads: int = 0
     regularization: str = "control"
     keep_history: bool = False
 
@@ -98,8 +110,8 @@ class ILQRConfig:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.mu_growth <= 1:
             raise ValueError(f"mu_growth must be > 1, got {self.mu_growth}")
-        if int(self.batch_chunk) < 1:
-            raise ValueError(f"batch_chunk must be >= 1, got {self.batch_chunk}")
+        if int(self.threads) < 0:
+            raise ValueError(f"threads must be >= 0, got {self.threads}")
         if int(self.max_iter) < 0:
             raise ValueError(f"max_iter must be >= 0, got {self.max_iter}")
         if self.regularization not in ("control", "state"):
@@ -204,166 +216,175 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
                 initial_controls: Sequence[np.ndarray | None] | None = None,
                 config: ILQRConfig | None = None,
                 starts: Sequence[str] | None = None) -> list[ILQRSolution]:
-    """Solve several problems in lock-step (shared linearization, parallel passes)."""
+    """Solve several problems, on parallel threads (``config.parallel``, compiled backend).
+
+    Each problem runs its own iterations (no lock-step), so a slow problem holds up no other;
+    the results are those of :func:`solve` on each problem alone.
+    """
     params = params or ArmParams()
     config = config or ILQRConfig()
     tasks = list(tasks)
     if not tasks:
         return []
-    chunk = int(config.batch_chunk)
-    if len(tasks) > chunk:  # lock-step in cache-sized chunks: (B, N, 9, 9) Hessians add up
-        inits = list(initial_controls) if initial_controls is not None else [None] * len(tasks)
-        names_ = list(starts) if starts is not None else [None] * len(tasks)
-        out: list[ILQRSolution] = []
-        for i in range(0, len(tasks), chunk):
-            sub_names = names_[i:i + chunk]
-            out += solve_batch(tasks[i:i + chunk], params, inits[i:i + chunk], config,
-                               None if starts is None else sub_names)
-        return out
     for t in tasks:
         if not isinstance(t, Task):
             raise TypeError(f"tasks must be arm_env.tasks.Task instances, got {type(t).__name__}")
     B, N = len(tasks), params.n_steps
     if initial_controls is None:
         initial_controls = [None] * B
+    initial_controls = list(initial_controls)
     if len(initial_controls) != B:
         raise ValueError(f"got {len(initial_controls)} initial controls for {B} tasks")
+    inits = [np.zeros((N, 3)) if u is None else _check_controls(u, N, "initial_controls")
+             for u in initial_controls]
     names = list(starts) if starts is not None else [
         "zeros" if u is None else "given" for u in initial_controls]
-    t0 = time.perf_counter()
-    U = np.stack([np.zeros((N, 3)) if u is None else _check_controls(u, N, "initial_controls")
-                  for u in initial_controls])
-    x0 = np.stack([np.asarray(t.x_start, dtype=np.float64) for t in tasks])
-    X = open_loop_rollout(params, x0, U, config.backend)
-    J = np.array([evaluate(t, params, X[b], U[b]) for b, t in enumerate(tasks)])
-    if not np.all(np.isfinite(J)):
-        raise ValueError("the initial controls make the arm diverge (non-finite cost)")
-    history = [[float(j)] for j in J]
-    state_hist = [[X[b].copy()] if config.keep_history else [] for b in range(B)]
-    mu = np.full(B, config.mu)
-    active = np.ones(B, dtype=bool)
-    iterations = np.zeros(B, dtype=int)
-    reasons = ["max_iter"] * B
-    K = np.zeros((B, N, 3, 9))
-    expected = np.full(B, np.nan)
-    k_consts, dt = params.constants, params.dt
     if config.backend == "numba" and not HAVE_NUMBA:
         raise ValueError("backend='numba' needs numba: pip install arm-holding-rod[fast]")
     compiled = HAVE_NUMBA and config.backend != "numpy"
-    par = config.parallel
+    if compiled:
+        for t in tasks:
+            if t.running_spec is None or t.terminal_spec is None:
+                raise ValueError(f"task {t.name!r} has a cost term without a compiled form "
+                                 "(arm_env.costs.CostTerm._slots); use backend='numpy'")
 
+    def one(b: int) -> ILQRSolution:
+        return _solve_one(tasks[b], params, inits[b], config, names[b], compiled)
+
+    threads = _thread_count(config) if compiled and config.parallel else 1
+    if threads <= 1 or B == 1:
+        return [one(b) for b in range(B)]
+    with ThreadPoolExecutor(max_workers=min(threads, B)) as pool:
+        return list(pool.map(one, range(B)))
+
+
+def _thread_count(config: ILQRConfig) -> int:
+    if config.threads:
+        return int(config.threads)
+    if HAVE_NUMBA:
+        import numba
+
+        return int(numba.get_num_threads())
+    return os.cpu_count() or 1
+
+
+class _Passes:
+    """Backward and forward passes of one problem, compiled or in numpy."""
+
+    def __init__(self, task: Task, params: ArmParams, config: ILQRConfig, compiled: bool):
+        self.task, self.params, self.config, self.compiled = task, params, config, compiled
+        self.gn = config.hessian == "gauss_newton"
+        self.reg_state = config.regularization == "state"
+        self.x0 = np.asarray(task.x_start, dtype=np.float64)
+
+    def cost(self, X: np.ndarray, U: np.ndarray) -> float:
+        return evaluate(self.task, self.params, X, U)
+
+    def backward(self, X: np.ndarray, U: np.ndarray, mu: float):
+        """``K, d, fail (-1: success), dv1, dv2`` along ``(X, U)``."""
+        t, p, cfg = self.task, self.params, self.config
+        if self.compiled:
+            return backward_pass_arm(X, U, t.running_spec, t.terminal_spec, p, t.w2, self.gn,
+                                     cfg.second_order, mu, self.reg_state)
+        fx, fu = linearize(p, X)
+        q = quadratize(t, p, X, U, self.gn)
+        hess = None
+        if cfg.second_order:
+            eye = np.eye(3)
+            hess = np.stack([acceleration_hessian(p, X[:-1], eye[r]) for r in range(3)],
+                            axis=1)[None]
+        K, d, fail, dv1, dv2 = backward_pass_numpy(
+            fx[None], fu[None], *(np.asarray(a)[None] for a in q), np.array([mu]),
+            reg_state=self.reg_state, accel_hessians=hess, dt=p.dt)
+        return K[0], d[0], int(fail[0]), float(dv1[0]), float(dv2[0])
+
+    def forward(self, X: np.ndarray, U: np.ndarray, K: np.ndarray, d: np.ndarray, eta: float):
+        """New trajectory ``(X, U)`` for step ``eta`` and its cost (``inf`` if it diverged)."""
+        t, p = self.task, self.params
+        if self.compiled:
+            Xn, Un, _, Jn = forward_pass_arm(self.x0, X, U, K, d, eta, t.running_spec,
+                                             t.terminal_spec, p, t.w2)
+            return Xn, Un, Jn
+        Xn, Un, ok = forward_pass(self.x0[None], X[None], U[None], K[None], d[None],
+                                  np.array([eta]), p.constants, p.dt, backend="numpy")
+        return Xn[0], Un[0], (self.cost(Xn[0], Un[0]) if ok[0] else np.inf)
+
+
+def _solve_one(task: Task, params: ArmParams, U: np.ndarray, config: ILQRConfig, name: str,
+               compiled: bool) -> ILQRSolution:
+    """iLQR (§4) on one problem; see the module docstring."""
+    t0 = time.perf_counter()
+    passes = _Passes(task, params, config, compiled)
+    N = params.n_steps
+    X = open_loop_rollout(params, passes.x0[None], U[None], config.backend)[0]
+    J = passes.cost(X, U)
+    if not np.isfinite(J):
+        raise ValueError("the initial controls make the arm diverge (non-finite cost)")
+    history = [float(J)]
+    state_hist = [X.copy()] if config.keep_history else []
+    mu, iterations, reason = config.mu, 0, "max_iter"
+    growth, delta = config.mu_growth, 1.0
+    mu_jump = 2.0 * task.w2 * params.dt  # r_uu; S + mu I adds mu f_u'f_u = mu dt^2 to Q_uu
+    if config.regularization == "state":
+        mu_jump /= params.dt**2
+    K = np.zeros((N, 3, 9))
+    expected = np.nan
     for _ in range(int(config.max_iter)):
-        idx = np.flatnonzero(active)
-        if idx.size == 0:
-            break
-        if compiled:
-            jac = acceleration_jacobians(params, _take(X, idx)[:, :-1],
-                                         parallel=par and idx.size >= PARALLEL_MIN_BATCH)
-        else:
-            fx, fu = linearize(params, _take(X, idx))
-        quad = [quadratize(tasks[b], params, X[b], U[b], config.hessian == "gauss_newton")
-                for b in idx]
-        if len(quad) == 1:  # views, no copies
-            lx, lxx, lu, luu, vN, SN = (np.asarray(a)[None] for a in quad[0])
-        else:
-            lx, lxx, lu, luu, vN, SN = (np.stack([q[i] for q in quad]) for i in range(6))
         # backward pass, raising mu where Q_uu is not positive definite
-        todo = np.arange(idx.size)
-        Kb = db = dv1 = dv2 = None
-        while todo.size:
-            sel = todo
-            reg_state = config.regularization == "state"
-            if compiled:
-                res = backward_pass_arm(jac[sel], dt, lx[sel], lxx[sel], lu[sel], luu[sel],
-                                        vN[sel], SN[sel], mu[idx[sel]], reg_state, par)
-            else:
-                res = backward_pass(fx[sel], fu[sel], lx[sel], lxx[sel], lu[sel], luu[sel],
-                                    vN[sel], SN[sel], mu[idx[sel]], backend="numpy",
-                                    reg_state=reg_state)
-            if Kb is None:  # first pass: all problems
-                Kb, db, dv1, dv2 = res[0], res[1], res[3], res[4]
-            else:
-                Kb[sel], db[sel], dv1[sel], dv2[sel] = res[0], res[1], res[3], res[4]
-            failed = res[2] >= 0
-            mu[idx[sel[failed]]] *= config.mu_growth
-            over = sel[failed][mu[idx[sel[failed]]] > config.mu_max]
-            for j in over:
-                active[idx[j]] = False
-                reasons[idx[j]] = "regularization"
-            todo = np.array([j for j in sel[failed] if active[idx[j]]], dtype=int)
-        keep = active[idx]
-        idx, Kb, db, dv1, dv2 = idx[keep], Kb[keep], db[keep], dv1[keep], dv2[keep]
-        if idx.size == 0:
-            continue
-        expected[idx] = -(dv1 + dv2)
-        # stop rule on the expected decrease of a full step
-        if config.stop == "expected":
-            small = expected[idx] <= config.expected_tol * np.maximum(1.0, np.abs(J[idx]))
-            for j in np.flatnonzero(small):
-                b = idx[j]
-                active[b] = False
-                reasons[b] = "expected_decrease"
-                K[b] = Kb[j]
-            idx, Kb, db, dv1, dv2 = (a[~small] for a in (idx, Kb, db, dv1, dv2))
-            if idx.size == 0:
-                continue
+        while True:
+            Kb, db, fail, dv1, dv2 = passes.backward(X, U, mu)
+            if fail < 0:
+                break
+            delta = max(growth, delta * growth)
+            mu = max(mu * delta, mu_jump)
+            if mu > config.mu_max:
+                reason = "regularization"
+                break
+        if fail >= 0:
+            break
+        expected = -(dv1 + dv2)
+        if config.stop == "expected" and expected <= config.expected_tol * max(1.0, abs(J)):
+            K, reason = Kb, "expected_decrease"
+            break
         # line search (4.13)
-        eta = np.ones(idx.size)
-        pending = np.arange(idx.size)
-        while pending.size:
-            p = pending
-            ip = idx[p]
-            Xn, Un, ok = forward_pass(_take(x0, ip), _take(X, ip), _take(U, ip), _take(Kb, p),
-                                      _take(db, p), eta[p], k_consts, dt,
-                                      backend=config.backend, parallel=par)
-            still = []
-            for j, (xs, us, fine) in enumerate(zip(Xn, Un, ok)):
-                q = p[j]
-                b = idx[q]
-                Jn = evaluate(tasks[b], params, xs, us) if fine else np.inf
-                exp_dec = -(eta[q] * dv1[q] + eta[q] ** 2 * dv2[q])
-                actual = J[b] - Jn
-                ratio = actual / exp_dec if exp_dec > 0 else (1.0 if actual >= 0 else -np.inf)
-                if np.isfinite(Jn) and config.xi1 <= ratio <= config.xi2:
-                    X[b], U[b], K[b] = xs, us, Kb[q]
-                    J[b] = Jn
-                    iterations[b] += 1
-                    history[b].append(float(Jn))
-                    if config.keep_history:
-                        state_hist[b].append(xs.copy())
-                    mu[b] = max(config.mu, mu[b] / config.mu_growth)
-                    rel = config.expected_tol * max(1.0, abs(Jn))
-                    if config.stop == "thesis" and abs(actual) < config.eps:
-                        active[b], reasons[b] = False, "thesis_eps"
-                    elif config.stop == "expected" and abs(actual) < rel:
-                        active[b], reasons[b] = False, "cost_change"
-                elif eta[q] * config.gamma < config.eta_min:
-                    mu[b] *= config.mu_growth  # line search failed: regularize and retry
-                    if mu[b] > config.mu_max:
-                        active[b], reasons[b] = False, "line_search"
-                else:
-                    eta[q] *= config.gamma
-                    still.append(q)
-            pending = np.array(still, dtype=int)
-
-    elapsed = time.perf_counter() - t0
-    out = []
-    for b, t in enumerate(tasks):
-        terms = {k: float(v) for k, v in t.cost_terms(params, X[b], U[b]).items()}
-        out.append(ILQRSolution(
-            task=t, params=params, controls=U[b].copy(), states=X[b].copy(), gains=K[b].copy(),
-            cost=float(J[b]), cost_terms=terms, cost_history=history[b],
-            iterations=int(iterations[b]), stop_reason=reasons[b], time_s=elapsed,
-            start=names[b], expected_decrease=float(expected[b]), state_history=state_hist[b]))
-    return out
-
-
-def _take(a: np.ndarray, index: np.ndarray) -> np.ndarray:
-    """``a[index]``, without the copy when ``index`` is ``0, 1, ..., len(a) - 1``."""
-    if index.size == a.shape[0] and (index.size == 0 or (index[0] == 0 and
-                                                         index[-1] == index.size - 1)):
-        return a
-    return a[index]
+        eta, accepted = 1.0, False
+        while True:
+            Xn, Un, Jn = passes.forward(X, U, Kb, db, eta)
+            exp_dec = -(eta * dv1 + eta**2 * dv2)
+            actual = J - Jn
+            ratio = actual / exp_dec if exp_dec > 0 else (1.0 if actual >= 0 else -np.inf)
+            if np.isfinite(Jn) and config.xi1 <= ratio <= config.xi2:
+                accepted = True
+                break
+            if eta * config.gamma < config.eta_min:
+                break
+            eta *= config.gamma
+        if not accepted:  # line search failed: regularize and retry
+            delta = max(growth, delta * growth)
+            mu = max(mu * delta, mu_jump)
+            if mu > config.mu_max:
+                reason = "line_search"
+                break
+            continue
+        X, U, K, J = Xn, Un, Kb, Jn
+        iterations += 1
+        history.append(float(Jn))
+        if config.keep_history:
+            state_hist.append(Xn.copy())
+        delta = 1.0
+        mu = max(config.mu, mu / growth)
+        if config.stop == "thesis" and abs(actual) < config.eps:
+            reason = "thesis_eps"
+            break
+        if config.stop == "expected" and abs(actual) < config.expected_tol * max(1.0, abs(Jn)):
+            reason = "cost_change"
+            break
+    terms = {k: float(v) for k, v in task.cost_terms(params, X, U).items()}
+    return ILQRSolution(
+        task=task, params=params, controls=U.copy(), states=X.copy(), gains=K.copy(),
+        cost=float(J), cost_terms=terms, cost_history=history, iterations=iterations,
+        stop_reason=reason, time_s=time.perf_counter() - t0, start=name,
+        expected_decrease=float(expected), state_history=state_hist)
 
 
 def open_loop_rollout(params: ArmParams, x0: np.ndarray, U: np.ndarray,

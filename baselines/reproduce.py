@@ -87,8 +87,10 @@ POINT_FIGURES = (("6", "reach_point"), ("7", "reach_speed"), ("8", "obstacle"),
 
 
 def thesis_config(**changes: object) -> ILQRConfig:
-    """iLQR as the thesis runs it: stop rule (4.1) with ``eps = 1e-2``, history kept."""
-    base: dict[str, object] = {"stop": "thesis", "eps": THESIS_EPS, "keep_history": True}
+    """iLQR as the thesis runs it: no second-order dynamics term, stop rule (4.1) with
+    ``eps = 1e-2``, history kept."""
+    base: dict[str, object] = {"stop": "thesis", "eps": THESIS_EPS, "keep_history": True,
+                               "second_order": False}
     base.update(changes)
     return ILQRConfig(**base)  # type: ignore[arg-type]
 

@@ -23,6 +23,8 @@ from __future__ import annotations
 import numpy as np
 
 from arm_env._jit import HAVE_NUMBA, njit, prange
+from arm_env.costs import WEIGHT_SLOTS, _cost_kernel
+from arm_env.dynamics import _accel_from_trig, _accel_hessian_from, _accel_jacobian_from, _trig
 
 
 @njit
@@ -32,25 +34,25 @@ def _cholesky_solve3(Q, rhs, out):
     if not a00 > 0.0:
         return False
     l00 = np.sqrt(a00)
-    l10 = Q[1, 0] / l00
-    l20 = Q[2, 0] / l00
+    r00 = 1.0 / l00
+    l10 = Q[1, 0] * r00
+    l20 = Q[2, 0] * r00
     a11 = Q[1, 1] - l10 * l10
     if not a11 > 0.0:
         return False
-    l11 = np.sqrt(a11)
-    l21 = (Q[2, 1] - l20 * l10) / l11
+    r11 = 1.0 / np.sqrt(a11)
+    l21 = (Q[2, 1] - l20 * l10) * r11
     a22 = Q[2, 2] - l20 * l20 - l21 * l21
     if not a22 > 0.0:
         return False
-    l22 = np.sqrt(a22)
+    r22 = 1.0 / np.sqrt(a22)
     for j in range(rhs.shape[1]):
-        y0 = rhs[0, j] / l00
-        y1 = (rhs[1, j] - l10 * y0) / l11
-        y2 = (rhs[2, j] - l20 * y0 - l21 * y1) / l22
-        x2 = y2 / l22
-        x1 = (y1 - l21 * x2) / l11
-        x0 = (y0 - l10 * x1 - l20 * x2) / l00
-        out[0, j] = x0
+        y0 = rhs[0, j] * r00
+        y1 = (rhs[1, j] - l10 * y0) * r11
+        y2 = (rhs[2, j] - l20 * y0 - l21 * y1) * r22
+        x2 = y2 * r22
+        x1 = (y1 - l21 * x2) * r11
+        out[0, j] = (y0 - l10 * x1 - l20 * x2) * r00
         out[1, j] = x1
         out[2, j] = x2
     return True
@@ -62,45 +64,38 @@ def _gains_and_value(k, Qx, Qu, Qxx, Quu, Qux, Qreg, rhs, sol, K, d, v, S):
     ``Qreg`` and ``rhs = [Q_ux | Q_u]``), the expected-decrease terms, and ``v, S`` in place.
 
     Returns ``(ok, d'Q_u, d'Q_uu d / 2)``; ``ok`` is False where ``Qreg`` is not positive
-    definite.
+    definite. ``sol`` holds ``-[K | d]`` afterwards.
     """
     nx, nu = Qx.shape[0], Qu.shape[0]
     if not _cholesky_solve3(Qreg, rhs, sol):
         return False, 0.0, 0.0
+    for i in range(nu):
+        for j in range(nx + 1):
+            sol[i, j] = -sol[i, j]  # [K | d]
+        for j in range(nx):
+            K[k, i, j] = sol[i, j]
+        d[k, i] = sol[i, nx]
+    # expected decrease; rhs = [Quu K + Qux | Quu d + Qu]
     dv1 = 0.0
     dv2 = 0.0
     for i in range(nu):
+        q0, q1, q2 = Quu[i, 0], Quu[i, 1], Quu[i, 2]
+        for j in range(nx + 1):
+            rhs[i, j] = q0 * sol[0, j] + q1 * sol[1, j] + q2 * sol[2, j]
+        dv1 += sol[i, nx] * Qu[i]
+        dv2 += 0.5 * sol[i, nx] * rhs[i, nx]
         for j in range(nx):
-            K[k, i, j] = -sol[i, j]
-        d[k, i] = -sol[i, nx]
-    # expected decrease
-    for i in range(nu):
-        dv1 += d[k, i] * Qu[i]
-        acc = 0.0
-        for j in range(nu):
-            acc += Quu[i, j] * d[k, j]
-        dv2 += 0.5 * d[k, i] * acc
+            rhs[i, j] += Qux[i, j]
+        rhs[i, nx] += Qu[i]
     # value function: v = Qx + K'(Quu d + Qu) + Qux' d;  S = Qxx + K'Quu K + K'Qux + Qux'K
-    for i in range(nu):
-        acc = Qu[i]
-        for j in range(nu):
-            acc += Quu[i, j] * d[k, j]
-        rhs[i, nx] = acc
-        for j in range(nx):
-            acc = Qux[i, j]
-            for m in range(nu):
-                acc += Quu[i, m] * K[k, m, j]
-            rhs[i, j] = acc  # Quu K + Qux
     for i in range(nx):
-        acc = Qx[i]
-        for m in range(nu):
-            acc += K[k, m, i] * rhs[m, nx] + Qux[m, i] * d[k, m]
-        v[i] = acc
+        k0, k1, k2 = sol[0, i], sol[1, i], sol[2, i]
+        u0, u1, u2 = Qux[0, i], Qux[1, i], Qux[2, i]
+        v[i] = (Qx[i] + k0 * rhs[0, nx] + k1 * rhs[1, nx] + k2 * rhs[2, nx]
+                + u0 * sol[0, nx] + u1 * sol[1, nx] + u2 * sol[2, nx])
         for j in range(i, nx):
-            acc = Qxx[i, j]
-            for m in range(nu):
-                acc += K[k, m, i] * rhs[m, j] + Qux[m, i] * K[k, m, j]
-            S[i, j] = acc
+            S[i, j] = (Qxx[i, j] + k0 * rhs[0, j] + k1 * rhs[1, j] + k2 * rhs[2, j]
+                       + u0 * sol[0, j] + u1 * sol[1, j] + u2 * sol[2, j])
     for i in range(nx):
         for j in range(i):
             S[i, j] = S[j, i]
@@ -217,8 +212,14 @@ def backward_pass_numba(fx, fu, lx, lxx, lu, luu, vN, SN, mu, reg_state=False):
     return K, d, fail, dv1, dv2
 
 
-def backward_pass_numpy(fx, fu, lx, lxx, lu, luu, vN, SN, mu, reg_state=False):
-    """Pure-numpy backward pass with the same arithmetic and signature as the compiled one."""
+def backward_pass_numpy(fx, fu, lx, lxx, lu, luu, vN, SN, mu, reg_state=False,
+                        accel_hessians=None, dt=None):
+    """Pure-numpy backward pass with the same arithmetic and signature as the compiled one.
+
+    ``accel_hessians`` (B, N, 3, 9, 9), ``d2 ddtheta_r / dx2`` along the reference, adds DDP's
+    second-order term ``dt sum_r v'_{3+r} d2 ddtheta_r / dx2`` to ``Q_xx`` (as
+    :func:`backward_pass_arm` with ``second_order``).
+    """
     B, N, nx, _ = fx.shape
     nu = fu.shape[-1]
     K = np.zeros((B, N, nu, nx))
@@ -234,6 +235,8 @@ def backward_pass_numpy(fx, fu, lx, lxx, lu, luu, vN, SN, mu, reg_state=False):
             SA, SB = S @ A, S @ Bk
             Qx, Qu = lx[b, k] + A.T @ v, lu[b, k] + Bk.T @ v
             Qxx = lxx[b, k] + A.T @ SA
+            if accel_hessians is not None:
+                Qxx = Qxx + np.tensordot(dt * v[3:6], accel_hessians[b, k], 1)
             Quu = luu[b, k] + Bk.T @ SB
             Qux = Bk.T @ SA
             if reg_state:
@@ -273,18 +276,33 @@ def backward_pass(*args, backend: str = "auto", reg_state: bool = False):
 
 
 # --------------------------------------------------------------------------- arm structure
-@njit
-def _backward_arm_one(jac, dt, lx, lxx, lu, luu, vN, SN, mu, reg_state, K, d):
-    """:func:`_backward_one` for the arm's step (3.4), exploiting its structure.
+@njit(nogil=True)
+def _backward_arm(X, U, run_spec, term_spec, kc, dt, w2, gn, second_order, mu, reg_state, K,
+                  d):
+    """The solver's backward pass for the arm (3.4), fused with the expansion of §4.
 
-    ``f_x = I + dt E`` with ``E = [[0, I, 0], [jac], [0, 0, 0]]`` (``jac = d ddtheta / dx``,
-    3 x 9) and ``f_u = dt [0; 0; I]``, so ``S f_x``, ``f_x' S f_x`` and the ``f_u`` products
-    cost a third of the dense ones. Same recursion and results (to rounding).
+    At each step ``k = N .. 1`` it builds, in registers, the exact ``f_x = I + dt E``
+    (``E = [[0, I, 0], [jac], [0, 0, 0]]``, ``jac = d ddtheta / dx``) and ``f_u = dt [0; 0; I]``,
+    the cost expansion (4.3) from the cost vectors (:mod:`arm_env.costs`), and, with
+    ``second_order``, DDP's term ``sum_i v'_i f_i,xx = dt sum_r v'_{3+r} d2 ddtheta_r / dx2``
+    (``f_ux = f_uu = 0`` here: ``u`` enters the step linearly and alone). The products with
+    ``f_x, f_u`` use their structure (a third of the dense flops); the recursion is
+    :func:`_backward_one`'s. Returns ``(fail, dv1, dv2)``; ``fail = -1`` on success.
     """
-    n_steps = jac.shape[0]
+    n_steps = U.shape[0]
     nx, nu = 9, 3
-    v = vN.copy()
-    S = SN.copy()
+    v = np.zeros(nx)
+    S = np.zeros((nx, nx))
+    _cost_kernel(X[n_steps], term_spec, 1.0, kc, 2, gn, v, S)
+    J = np.empty((3, nx))
+    lx = np.zeros(nx)
+    lxx = np.zeros((nx, nx))
+    has_running = False
+    for i in WEIGHT_SLOTS:
+        if run_spec[i] != 0.0:
+            has_running = True
+    hess = np.zeros((nx, nx))
+    p = np.empty(3)
     SA = np.empty((nx, nx))
     Qx = np.empty(nx)
     Qu = np.empty(nu)
@@ -296,8 +314,20 @@ def _backward_arm_one(jac, dt, lx, lxx, lu, luu, vN, SN, mu, reg_state, K, d):
     sol = np.empty((nu, nx + 1))
     dv1 = 0.0
     dv2 = 0.0
+    ruu = 2.0 * w2 * dt
     for k in range(n_steps - 1, -1, -1):
-        J = jac[k]
+        x = X[k]
+        cs = _trig(x)
+        am = _accel_from_trig(x, kc, cs)
+        _accel_jacobian_from(x, kc, cs, am, J)
+        if has_running:
+            lx[:] = 0.0
+            lxx[:] = 0.0
+            _cost_kernel(x, run_spec, dt, kc, 2, gn, lx, lxx)
+        if second_order:
+            for r in range(3):
+                p[r] = dt * v[3 + r]
+            _accel_hessian_from(x, p, kc, J, cs, am, hess)
         # SA = S (I + dt E);  (S E)[:, j] = S[:, j-3] (3 <= j < 6) + sum_r S[:, 3+r] J[r, j]
         for i in range(nx):
             for j in range(nx):
@@ -305,23 +335,27 @@ def _backward_arm_one(jac, dt, lx, lxx, lu, luu, vN, SN, mu, reg_state, K, d):
                 if 3 <= j < 6:
                     acc += S[i, j - 3]
                 SA[i, j] = S[i, j] + dt * acc
-        # Qxx = lxx + SA + dt E' SA, (E' M)[i, :] = M[i-3, :] (3 <= i < 6) + sum_r J[r, i] M[3+r, :]
+        # Qxx = lxx + SA + dt E' SA (+ hess), (E' M)[i, :] = M[i-3, :] (3 <= i < 6)
+        #   + sum_r J[r, i] M[3+r, :]
         for i in range(nx):
             ev = J[0, i] * v[3] + J[1, i] * v[4] + J[2, i] * v[5]
             if 3 <= i < 6:
                 ev += v[i - 3]
-            Qx[i] = lx[k, i] + v[i] + dt * ev
+            Qx[i] = lx[i] + v[i] + dt * ev
             for j in range(i, nx):
                 acc = J[0, i] * SA[3, j] + J[1, i] * SA[4, j] + J[2, i] * SA[5, j]
                 if 3 <= i < 6:
                     acc += SA[i - 3, j]
-                val = lxx[k, i, j] + SA[i, j] + dt * acc
+                val = lxx[i, j] + SA[i, j] + dt * acc
+                if second_order:
+                    val += hess[i, j]
                 Qxx[i, j] = val
                 Qxx[j, i] = val
         for i in range(nu):
-            Qu[i] = lu[k, i] + dt * v[6 + i]
+            Qu[i] = ruu * U[k, i] + dt * v[6 + i]
             for j in range(nu):
-                Quu[i, j] = luu[k, i, j] + dt * dt * S[6 + i, 6 + j]
+                Quu[i, j] = dt * dt * S[6 + i, 6 + j]
+            Quu[i, i] += ruu
             for j in range(nx):
                 Qux[i, j] = dt * SA[6 + i, j]
         for i in range(nu):
@@ -341,40 +375,18 @@ def _backward_arm_one(jac, dt, lx, lxx, lu, luu, vN, SN, mu, reg_state, K, d):
     return -1, dv1, dv2
 
 
-@njit(parallel=True)
-def _backward_arm_batch(jac, dt, lx, lxx, lu, luu, vN, SN, mu, reg_state, K, d, fail, dv1,
-                        dv2):
-    for b in prange(jac.shape[0]):
-        fail[b], dv1[b], dv2[b] = _backward_arm_one(jac[b], dt, lx[b], lxx[b], lu[b], luu[b],
-                                                    vN[b], SN[b], mu[b], reg_state, K[b], d[b])
+def backward_pass_arm(X, U, run_spec, term_spec, params, w2, gauss_newton=False,
+                      second_order=True, mu=1e-8, reg_state=False):
+    """Compiled backward pass of one problem along ``X (N+1, 9)``, ``U (N, 3)``.
 
-
-@njit
-def _backward_arm_serial(jac, dt, lx, lxx, lu, luu, vN, SN, mu, reg_state, K, d, fail, dv1,
-                         dv2):
-    for b in range(jac.shape[0]):
-        fail[b], dv1[b], dv2[b] = _backward_arm_one(jac[b], dt, lx[b], lxx[b], lu[b], luu[b],
-                                                    vN[b], SN[b], mu[b], reg_state, K[b], d[b])
-
-
-PARALLEL_MIN_BATCH = 4
-"""Batches smaller than this run serially: numba's thread pool costs more than it saves on
-one or two problems (and much more on a busy machine)."""
-
-
-def backward_pass_arm(jac, dt, lx, lxx, lu, luu, vN, SN, mu, reg_state=False, parallel=True):
-    """Compiled backward pass given ``jac = d ddtheta / dx`` (B, N, 3, 9) instead of ``f_x, f_u``.
-
-    Same outputs as :func:`backward_pass_numba` on the arm's ``f_x, f_u`` (3.4). Problems run
-    in parallel when ``parallel`` and ``B >= PARALLEL_MIN_BATCH``.
+    The cost is given by its cost vectors (``Task.running_spec``, ``Task.terminal_spec``) and
+    the effort weight ``w2``. Returns ``K (N,3,9)``, ``d (N,3)``, ``fail``, ``dv1``, ``dv2``
+    (as :func:`backward_pass_numpy` for one problem). Releases the GIL.
     """
-    B, N = jac.shape[:2]
-    K = np.zeros((B, N, 3, 9))
-    d = np.zeros((B, N, 3))
-    fail = np.empty(B, dtype=np.int64)
-    dv1 = np.empty(B)
-    dv2 = np.empty(B)
-    kernel = _backward_arm_batch if parallel and B >= PARALLEL_MIN_BATCH else _backward_arm_serial
-    kernel(jac, float(dt), lx, lxx, lu, luu, vN, SN, np.asarray(mu, dtype=np.float64),
-           bool(reg_state), K, d, fail, dv1, dv2)
+    n = U.shape[0]
+    K = np.empty((n, 3, 9))
+    d = np.empty((n, 3))
+    fail, dv1, dv2 = _backward_arm(X, U, run_spec, term_spec, params.constants, float(params.dt),
+                                   float(w2), bool(gauss_newton), bool(second_order), float(mu),
+                                   bool(reg_state), K, d)
     return K, d, fail, dv1, dv2

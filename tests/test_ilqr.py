@@ -44,6 +44,7 @@ def short_solutions() -> dict[str, ILQRSolution]:
     ({"regularization": "both"}, "regularization"),
     ({"hessian": "bfgs"}, "hessian"),
     ({"backend": "cuda"}, "backend"),
+    ({"threads": -1}, "threads"),
 ])
 def test_config_validation(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
@@ -233,12 +234,13 @@ def test_tiny_horizon_matches_scipy(name: str) -> None:
 
 
 @pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
-def test_parallel_and_chunked_batches_give_the_same_solutions() -> None:
+def test_threaded_batches_give_the_same_solutions() -> None:
+    """Problems solved on 1, 2 or 3 threads: identical iterations, costs and controls."""
     rng = np.random.default_rng(11)
     tasks = [sample_task(name, rng, SHORT) for name in TASK_NAMES for _ in range(2)]
-    ref = solve_batch(tasks, SHORT, config=ILQRConfig(parallel=False, batch_chunk=100))
-    for cfg in (ILQRConfig(parallel=True, batch_chunk=100), ILQRConfig(batch_chunk=3)):
+    ref = solve_batch(tasks, SHORT, config=ILQRConfig(parallel=False))
+    for cfg in (ILQRConfig(parallel=True, threads=2), ILQRConfig(threads=3)):
         for a, b in zip(ref, solve_batch(tasks, SHORT, config=cfg), strict=True):
             assert b.iterations == a.iterations
-            assert b.cost == pytest.approx(a.cost, rel=1e-12)
-            np.testing.assert_allclose(b.controls, a.controls, rtol=0, atol=1e-9)
+            assert b.cost == a.cost
+            np.testing.assert_array_equal(b.controls, a.controls)
