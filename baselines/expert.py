@@ -1,11 +1,18 @@
 r"""The expert: the best iLQR solution found from several starts (SPEC §6).
 
 The problems have several strict local minima, and which one iLQR ends in depends on its
-start. :func:`solve_expert` runs iLQR from every start in ``starts`` (zero control (4.15), the
-thesis's warm start (§5) and the tuned warm start for each IK branch) with every Hessian
-mode in ``hessians``, in lock-step (:func:`~arm_env.baselines.ilqr.solve_batch`), and keeps the
-solution of lowest ``J``. A final polish from that solution with the exact second-order
-expansion and the ``"expected"`` stop rule makes it a converged stationary point of (3.5).
+start. :func:`solve_expert` runs the solver from every start in ``starts`` (zero control
+(4.15), the thesis's warm start (§5) and the tuned warm start for each IK branch) with every
+method in ``methods`` (:data:`METHODS`; all problems on parallel threads,
+:func:`~arm_env.baselines.ilqr.solve_batch`), and keeps the solution of lowest ``J``. A final
+polish from that solution with DDP and the ``"expected"`` stop rule makes it a converged
+stationary point of (3.5).
+
+Measured (40 random tasks, 8 per task variant): of the four combinations of DDP / iLQR and
+exact / Gauss-Newton cost Hessians, the pair ``("ddp", "gauss_newton")`` comes within 0.4 %
+of the best of all four on average (the previous default, exact and Gauss-Newton Hessians
+both with DDP, within 2.7 %): different methods end in different local minima, and the pair
+that differs most finds the best ones.
 """
 
 from __future__ import annotations
@@ -23,7 +30,12 @@ from arm_env.params import ArmParams
 from arm_env.tasks import Task
 
 START_KINDS = ("zeros", "thesis", "tuned")
-HESSIANS = ("exact", "gauss_newton")
+METHODS: dict[str, dict[str, object]] = {
+    "ddp": {"hessian": "exact", "second_order": True},  # the solver's default
+    "ilqr": {"hessian": "exact", "second_order": False},  # the thesis's iLQR
+    "gauss_newton": {"hessian": "gauss_newton", "second_order": False},  # iLQR, PSD Hessians
+}
+DEFAULT_METHODS = ("ddp", "gauss_newton")
 
 
 def initial_guesses(task: Task, params: ArmParams,
@@ -44,22 +56,22 @@ def initial_guesses(task: Task, params: ArmParams,
 
 def solve_experts(tasks: Sequence[Task], params: ArmParams | None = None,
                   config: ILQRConfig | None = None, starts: Sequence[str] = START_KINDS,
-                  hessians: Sequence[str] = HESSIANS, polish: bool = True,
+                  methods: Sequence[str] = DEFAULT_METHODS, polish: bool = True,
                   search_max_iter: int = 150) -> list[ILQRSolution]:
-    """Best iLQR solution of each task over ``starts x hessians`` (see module docstring).
+    """Best solution of each task over ``starts x methods`` (see module docstring).
 
     Each start runs at most ``search_max_iter`` iterations (a start that has not converged
     by then is rarely the best); the polish of the winner runs to ``config.max_iter``.
 
-    The returned solutions carry ``start`` = ``"<start>/<hessian>"`` of the winner and
+    The returned solutions carry ``start`` = ``"<start>/<method>"`` of the winner and
     ``time_s`` = the wall time of the whole search divided by the number of tasks.
     """
     params = params or ArmParams()
     config = config or ILQRConfig()
     tasks = list(tasks)
-    for h in hessians:
-        if h not in HESSIANS:
-            raise ValueError(f"unknown hessian {h!r}; choose from {HESSIANS}")
+    for m in methods:
+        if m not in METHODS:
+            raise ValueError(f"unknown method {m!r}; choose from {list(METHODS)}")
     t0 = time.perf_counter()
     owners: list[int] = []
     inits: list[np.ndarray | None] = []
@@ -70,16 +82,16 @@ def solve_experts(tasks: Sequence[Task], params: ArmParams | None = None,
             inits.append(u)
             names.append(name)
     best: list[ILQRSolution | None] = [None] * len(tasks)
-    for h in hessians:
-        cfg = dataclasses.replace(config, hessian=h, keep_history=False,
+    for m in methods:
+        cfg = dataclasses.replace(config, **METHODS[m], keep_history=False,  # type: ignore[arg-type]
                                   max_iter=min(config.max_iter, search_max_iter))
         sols = solve_batch([tasks[i] for i in owners], params, inits, cfg,
-                           [f"{n}/{h}" for n in names])
+                           [f"{n}/{m}" for n in names])
         for i, sol in zip(owners, sols):
             if np.isfinite(sol.cost) and (best[i] is None or sol.cost < best[i].cost):
                 best[i] = sol
     if polish:
-        cfg = dataclasses.replace(config, hessian="exact", stop="expected")
+        cfg = dataclasses.replace(config, **METHODS["ddp"], stop="expected")  # type: ignore[arg-type]
         polished = solve_batch(tasks, params, [b.controls for b in best], cfg,
                                [b.start for b in best])
         for i, (b, p) in enumerate(zip(best, polished)):
@@ -94,9 +106,10 @@ def solve_experts(tasks: Sequence[Task], params: ArmParams | None = None,
 
 
 def solve_expert(task: Task, params: ArmParams | None = None, config: ILQRConfig | None = None,
-                 starts: Sequence[str] = START_KINDS, hessians: Sequence[str] = HESSIANS,
-                 polish: bool = True, cache: bool = True) -> ILQRSolution:
-    """Best iLQR solution of one task (see :func:`solve_experts`).
+                 starts: Sequence[str] = START_KINDS,
+                 methods: Sequence[str] = DEFAULT_METHODS, polish: bool = True,
+                 cache: bool = True) -> ILQRSolution:
+    """Best solution of one task (see :func:`solve_experts`).
 
     With ``cache`` the solution of an identical problem (task, parameters and search
     settings are frozen dataclasses) is reused within the process: the leaderboard's
@@ -104,10 +117,10 @@ def solve_expert(task: Task, params: ArmParams | None = None, config: ILQRConfig
     """
     params = params or ArmParams()
     config = config or ILQRConfig()
-    key = (task, params, config, tuple(starts), tuple(hessians), polish)
+    key = (task, params, config, tuple(starts), tuple(methods), polish)
     if cache and key in _CACHE:
         return copy.deepcopy(_CACHE[key])
-    sol = solve_experts([task], params, config, starts, hessians, polish)[0]
+    sol = solve_experts([task], params, config, starts, methods, polish)[0]
     if cache:
         if len(_CACHE) >= _CACHE_SIZE:
             _CACHE.pop(next(iter(_CACHE)))

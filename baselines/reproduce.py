@@ -38,7 +38,7 @@ import numpy as np
 
 from arm_env.atomic import write_text
 from arm_env.baselines import plots
-from arm_env.baselines.expert import solve_expert
+from arm_env.baselines.expert import DEFAULT_METHODS, solve_expert
 from arm_env.baselines.ilqr import ILQRConfig, ILQRSolution, solve
 from arm_env.baselines.warm_start import best_warm_start, warm_starts
 from arm_env.dynamics import energy, gripper_position, gripper_velocity, rollout
@@ -131,8 +131,8 @@ def solve_problem(setup: Setup, dt: float, quick: bool = False) -> Problem:
                 key = f"{recipe}:{branch}"
                 runs[key] = solve(task, params, u, config, start=key)
     pick, _ = best_warm_start(task, params, recipe="thesis")
-    hessians = ("exact",) if quick else ("exact", "gauss_newton")
-    expert = solve_expert(task, params, hessians=hessians)
+    methods = ("ddp",) if quick else DEFAULT_METHODS
+    expert = solve_expert(task, params, methods=methods)
     initial = {k: float(s.cost_history[0]) for k, s in runs.items()}
     return Problem(setup, task, params, runs, expert, f"thesis:{pick}", initial)
 

@@ -4,9 +4,10 @@ Problem: ``make_task("reach_state", preset="thesis")`` (4.14), ``dt = 1e-3``, ``
 zero control (4.15), in both inertia conventions (SPEC §1). Measured side by side in one
 process, each the minimum over ``--repeat`` runs (the machine is shared; timings are noisy):
 
-* ours: :func:`~arm_env.baselines.ilqr.solve` with the default config (after a warm-up call
-  that compiles numba), its time per iteration and of one
-  :func:`~arm_env.baselines.riccati.backward_pass` alone;
+* ours: :func:`~arm_env.baselines.ilqr.solve` with the default config (DDP's second-order
+  term; after a warm-up call that compiles numba), its time per iteration, and the thesis's
+  iLQR (``second_order=False``); one backward pass
+  (:func:`~arm_env.baselines.riccati.backward_pass_arm`) and one forward pass alone;
 * the same solver with ``backend="numpy"`` (per-step numpy, no numba);
 * scipy L-BFGS-B on the exact adjoint gradient (:mod:`arm_env.baselines.adjoint`) from zero
   control, timed until it reaches ``J_ilqr (1 + 1e-6)`` (or its best within ``--lbfgs-limit``);
@@ -36,8 +37,9 @@ import numpy as np
 
 from arm_env import ArmParams, make_task, sample_task
 from arm_env._jit import HAVE_NUMBA
+from arm_env.baselines.forward import forward_pass_arm
 from arm_env.baselines.ilqr import ILQRConfig, linearize, quadratize, solve, solve_batch
-from arm_env.baselines.riccati import backward_pass
+from arm_env.baselines.riccati import backward_pass, backward_pass_arm
 from arm_env.baselines.verify import run_ipopt, run_lbfgs
 from arm_env.baselines.warm_start import best_warm_start
 
@@ -68,27 +70,31 @@ def bench_convention(inertia: str, args: argparse.Namespace) -> dict[str, Any]:
         _set_threads(1)
         r["t_ours_1thread"] = best_of(lambda: solve(task, params), args.repeat)[0]
         _set_threads(_thread_counts()[-1])
-    # one backward pass alone, along the solution (contiguous arrays, as the solver stacks them)
-    fx, fu = linearize(params, sol.states)
-    q = quadratize(task, params, sol.states, sol.controls)
+    # the thesis's iLQR (no second-order term), same solver otherwise
+    cfg_ilqr = ILQRConfig(second_order=False)
+    t_il, sol_il = best_of(lambda: solve(task, params, config=cfg_ilqr), args.repeat)
+    r.update(t_ilqr=t_il, J_ilqr_only=sol_il.cost, it_ilqr=sol_il.iterations)
+    # one pass alone, along the solution
+    X, U = sol.states, sol.controls
+    if HAVE_NUMBA:
+        for so in (True, False):
+            r[f"t_backward_fused_{so}"] = best_of(
+                lambda so=so: backward_pass_arm(X, U, task.running_spec, task.terminal_spec,
+                                                params, task.w2, second_order=so),
+                3 * args.repeat)[0]
+        r["t_forward"] = best_of(
+            lambda: forward_pass_arm(X[0], X, U, sol.gains, np.zeros((n, 3)), 1.0,
+                                     task.running_spec, task.terminal_spec, params, task.w2),
+            3 * args.repeat)[0]
+    fx, fu = linearize(params, X)
+    q = quadratize(task, params, X, U)
     arrays = [np.ascontiguousarray(a[None]) for a in (fx, fu, *q)]
     mu = np.full(1, ILQRConfig().mu)
     for backend in ("numba", "numpy") if HAVE_NUMBA else ("numpy",):
         backward_pass(*arrays, mu, backend=backend)
         r[f"t_backward_{backend}"] = best_of(
             lambda b=backend: backward_pass(*arrays, mu, backend=b), 3 * args.repeat)[0]
-    structured = _structured_backward()
-    if structured is not None and HAVE_NUMBA:  # the pass the compiled solver runs
-        accel_jac, backward_arm = structured
-        jac = np.ascontiguousarray(accel_jac(params, sol.states[None, :-1]))
-
-        def run() -> Any:
-            return backward_arm(jac, params.dt, *arrays[2:], mu)
-
-        run()
-        r["t_backward_arm"] = best_of(run, 3 * args.repeat)[0]
-    r["t_linearize"] = best_of(lambda: (linearize(params, sol.states),
-                                        quadratize(task, params, sol.states, sol.controls)),
+    r["t_linearize"] = best_of(lambda: (linearize(params, X), quadratize(task, params, X, U)),
                                args.repeat)[0]
     # pure-numpy backend of the same solver
     cfg_np = dataclasses.replace(ILQRConfig(), backend="numpy")
@@ -119,17 +125,6 @@ def bench_convention(inertia: str, args: argparse.Namespace) -> dict[str, Any]:
             best = cand if best is None or cand < best else best
         r["ipopt"] = best
     return r
-
-
-def _structured_backward() -> tuple[Callable[..., Any], Callable[..., Any]] | None:
-    """``(acceleration_jacobians, backward_pass_arm)`` where the package has them (the
-    structured pass that uses ``f_x = I + dt [...]``, ``f_u = dt [0; 0; I]``), else ``None``."""
-    try:
-        from arm_env.baselines.riccati import backward_pass_arm
-        from arm_env.dynamics import acceleration_jacobians
-    except ImportError:
-        return None
-    return acceleration_jacobians, backward_pass_arm
 
 
 def _rollout(params: ArmParams, task: Any, u: np.ndarray) -> np.ndarray:
@@ -167,7 +162,7 @@ def bench_batch(args: argparse.Namespace) -> list[tuple[str, int, int, float, fl
         "reach_point (default preset)": [
         sample_task("reach_point", rng, params) for _ in range(args.batch)]}
     def warm_batch(ts: list[Any]) -> list[Any]:
-        """Tuned warm start (§5, ours) for each task, then the lock-step batch; both timed."""
+        """Tuned warm start (§5, ours) for each task, then the batch; both timed."""
         inits = [best_warm_start(t, params, recipe="tuned")[1] for t in ts]
         return solve_batch(ts, params, inits)
 
@@ -228,11 +223,17 @@ def main(argv: list[str] | None = None) -> int:
             print(f"| ours (numba, 1 thread), full solve | {t1 * 1e3:.1f} ms | {t1 / t:.2f} | "
                   f"{r['J']:.8g} | {r['iterations']} | "
                   f"{t1 / max(1, r['iterations']) * 1e3:.2f} ms/iteration |")
-        for key, label in (("t_backward_arm", "backward pass alone (structured, numba; "
-                            "the solver's)"),
-                           ("t_backward_numba", "backward pass alone (generic, numba)"),
+        print(f"| ours, thesis's iLQR (second_order=False) | {r['t_ilqr'] * 1e3:.1f} ms | "
+              f"{r['t_ilqr'] / t:.2f} | {r['J_ilqr_only']:.8g} | {r['it_ilqr']} | "
+              f"{r['t_ilqr'] / max(1, r['it_ilqr']) * 1e3:.2f} ms/iteration |")
+        for key, label in (("t_backward_fused_True", "backward pass alone (fused, with DDP "
+                            "term; the solver's)"),
+                           ("t_backward_fused_False", "backward pass alone (fused, iLQR)"),
+                           ("t_forward", "forward pass alone (with the cost)"),
+                           ("t_backward_numba", "backward pass alone (generic dense, numba, "
+                            "arrays precomputed)"),
                            ("t_backward_numpy", "backward pass alone (generic, numpy)"),
-                           ("t_linearize", "linearize + quadratize")):
+                           ("t_linearize", "linearize + quadratize (numpy)")):
             if key in r:
                 print(f"| {label} | {r[key] * 1e3:.2f} ms | {r[key] / t:.3f} | | 1 | |")
         print(f"| ours, backend numpy | {r['t_numpy'] * 1e3:.0f} ms | {r['t_numpy'] / t:.1f} | "
@@ -249,7 +250,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"target full solve < {FULL_SOLVE_TARGET_S * 1e3:.0f} ms: "
               f"{'MET' if t < FULL_SOLVE_TARGET_S else 'NOT MET'} ({t * 1e3:.1f} ms)\n",
               flush=True)
-    print("## batched solving (solve_batch, lock-step; N = 1000, from zeros unless stated)")
+    print("## batched solving (solve_batch: problems on parallel threads; N = 1000, from zeros "
+          "unless stated)")
     print("| tasks | numba threads | batch | time | solves/s | median iterations | "
           "one at a time, solves/s |")
     print("|---|---|---|---|---|---|---|")
