@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from arm_env import costs, tasks
+from arm_env._jit import HAVE_NUMBA
 from arm_env.dynamics import gripper_position
 from arm_env.params import ArmParams
 
@@ -236,3 +237,75 @@ def test_order_argument():
         assert g is None and H is None
         v, g, H = term.derivatives(PARAMS, x, order=1)
         assert g is not None and H is None
+
+
+# ----------------------------------------------------------------------- cost vectors
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+@pytest.mark.parametrize("gauss_newton", [False, True])
+def test_compiled_cost_kernel_equals_numpy(gauss_newton):
+    """The solver's compiled cost expansion is the numpy one (same kernel) to 1e-12."""
+    import numba
+
+    @numba.njit
+    def compiled(x, spec, scale, k, gn):
+        g = np.zeros(9)
+        H = np.zeros((9, 9))
+        v = costs._cost_kernel(x, spec, scale, k, 2, gn, g, H)
+        return v, g, H
+
+    rng = np.random.default_rng(4)
+    X = random_states(rng, 20)
+    for name in tasks.TASK_NAMES:
+        task = tasks.make_task(name)
+        for spec in (task.running_spec, task.terminal_spec):
+            v, g, H = costs.cost_derivatives(PARAMS, spec, X, 2, gauss_newton, scale=1e-3)
+            for n in range(len(X)):
+                vc, gc, Hc = compiled(X[n], spec, 1e-3, PARAMS.constants, gauss_newton)
+                assert vc == pytest.approx(v[n], rel=1e-12, abs=1e-300)
+                np.testing.assert_allclose(gc, g[n], rtol=1e-12, atol=1e-12 * np.abs(g).max())
+                np.testing.assert_allclose(Hc, H[n], rtol=1e-12, atol=1e-12 * np.abs(H).max())
+            # and the environment's per-state value path
+            assert costs.cost_derivatives(PARAMS, spec, X[0], 0)[0] == pytest.approx(
+                v[0] / 1e-3, rel=1e-12, abs=1e-300)
+
+
+def test_pack_layout_and_errors():
+    spec = costs.pack([(costs.GripperPointError((1.6, 1.2)), 2.0), (costs.TwistPenalty(), 0.5)])
+    assert spec.shape == (costs.SPEC_SIZE,)
+    assert spec[costs.W_POINT] == 2.0 and tuple(spec[costs.POINT]) == (1.6, 1.2)
+    assert spec[costs.W_TWIST] == 0.5 and spec[costs.W_STATE] == 0.0
+    with pytest.raises(ValueError, match="one term of each kind"):
+        costs.pack([(costs.GripperPointError((1.0, 1.0)), 1.0),
+                    (costs.GripperPointError((2.0, 1.0)), 1.0)])
+    # stacked parameters give one row per task
+    stacked = costs.GripperPointError(np.array([[1.0, 1.0], [2.0, 0.5]])).spec(3.0)
+    assert stacked.shape == (2, costs.SPEC_SIZE)
+    np.testing.assert_array_equal(stacked[:, costs.POINT], [[1.0, 1.0], [2.0, 0.5]])
+    assert np.all(stacked[:, costs.W_POINT] == 3.0)
+
+
+class _Custom(costs.CostTerm):
+    """A user-defined term without a cost-vector form: ``|th_0|^2``."""
+
+    def derivatives(self, params, x, order=2, gauss_newton=False):
+        x = np.asarray(x, dtype=np.float64)
+        g = np.zeros(x.shape)
+        g[..., 0] = 2 * x[..., 0]
+        H = np.zeros(x.shape + (9,))
+        H[..., 0, 0] = 2.0
+        return x[..., 0] ** 2, (g if order >= 1 else None), (H if order >= 2 else None)
+
+
+def test_custom_terms_work_on_the_numpy_path_and_are_refused_by_the_compiled_one():
+    from arm_env.baselines.ilqr import ILQRConfig, solve
+
+    params = ArmParams(dt=1e-2, horizon=0.2)
+    task = tasks.make_task("reach_point", params).replace(terminal=_Custom())
+    assert task.terminal_spec is None and not costs.is_packable(task.terminal)
+    x = np.full(9, 0.5)
+    assert task.terminal_cost(params, x) == pytest.approx(task.w_final * 0.25)
+    sol = solve(task, params, config=ILQRConfig(backend="numpy", max_iter=3))
+    assert sol.iterations >= 1 and sol.cost < sol.cost_history[0]
+    if HAVE_NUMBA:
+        with pytest.raises(ValueError, match="backend='numpy'"):
+            solve(task, params)

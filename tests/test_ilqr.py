@@ -119,22 +119,61 @@ def test_cost_history_non_increasing(short_solutions, name: str) -> None:
 
 # ----------------------------------------------------------------------- backends
 @pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed (or ARM_ROD_NUMBA=0)")
+@pytest.mark.parametrize("second_order", [True, False], ids=["ddp", "ilqr"])
 @pytest.mark.parametrize("name", ["reach_point", "obstacle", "reach_state"])
-def test_numba_and_numpy_backends_agree(name: str) -> None:
+def test_numba_and_numpy_backends_agree(name: str, second_order: bool) -> None:
     """Same arithmetic, same path: identical iterations and cost to 1e-9 relative.
 
     (Not ``reach_speed``: it creeps along a plateau for ~300 iterations, where rounding
     differences of 1e-16 change the iteration count by a few.)
     """
     task = make_task(name, SHORT)
-    a = solve(task, SHORT, config=ILQRConfig(backend="numba"))
-    b = solve(task, SHORT, config=ILQRConfig(backend="numpy"))
+    a = solve(task, SHORT, config=ILQRConfig(backend="numba", second_order=second_order))
+    b = solve(task, SHORT, config=ILQRConfig(backend="numpy", second_order=second_order))
     assert a.iterations == b.iterations
     assert a.stop_reason == b.stop_reason
     assert a.cost == pytest.approx(b.cost, rel=1e-9)
     np.testing.assert_allclose(a.cost_history, b.cost_history, rtol=1e-9)
     np.testing.assert_allclose(a.controls, b.controls, rtol=0,
                                atol=1e-6 * np.abs(a.controls).max())
+
+
+@pytest.mark.parametrize("name", ["reach_point", "obstacle"])
+def test_second_order_term_gives_quadratic_convergence(name: str) -> None:
+    """Near a minimum one DDP step shrinks the cost gap superlinearly, one iLQR step linearly.
+
+    From the optimum with controls perturbed by ``s`` (relative), the gap after one iteration
+    over the gap before is ``O(s^2)`` with DDP's term ``sum_i v'_i f_i,xx`` (Newton's method)
+    and constant without it (Gauss-Newton): a wrong or missing term fails this.
+    """
+    params = ArmParams(dt=1e-2, horizon=0.3)
+    task = make_task(name, params)
+    ref = solve(task, params, config=ILQRConfig(expected_tol=1e-15))
+    noise = np.random.default_rng(0).normal(size=ref.controls.shape)
+    ratios = {}
+    for scale in (1e-2, 1e-3):
+        u0 = ref.controls + scale * np.abs(ref.controls).max() * noise
+        gap0 = cost_and_gradient(task, params, u0)[0] - ref.cost
+        for so in (True, False):
+            one = solve(task, params, u0, ILQRConfig(max_iter=1, second_order=so))
+            assert one.iterations == 1
+            ratios[scale, so] = (one.cost - ref.cost) / gap0
+    assert ratios[1e-3, True] < 1e-6 and ratios[1e-2, True] < 1e-4
+    assert ratios[1e-2, True] / ratios[1e-3, True] > 10  # superlinear
+    for scale in (1e-2, 1e-3):  # linear: the same rate at both scales
+        assert 1e-4 < ratios[scale, False] < 0.1
+    assert ratios[1e-3, False] == pytest.approx(ratios[1e-2, False], rel=0.5)
+
+
+def test_second_order_term_halves_the_iterations() -> None:
+    """On the Fig. 3 problem (short horizon) DDP and the thesis's iLQR reach the same minimum;
+    DDP in at most half the iterations."""
+    params = ArmParams(dt=1e-2, inertia="physical")
+    task = make_task("reach_state", params, preset="thesis")
+    ddp = solve(task, params)
+    ilqr = solve(task, params, config=ILQRConfig(second_order=False))
+    assert ddp.cost == pytest.approx(ilqr.cost, rel=1e-7)
+    assert 2 * ddp.iterations <= ilqr.iterations
 
 
 # ----------------------------------------------------------------------- stop rules

@@ -65,7 +65,7 @@ def test_numbers_equal_a_direct_solve(quick: rp.Reproduction) -> None:
     rows = _summary_rows(md)
     params = ArmParams(inertia="thesis", dt=rp.QUICK_DT)
     task = make_task("reach_state", params, preset="thesis")
-    cfg = ILQRConfig(stop="thesis", eps=1e-2)
+    cfg = ILQRConfig(stop="thesis", eps=1e-2, second_order=False)  # the thesis's iLQR
     zero = solve(task, params, None, cfg)
     warm = solve(task, params, warm_starts(task, params, "thesis")["warm"], cfg)
     fig3 = rows["3"][0]
