@@ -68,8 +68,9 @@ class ILQRConfig:
         max_iter: iteration limit.
         backend: ``"auto"`` (numba if installed), ``"numba"`` or ``"numpy"``.
         second_order: add DDP's second-order dynamics term ``sum_i v'_i f_i,xx`` to ``Q_xx``
-            (default; about half the iterations of iLQR on these problems, same optima).
-            ``False`` is the thesis's iLQR.
+            (default). Far from a minimum the term can make ``Q_uu`` indefinite (large
+            costates); an iteration whose DDP pass fails then takes the Gauss-Newton (iLQR)
+            pass at the same ``mu`` before ``mu`` is raised. ``False`` is the thesis's iLQR.
         parallel: :func:`solve_batch` solves problems on parallel threads (compiled backend).
         threads: number of threads (``0``: numba's thread count, else the CPU count).
         hessian: ``"exact"`` (the second-order expansion (4.3) as the thesis writes it) or
@@ -280,16 +281,16 @@ class _Passes:
     def cost(self, X: np.ndarray, U: np.ndarray) -> float:
         return evaluate(self.task, self.params, X, U)
 
-    def backward(self, X: np.ndarray, U: np.ndarray, mu: float):
+    def backward(self, X: np.ndarray, U: np.ndarray, mu: float, second_order: bool):
         """``K, d, fail (-1: success), dv1, dv2`` along ``(X, U)``."""
-        t, p, cfg = self.task, self.params, self.config
+        t, p = self.task, self.params
         if self.compiled:
             return backward_pass_arm(X, U, t.running_spec, t.terminal_spec, p, t.w2, self.gn,
-                                     cfg.second_order, mu, self.reg_state)
+                                     second_order, mu, self.reg_state)
         fx, fu = linearize(p, X)
         q = quadratize(t, p, X, U, self.gn)
         hess = None
-        if cfg.second_order:
+        if second_order:
             eye = np.eye(3)
             hess = np.stack([acceleration_hessian(p, X[:-1], eye[r]) for r in range(3)],
                             axis=1)[None]
@@ -330,11 +331,16 @@ def _solve_one(task: Task, params: ArmParams, U: np.ndarray, config: ILQRConfig,
     K = np.zeros((N, 3, 9))
     expected = np.nan
     for _ in range(int(config.max_iter)):
-        # backward pass, raising mu where Q_uu is not positive definite
+        # backward pass: where Q_uu is not positive definite, first drop DDP's term (the
+        # Gauss-Newton pass at the same mu), then raise mu
+        second_order = config.second_order
         while True:
-            Kb, db, fail, dv1, dv2 = passes.backward(X, U, mu)
+            Kb, db, fail, dv1, dv2 = passes.backward(X, U, mu, second_order)
             if fail < 0:
                 break
+            if second_order:
+                second_order = False
+                continue
             delta = max(growth, delta * growth)
             mu = max(mu * delta, mu_jump)
             if mu > config.mu_max:

@@ -108,6 +108,7 @@ class Problem:
         thesis_pick: the start the thesis's pipeline uses, the thesis-recipe warm start of lowest
             ``J`` (:func:`best_warm_start`).
         initial_costs: ``J`` of each start's initial control.
+        ddp: our default solver (DDP's second-order term) from zeros, same stop rule (4.1).
     """
 
     setup: Setup
@@ -117,6 +118,7 @@ class Problem:
     expert: ILQRSolution
     thesis_pick: str
     initial_costs: dict[str, float] = field(default_factory=dict)
+    ddp: ILQRSolution | None = None
 
 
 def solve_problem(setup: Setup, dt: float, quick: bool = False) -> Problem:
@@ -134,7 +136,9 @@ def solve_problem(setup: Setup, dt: float, quick: bool = False) -> Problem:
     methods = ("ddp",) if quick else DEFAULT_METHODS
     expert = solve_expert(task, params, methods=methods)
     initial = {k: float(s.cost_history[0]) for k, s in runs.items()}
-    return Problem(setup, task, params, runs, expert, f"thesis:{pick}", initial)
+    ddp = solve(task, params, None, thesis_config(second_order=True, keep_history=False),
+                start="zeros/ddp")
+    return Problem(setup, task, params, runs, expert, f"thesis:{pick}", initial, ddp)
 
 
 @dataclass
@@ -297,6 +301,8 @@ def _convergence_png(out: Path, problems: Sequence[Problem]) -> str:
     optimum = {}
     for pr in problems:
         panels[pr.setup.label] = {k: pr.runs[k].cost_history for k in pr.runs}
+        if pr.ddp is not None:
+            panels[pr.setup.label]["zeros, DDP (ours)"] = pr.ddp.cost_history
         optimum[pr.setup.label] = pr.expert.cost
     name = "fig5_convergence.png"
     plots.save_figure(plots.convergence_figure(panels, optimum), out / name)
@@ -446,13 +452,14 @@ def summary_table(rows: Sequence[FigureRow], ff: FreeFall, ff_image: str) -> lis
     """The one-row-per-figure table (Fig. 2 first); the figure's own run is in bold."""
     lines = ["| Fig. | task | parameters | thesis iterations | ours from zeros | "
              "ours from thesis warm start | ours from tuned warm start | "
+             "DDP from zeros (our default solver) | "
              "expert J (terminal + running + effort) | expert gripper error | picture |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     p = ff.params["thesis"]
     e0, e1 = ff.energy_change("thesis")
     g = gripper_position(p, ff.states["thesis"][-1])
     lines.append(f"| 2 | free fall | θ=0, dθ=0, τ=0, u=0 for {p.horizon:g} s; dt={p.dt:g} | — "
-                 f"| — | — | — | — | — (gripper at t=1: ({g[0]:.2f}, {g[1]:.2f}) m, energy "
+                 f"| — | — | — | — | — | — (gripper at t=1: ({g[0]:.2f}, {g[1]:.2f}) m, energy "
                  f"{e0:.3g} → {e1:.3g} J, inertia thesis) | [png]({ff_image}) |")
     for row in rows:
         pr = row.problem
@@ -463,11 +470,17 @@ def summary_table(rows: Sequence[FigureRow], ff: FreeFall, ff_image: str) -> lis
             f"{' (' + pr.setup.key + ' setup)' if pr.setup.task_name == 'reach_state' else ''} "
             f"| {describe_parameters(pr)} | {row.thesis_iterations} | "
             f"{_run_cell(pr, 'zeros', row.shown)} | {_run_cell(pr, 'thesis', row.shown)} | "
-            f"{_run_cell(pr, 'tuned', row.shown)} | {format_cost(e.cost)} "
+            f"{_run_cell(pr, 'tuned', row.shown)} | {_ddp_cell(pr)} | {format_cost(e.cost)} "
             f"({format_cost(t['terminal'])} + {format_cost(t['running'])} + "
             f"{format_cost(t['effort'])}) | {format_cm(e.final_distance)} | "
             f"[png]({row.image}) |")
     return lines
+
+
+def _ddp_cell(pr: Problem) -> str:
+    if pr.ddp is None:
+        return "—"
+    return f"{pr.ddp.iterations} it, J={format_cost(pr.ddp.cost)}"
 
 
 def render_markdown(result: Reproduction, ff_image: str, conv_image: str) -> str:
@@ -483,10 +496,13 @@ def render_markdown(result: Reproduction, ff_image: str, conv_image: str) -> str
         + (" (**quick mode**: coarse dt, fewer problems, numbers not comparable with the "
            "thesis)" if result.quick else "") + ".",
         "",
-        "All iLQR runs use the thesis's stop rule (4.1), |J(ū) − J(ū + δu)| < ε, ε = 1e-2 "
-        "(`ILQRConfig(stop=\"thesis\")`), so that iteration counts are comparable with the "
-        "thesis; the expert (`solve_expert`: every start, both Hessians, then polished with the "
-        "`expected` stop rule) gives the reference optimum J*. \"it\" = accepted iterations; "
+        "All iLQR runs are the thesis's algorithm (no second-order dynamics term) with its stop "
+        "rule (4.1), |J(ū) − J(ū + δu)| < ε, ε = 1e-2 (`ILQRConfig(stop=\"thesis\", "
+        "second_order=False)`), so that iteration counts are comparable with the thesis; the "
+        "column \"DDP from zeros\" is our default solver (DDP's term `Σ v'_i f_i,xx` added to "
+        "Q_xx) with the same stop rule. The expert (`solve_expert`: every start, DDP and "
+        "Gauss-Newton iLQR, then polished with the `expected` stop rule) gives the reference "
+        "optimum J*. \"it\" = accepted iterations; "
         "gripper error = distance of the final gripper from the target point (for reach_state, "
         "from the gripper of x_final). Bold: the run the figure shows.",
         "",

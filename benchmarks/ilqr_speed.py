@@ -257,12 +257,13 @@ def main(argv: list[str] | None = None) -> int:
     print("|---|---|---|---|---|---|---|")
     rates: dict[str, float] = {}
     for label, threads, b, tb, rate, med, seq in bench_batch(args):
-        rates[label] = max(rates.get(label, 0.0), rate)
+        if "warm start" not in label:  # the solver's own start; warm-start rows are context
+            rates[label] = max(rates.get(label, 0.0), rate)
         print(f"| {label} | {threads} | {b} | {tb:.2f} s | {rate:.1f} | {med} | {seq:.1f} |")
     worst = min(rates.values())
     print(f"target batched > {BATCH_TARGET_PER_S:.0f} solves/s on {os.cpu_count()} cores: "
           f"{'MET' if worst > BATCH_TARGET_PER_S else 'NOT MET'} "
-          f"(worst task kind at its best thread count: {worst:.1f}/s)")
+          f"(from zero control, worst task kind at its best thread count: {worst:.1f}/s)")
     return 0
 
 

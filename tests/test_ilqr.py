@@ -122,7 +122,7 @@ def test_cost_history_non_increasing(short_solutions, name: str) -> None:
 @pytest.mark.parametrize("second_order", [True, False], ids=["ddp", "ilqr"])
 @pytest.mark.parametrize("name", ["reach_point", "obstacle", "reach_state"])
 def test_numba_and_numpy_backends_agree(name: str, second_order: bool) -> None:
-    """Same arithmetic, same path: identical iterations and cost to 1e-9 relative.
+    """Same arithmetic, same path: identical iterations and final cost to 1e-9 relative.
 
     (Not ``reach_speed``: it creeps along a plateau for ~300 iterations, where rounding
     differences of 1e-16 change the iteration count by a few.)
@@ -133,7 +133,10 @@ def test_numba_and_numpy_backends_agree(name: str, second_order: bool) -> None:
     assert a.iterations == b.iterations
     assert a.stop_reason == b.stop_reason
     assert a.cost == pytest.approx(b.cost, rel=1e-9)
-    np.testing.assert_allclose(a.cost_history, b.cost_history, rtol=1e-9)
+    # the early, large costs carry their round-off (1e-16 of J_0 ~ 1e6 on reach_state) into
+    # the later, small ones; numpy sums DDP's term as sum_r (dt v_r) H_r, numba as H(dt v)
+    np.testing.assert_allclose(a.cost_history, b.cost_history, rtol=1e-9,
+                               atol=1e-12 * a.cost_history[0])
     np.testing.assert_allclose(a.controls, b.controls, rtol=0,
                                atol=1e-6 * np.abs(a.controls).max())
 
