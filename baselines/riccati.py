@@ -27,7 +27,7 @@ from arm_env.costs import WEIGHT_SLOTS, _cost_kernel
 from arm_env.dynamics import _accel_from_trig, _accel_hessian_from, _accel_jacobian_from, _trig
 
 
-@njit
+@njit(inline="always")
 def _cholesky_solve3(Q, rhs, out):
     """Solve ``Q X = rhs`` for a 3x3 SPD ``Q`` (Cholesky); ``rhs`` is (3, m). False if not PD."""
     a00 = Q[0, 0]
@@ -58,44 +58,59 @@ def _cholesky_solve3(Q, rhs, out):
     return True
 
 
-@njit
-def _gains_and_value(k, Qx, Qu, Qxx, Quu, Qux, Qreg, rhs, sol, K, d, v, S):
+@njit(inline="always")  # inlined into the passes: ~10 % (no call with 15 array arguments)
+def _gains_and_value(k, Qx, Qu, Qxx, Quu, Qux, Qreg, rhs, sol, K, d, v, S, mu, reg_state):
     """Step ``k`` of (4.8)-(4.10) from its Q-function: gains ``K^k, d^k`` (from the regularized
     ``Qreg`` and ``rhs = [Q_ux | Q_u]``), the expected-decrease terms, and ``v, S`` in place.
 
-    Returns ``(ok, d'Q_u, d'Q_uu d / 2)``; ``ok`` is False where ``Qreg`` is not positive
-    definite. ``sol`` holds ``-[K | d]`` afterwards.
+    ``v = Qx + K'(Quu d + Qu) + Qux' d``, ``S = Qxx + K'Quu K + K'Qux + Qux'K`` (Tassa et al.
+    2012). With ``Qreg = Quu + mu I`` (control regularization) ``Quu K = -Qux - mu K`` and
+    ``Quu d = -Qu - mu d``, so these are ``S = Qxx + (Qux - mu K)' K``,
+    ``v = Qx + (Qux - mu K)' d``: the same numbers with half the products. Returns
+    ``(ok, d'Q_u, d'Q_uu d / 2)``; ``ok`` is False where ``Qreg`` is not positive definite.
+    ``sol`` holds ``[K | d]`` afterwards.
     """
     nx, nu = Qx.shape[0], Qu.shape[0]
     if not _cholesky_solve3(Qreg, rhs, sol):
         return False, 0.0, 0.0
+    dv1 = 0.0
     for i in range(nu):
         for j in range(nx + 1):
             sol[i, j] = -sol[i, j]  # [K | d]
         for j in range(nx):
             K[k, i, j] = sol[i, j]
         d[k, i] = sol[i, nx]
-    # expected decrease; rhs = [Quu K + Qux | Quu d + Qu]
-    dv1 = 0.0
-    dv2 = 0.0
-    for i in range(nu):
-        q0, q1, q2 = Quu[i, 0], Quu[i, 1], Quu[i, 2]
-        for j in range(nx + 1):
-            rhs[i, j] = q0 * sol[0, j] + q1 * sol[1, j] + q2 * sol[2, j]
         dv1 += sol[i, nx] * Qu[i]
-        dv2 += 0.5 * sol[i, nx] * rhs[i, nx]
-        for j in range(nx):
-            rhs[i, j] += Qux[i, j]
-        rhs[i, nx] += Qu[i]
-    # value function: v = Qx + K'(Quu d + Qu) + Qux' d;  S = Qxx + K'Quu K + K'Qux + Qux'K
-    for i in range(nx):
-        k0, k1, k2 = sol[0, i], sol[1, i], sol[2, i]
-        u0, u1, u2 = Qux[0, i], Qux[1, i], Qux[2, i]
-        v[i] = (Qx[i] + k0 * rhs[0, nx] + k1 * rhs[1, nx] + k2 * rhs[2, nx]
-                + u0 * sol[0, nx] + u1 * sol[1, nx] + u2 * sol[2, nx])
-        for j in range(i, nx):
-            S[i, j] = (Qxx[i, j] + k0 * rhs[0, j] + k1 * rhs[1, j] + k2 * rhs[2, j]
-                       + u0 * sol[0, j] + u1 * sol[1, j] + u2 * sol[2, j])
+    d0, d1, d2 = sol[0, nx], sol[1, nx], sol[2, nx]
+    dv2 = 0.5 * (d0 * (Quu[0, 0] * d0 + Quu[0, 1] * d1 + Quu[0, 2] * d2)
+                 + d1 * (Quu[1, 0] * d0 + Quu[1, 1] * d1 + Quu[1, 2] * d2)
+                 + d2 * (Quu[2, 0] * d0 + Quu[2, 1] * d1 + Quu[2, 2] * d2))
+    # Z = the coefficients of K (and d) in S (and v): rhs[:, :nx] = Qux - mu K, or in general
+    # (state regularization) [Quu K + Qux | Quu d + Qu] with the K'.. + Qux'.. sums below
+    if reg_state:
+        for i in range(nu):
+            q0, q1, q2 = Quu[i, 0], Quu[i, 1], Quu[i, 2]
+            for j in range(nx + 1):
+                rhs[i, j] = q0 * sol[0, j] + q1 * sol[1, j] + q2 * sol[2, j]
+            for j in range(nx):
+                rhs[i, j] += Qux[i, j]
+            rhs[i, nx] += Qu[i]
+        for i in range(nx):
+            k0, k1, k2 = sol[0, i], sol[1, i], sol[2, i]
+            u0, u1, u2 = Qux[0, i], Qux[1, i], Qux[2, i]
+            v[i] = (Qx[i] + k0 * rhs[0, nx] + k1 * rhs[1, nx] + k2 * rhs[2, nx]
+                    + u0 * d0 + u1 * d1 + u2 * d2)
+            for j in range(i, nx):
+                S[i, j] = (Qxx[i, j] + k0 * rhs[0, j] + k1 * rhs[1, j] + k2 * rhs[2, j]
+                           + u0 * sol[0, j] + u1 * sol[1, j] + u2 * sol[2, j])
+    else:
+        for i in range(nx):
+            z0 = Qux[0, i] - mu * sol[0, i]
+            z1 = Qux[1, i] - mu * sol[1, i]
+            z2 = Qux[2, i] - mu * sol[2, i]
+            v[i] = Qx[i] + z0 * d0 + z1 * d1 + z2 * d2
+            for j in range(i, nx):
+                S[i, j] = Qxx[i, j] + z0 * sol[0, j] + z1 * sol[1, j] + z2 * sol[2, j]
     for i in range(nx):
         for j in range(i):
             S[i, j] = S[j, i]
@@ -178,7 +193,8 @@ def _backward_one(fx, fu, lx, lxx, lu, luu, vN, SN, mu, reg_state, K, d):
                 elif i == j:
                     acc += mu
                 Qreg[i, j] = acc
-        ok, ddv1, ddv2 = _gains_and_value(k, Qx, Qu, Qxx, Quu, Qux, Qreg, rhs, sol, K, d, v, S)
+        ok, ddv1, ddv2 = _gains_and_value(k, Qx, Qu, Qxx, Quu, Qux, Qreg, rhs, sol, K, d, v, S,
+                                          mu, reg_state)
         if not ok:
             return k, dv1, dv2
         dv1 += ddv1
@@ -253,9 +269,13 @@ def backward_pass_numpy(fx, fu, lx, lxx, lu, luu, vN, SN, mu, reg_state=False,
             K[b, k], d[b, k] = Kk, dk
             dv1[b] += dk @ Qu
             dv2[b] += 0.5 * dk @ Quu @ dk
-            QK = Quu @ Kk + Qux
-            v = Qx + Kk.T @ (Quu @ dk + Qu) + Qux.T @ dk
-            S = Qxx + Kk.T @ QK + Qux.T @ Kk
+            if reg_state:
+                v = Qx + Kk.T @ (Quu @ dk + Qu) + Qux.T @ dk
+                S = Qxx + Kk.T @ (Quu @ Kk + Qux) + Qux.T @ Kk
+            else:  # Quu K = -Qux - mu K (as the compiled pass)
+                Z = Qux - mu[b] * Kk
+                v = Qx + Z.T @ dk
+                S = Qxx + Z.T @ Kk
             S = np.triu(S) + np.triu(S, 1).T
     return K, d, fail, dv1, dv2
 
@@ -367,7 +387,8 @@ def _backward_arm(X, U, run_spec, term_spec, kc, dt, w2, gn, second_order, mu, r
             for j in range(nu):
                 Qreg[i, j] = Quu[i, j]
             Qreg[i, i] += mu * dt * dt if reg_state else mu
-        ok, ddv1, ddv2 = _gains_and_value(k, Qx, Qu, Qxx, Quu, Qux, Qreg, rhs, sol, K, d, v, S)
+        ok, ddv1, ddv2 = _gains_and_value(k, Qx, Qu, Qxx, Quu, Qux, Qreg, rhs, sol, K, d, v, S,
+                                          mu, reg_state)
         if not ok:
             return k, dv1, dv2
         dv1 += ddv1
