@@ -122,6 +122,24 @@ def test_riccati_matches_direct_least_squares(order, mask):
     np.testing.assert_allclose(xs[1:], xs[:-1] @ A.T + us @ B.T, atol=1e-12)
 
 
+@pytest.mark.parametrize("compiled", [True, False])
+def test_riccati_matches_direct_least_squares_both_paths(compiled, monkeypatch):
+    """The compiled closed-loop rollout of :func:`lq_solve` and the numpy one agree."""
+    from arm_env.baselines import warm_start as ws
+
+    if compiled and not ws.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    monkeypatch.setattr(ws, "HAVE_NUMBA", compiled)
+    rng = np.random.default_rng(1)
+    A, B = integrator_chain(0.1, 3)
+    Q = twist_matrix(3)
+    x1, xf = rng.normal(size=9), rng.normal(size=9)
+    xs, us = ws.lq_solve(A, B, Q, 0.3, 0.05, np.eye(9), x1, xf, 7)
+    np.testing.assert_allclose(us, _direct_lq(A, B, Q, 0.3, 0.05, np.eye(9), x1, xf, 7),
+                               atol=1e-9)
+    np.testing.assert_allclose(xs[1:], xs[:-1] @ A.T + us @ B.T, atol=1e-12)
+
+
 def test_printed_5_10_lacks_1_over_w2():
     """Erratum: ``dhat`` as printed in (5.10) (no ``1/w2hat`` in its bracket) is not optimal."""
     n, dt, w1, w2 = 6, 0.1, 0.3, 0.05
