@@ -255,15 +255,18 @@ def main(argv: list[str] | None = None) -> int:
     print("| tasks | numba threads | batch | time | solves/s | median iterations | "
           "one at a time, solves/s |")
     print("|---|---|---|---|---|---|---|")
-    rates: dict[str, float] = {}
+    rates: dict[str, dict[str, float]] = {"zero control": {}, "the tuned warm start": {}}
     for label, threads, b, tb, rate, med, seq in bench_batch(args):
-        if "warm start" not in label:  # the solver's own start; warm-start rows are context
-            rates[label] = max(rates.get(label, 0.0), rate)
+        start = "the tuned warm start" if "warm start" in label else "zero control"
+        kind = label.split(",")[0]
+        rates[start][kind] = max(rates[start].get(kind, 0.0), rate)
         print(f"| {label} | {threads} | {b} | {tb:.2f} s | {rate:.1f} | {med} | {seq:.1f} |")
-    worst = min(rates.values())
-    print(f"target batched > {BATCH_TARGET_PER_S:.0f} solves/s on {os.cpu_count()} cores: "
-          f"{'MET' if worst > BATCH_TARGET_PER_S else 'NOT MET'} "
-          f"(from zero control, worst task kind at its best thread count: {worst:.1f}/s)")
+    print(f"target batched > {BATCH_TARGET_PER_S:.0f} solves/s on {os.cpu_count()} cores "
+          "(worst task kind at its best thread count):")
+    for start, by_kind in rates.items():
+        worst = min(by_kind.values())
+        print(f"  from {start}: {'MET' if worst > BATCH_TARGET_PER_S else 'NOT MET'} "
+              f"({worst:.1f}/s)")
     return 0
 
 
