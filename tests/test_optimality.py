@@ -7,7 +7,7 @@
 * the solution's controls replayed through ``ArmHoldingRod-v0`` return exactly ``-J``.
 
 Short horizon (``dt = 1e-2``, ``N = 100``) to stay fast. By default the solutions come from iLQR
-from zero control (:func:`~arm_env.baselines.ilqr.solve_batch`, one lock-step call for all
+from zero control (:func:`~arm_env.baselines.ilqr.solve_batch`, one call for all
 tasks, about 1 s); ``ARM_ROD_TEST_EXPERT=1`` uses the multi-start expert instead (about 30 s).
 """
 
