@@ -208,7 +208,8 @@ def _check_controls(controls: np.ndarray, n_steps: int, name: str) -> np.ndarray
 # ----------------------------------------------------------------------- solver
 def solve(task: Task, params: ArmParams | None = None, initial_controls: np.ndarray | None = None,
           config: ILQRConfig | None = None, start: str | None = None) -> ILQRSolution:
-    """Solve one problem with iLQR from ``initial_controls`` (default: zeros, (4.15))."""
+    """Solve one problem from ``initial_controls`` (default: zeros, (4.15)) with iLQR (§4),
+    by default with DDP's second-order term (``ILQRConfig.second_order``)."""
     init = None if initial_controls is None else [initial_controls]
     return solve_batch([task], params, init, config, [start] if start else None)[0]
 
@@ -248,6 +249,9 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
             if t.running_spec is None or t.terminal_spec is None:
                 raise ValueError(f"task {t.name!r} has a cost term without a compiled form "
                                  "(arm_env.costs.CostTerm._slots); use backend='numpy'")
+            if t.running_spec.ndim != 1 or t.terminal_spec.ndim != 1:
+                raise ValueError(f"task {t.name!r} has stacked (array-valued) cost parameters; "
+                                 "solve one task instance per problem")
 
     def one(b: int) -> ILQRSolution:
         return _solve_one(tasks[b], params, inits[b], config, names[b], compiled)

@@ -79,6 +79,17 @@ def test_bad_initial_controls_raise() -> None:
     assert solve_batch([], SHORT) == []
 
 
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+def test_stacked_task_is_refused_with_a_clear_error() -> None:
+    """A task whose parameters are stacked (as the vector env builds them) is not one problem."""
+    from arm_env.costs import GripperPointError
+
+    task = make_task("reach_point", SHORT).replace(
+        terminal=GripperPointError(np.array([[1.6, 1.2], [1.0, 2.0]])))
+    with pytest.raises(ValueError, match="stacked"):
+        solve(task, SHORT)
+
+
 @pytest.mark.parametrize("backend", [
     "numpy",
     pytest.param("numba", marks=[
