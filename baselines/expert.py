@@ -96,6 +96,7 @@ def solve_experts(tasks: Sequence[Task], params: ArmParams | None = None,
         for i, (b, p) in enumerate(zip(best, polished)):
             if p.cost <= b.cost:
                 p.iterations += b.iterations
+                p.second_order_iterations += b.second_order_iterations
                 p.cost_history = b.cost_history + p.cost_history[1:]
                 best[i] = p
     elapsed = (time.perf_counter() - t0) / max(1, len(tasks))

@@ -136,6 +136,8 @@ class ILQRSolution:
         cost: ``J`` (3.5); ``cost_terms``: its ``terminal``, ``running`` and ``effort`` parts.
         cost_history: ``J`` of the reference at every iteration (``[0]`` is the initial one).
         iterations: accepted iterations; ``stop_reason``: why it stopped.
+        second_order_iterations: accepted iterations whose step used DDP's term (the others
+            fell back to the Gauss-Newton pass, or ``second_order`` was off).
         time_s: wall time; ``start``: name of the initial guess.
         state_history: trajectories per iteration when ``keep_history``.
     """
@@ -153,6 +155,7 @@ class ILQRSolution:
     time_s: float
     start: str = "zeros"
     expected_decrease: float = float("nan")
+    second_order_iterations: int = 0
     state_history: list[np.ndarray] = field(default_factory=list, repr=False)
 
     @property
@@ -327,7 +330,7 @@ def _solve_one(task: Task, params: ArmParams, U: np.ndarray, config: ILQRConfig,
         raise ValueError("the initial controls make the arm diverge (non-finite cost)")
     history = [float(J)]
     state_hist = [X.copy()] if config.keep_history else []
-    mu, iterations, reason = config.mu, 0, "max_iter"
+    mu, iterations, reason, n_second = config.mu, 0, "max_iter", 0
     growth, delta = config.mu_growth, 1.0
     mu_jump = 2.0 * task.w2 * params.dt  # r_uu; S + mu I adds mu f_u'f_u = mu dt^2 to Q_uu
     if config.regularization == "state":
@@ -378,6 +381,7 @@ def _solve_one(task: Task, params: ArmParams, U: np.ndarray, config: ILQRConfig,
             continue
         X, U, K, J = Xn, Un, Kb, Jn
         iterations += 1
+        n_second += second_order
         history.append(float(Jn))
         if config.keep_history:
             state_hist.append(Xn.copy())
@@ -393,6 +397,7 @@ def _solve_one(task: Task, params: ArmParams, U: np.ndarray, config: ILQRConfig,
     return ILQRSolution(
         task=task, params=params, controls=U.copy(), states=X.copy(), gains=K.copy(),
         cost=float(J), cost_terms=terms, cost_history=history, iterations=iterations,
+        second_order_iterations=n_second,
         stop_reason=reason, time_s=time.perf_counter() - t0, start=name,
         expected_decrease=float(expected), state_history=state_hist)
 

@@ -188,6 +188,8 @@ def test_second_order_term_halves_the_iterations() -> None:
     ilqr = solve(task, params, config=ILQRConfig(second_order=False))
     assert ddp.cost == pytest.approx(ilqr.cost, rel=1e-7)
     assert 2 * ddp.iterations <= ilqr.iterations
+    assert 0 < ddp.second_order_iterations <= ddp.iterations
+    assert ilqr.second_order_iterations == 0
 
 
 # ----------------------------------------------------------------------- stop rules
