@@ -9,8 +9,10 @@ the pure-numpy path, which gives the same numbers.
 
 from __future__ import annotations
 
+import hashlib
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -25,6 +27,56 @@ try:  # pragma: no cover - exercised by whichever path is installed
 except ImportError:  # pragma: no cover
     numba = None
     HAVE_NUMBA = False
+
+
+KERNEL_SOURCES = ("dynamics.py", "costs.py", "_jit.py")
+"""Files whose kernels compiled functions in other files call (see :func:`drop_stale_caches`)."""
+_MARKER = "arm_env-kernels.sha1"
+
+
+def drop_stale_caches(cache_dirs: Iterable[Path], sources: Iterable[Path]) -> list[Path]:
+    """Delete numba's cached machine code in ``cache_dirs`` if ``sources`` changed since.
+
+    numba keys a cached function by its own file only: when a kernel it calls changes in
+    another file, the stale machine code keeps running. A marker file in each cache folder
+    records a hash of ``sources``; where it differs, the folder's ``*.nbi``/``*.nbc`` files go
+    (recompiled on first use). Unwritable folders are left alone. Returns the deleted files.
+    """
+    digest = hashlib.sha1()
+    for src in sources:
+        try:
+            digest.update(Path(src).read_bytes())
+        except OSError:
+            continue
+    stamp = digest.hexdigest()
+    removed: list[Path] = []
+    for folder in cache_dirs:
+        folder = Path(folder)
+        marker = folder / _MARKER
+        try:
+            if not folder.is_dir() or (marker.exists() and marker.read_text() == stamp):
+                continue
+            for f in list(folder.glob("*.nbi")) + list(folder.glob("*.nbc")):
+                f.unlink(missing_ok=True)
+                removed.append(f)
+            marker.write_text(stamp)
+        except OSError:
+            continue
+    return removed
+
+
+def _package_cache_dirs() -> list[Path]:
+    here = Path(__file__).resolve().parent
+    # baselines/ ships as arm_env.baselines: inside arm_env/ when installed, beside it in the
+    # repository (editable install)
+    dirs = [here] + [d for d in (here / "baselines", here.parent / "baselines")
+                     if (d / "riccati.py").exists()]
+    return [d / "__pycache__" for d in dirs]
+
+
+if HAVE_NUMBA:  # before any compiled function is first called (numba loads caches lazily)
+    drop_stale_caches(_package_cache_dirs(),
+                      [Path(__file__).resolve().parent / n for n in KERNEL_SOURCES])
 
 
 def njit(fn: Callable[..., Any] | None = None, **kwargs: Any) -> Any:
