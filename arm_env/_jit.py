@@ -40,7 +40,8 @@ def drop_stale_caches(cache_dirs: Iterable[Path], sources: Iterable[Path]) -> li
     numba keys a cached function by its own file only: when a kernel it calls changes in
     another file, the stale machine code keeps running. A marker file in each cache folder
     records a hash of ``sources``; where it differs, the folder's ``*.nbi``/``*.nbc`` files go
-    (recompiled on first use). Unwritable folders are left alone. Returns the deleted files.
+    (recompiled on first use); a missing folder is created with its marker. Unwritable folders
+    are left alone. Returns the deleted files.
     """
     digest = hashlib.sha1()
     for src in sources:
@@ -54,8 +55,9 @@ def drop_stale_caches(cache_dirs: Iterable[Path], sources: Iterable[Path]) -> li
         folder = Path(folder)
         marker = folder / _MARKER
         try:
-            if not folder.is_dir() or (marker.exists() and marker.read_text() == stamp):
+            if not folder.parent.is_dir() or (marker.exists() and marker.read_text() == stamp):
                 continue
+            folder.mkdir(exist_ok=True)  # a fresh checkout: mark it before anything is cached
             for f in list(folder.glob("*.nbi")) + list(folder.glob("*.nbc")):
                 f.unlink(missing_ok=True)
                 removed.append(f)

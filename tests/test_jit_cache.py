@@ -29,8 +29,16 @@ def test_caches_are_dropped_when_a_kernel_source_changes(tmp_path: Path) -> None
     # an edited kernel: dropped again
     src.write_text("def kernel(): return 2\n")
     assert drop_stale_caches([nbi.parent], [src]) == [nbi]
-    # missing folders and sources are no error
-    assert drop_stale_caches([tmp_path / "nowhere"], [tmp_path / "missing.py"]) == []
+    # a fresh checkout: the folder is created with its marker, so that caches written next
+    # (by another process, say) are kept
+    fresh = tmp_path / "pkg" / "__pycache__"
+    fresh.parent.mkdir()
+    assert drop_stale_caches([fresh], [src]) == [] and (fresh / "arm_env-kernels.sha1").exists()
+    (fresh / "f.nbi").write_bytes(b"z")
+    assert drop_stale_caches([fresh], [src]) == []
+    # missing packages and sources are no error
+    assert drop_stale_caches([tmp_path / "nowhere" / "__pycache__"],
+                             [tmp_path / "missing.py"]) == []
 
 
 def test_the_package_watches_its_kernel_files() -> None:
