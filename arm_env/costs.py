@@ -222,6 +222,10 @@ def cost_derivatives(params: ArmParams, spec: np.ndarray, x: np.ndarray, order: 
     x = np.asarray(x, dtype=np.float64)
     if x.shape[-1:] != (9,):
         raise ValueError(f"x must have shape (..., 9), got {x.shape}")
+    if not (isinstance(spec, np.ndarray) and spec.dtype == np.float64
+            and spec.shape[-1:] == (SPEC_SIZE,)):
+        raise ValueError(f"spec must be a float64 cost vector of shape (..., {SPEC_SIZE}) "
+                         f"(arm_env.costs.pack), got {getattr(spec, 'shape', type(spec))}")
     k = params.constants
     if order == 0 and x.ndim == 1 and spec.ndim == 1 and HAVE_NUMBA and scale == 1.0:
         return np.float64(_cost_value_nb(x, spec, k)), None, None
@@ -239,8 +243,9 @@ def pack(weighted_terms, batch_shape: tuple[int, ...] = ()) -> np.ndarray:
     """One cost vector for ``sum_i w_i term_i`` from ``[(term, weight), ...]``.
 
     Terms with array parameters (the vector env stacks tasks) give a stacked ``(..., SPEC_SIZE)``
-    array. Raises ``ValueError`` where two terms of the same kind (or a term with no cost
-    vector form) are combined.
+    array. Raises ``ValueError`` where two terms of the same kind are combined and
+    ``NotImplementedError`` for a term with no cost-vector form (a user-defined
+    :class:`CostTerm` without ``_slots``).
     """
     slots: list[tuple[int | slice, np.ndarray]] = []
     used: set[int] = set()
@@ -259,6 +264,8 @@ def pack(weighted_terms, batch_shape: tuple[int, ...] = ()) -> np.ndarray:
     spec = np.zeros(shape + (SPEC_SIZE,))
     for slot, value in slots:
         spec[..., slot] = value
+    if spec.ndim > 1:  # stacked rows without a barrier still evaluate it: keep it finite there
+        spec[..., DELTA] = np.where(spec[..., W_BARRIER] == 0.0, 1.0, spec[..., DELTA])
     return spec
 
 

@@ -79,20 +79,24 @@ class Task:
     # ------------------------------------------------------------------ cost (3.5)
     @functools.cached_property
     def running_spec(self) -> np.ndarray | None:
-        """Cost vector (:mod:`arm_env.costs`) of ``w1 q + w_twist <x, Qhat x>``, or ``None``
-        where a term has no cost-vector form (a user-defined :class:`CostTerm`)."""
-        try:
-            return pack([(self.running, self.w1), (self._twist, self.w_twist)])
-        except (NotImplementedError, ValueError):
-            return None
+        """Cost vector (:mod:`arm_env.costs`, read-only) of ``w1 q + w_twist <x, Qhat x>``, or
+        ``None`` where the cost has no cost-vector form (:meth:`spec_problem` says why)."""
+        return _packed([(self.running, self.w1), (self._twist, self.w_twist)])
 
     @functools.cached_property
     def terminal_spec(self) -> np.ndarray | None:
         """Cost vector of ``w_final q_final`` (``None`` as for :attr:`running_spec`)."""
-        try:
-            return pack([(self.terminal, self.w_final)])
-        except (NotImplementedError, ValueError):
-            return None
+        return _packed([(self.terminal, self.w_final)])
+
+    def spec_problem(self) -> str | None:
+        """Why the running or terminal cost has no cost vector (``None`` if both have one)."""
+        for terms in ([(self.running, self.w1), (self._twist, self.w_twist)],
+                      [(self.terminal, self.w_final)]):
+            try:
+                pack(terms)
+            except (NotImplementedError, ValueError) as exc:
+                return str(exc)
+        return None
 
     def running_cost(self, params: ArmParams, x: np.ndarray) -> np.ndarray:
         """``w1 q(x) + w_twist <x, Qhat x>`` (not yet multiplied by ``dt``)."""
@@ -197,6 +201,17 @@ class Task:
 
 
 GOAL_DIM = 7
+
+
+def _packed(terms: list) -> np.ndarray | None:
+    """:func:`arm_env.costs.pack`, read-only (a frozen task's cost must not change), or
+    ``None`` where the terms have no cost-vector form."""
+    try:
+        spec = pack(terms)
+    except (NotImplementedError, ValueError):
+        return None
+    spec.flags.writeable = False
+    return spec
 
 
 # ---------------------------------------------------------------------- validation

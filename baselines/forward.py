@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 from arm_env._jit import HAVE_NUMBA, njit, prange
-from arm_env.costs import _cost_kernel
+from arm_env.arrays import as_float_array
+from arm_env.costs import SPEC_SIZE, _cost_kernel
 from arm_env.dynamics import _step_kernel, _step_nb
 
 PARALLEL_MIN_BATCH = 4
@@ -66,9 +67,17 @@ def forward_pass_arm(x0, xbar, ubar, K, d, eta, run_spec, term_spec, params, w2)
     """Compiled forward pass of one problem and the cost ``J`` of its new trajectory.
 
     Shapes as :func:`forward_pass` without the problem axis. Returns ``X``, ``U``, ``ok`` and
-    ``J`` (``inf`` where the state left ``|x| < 1e8``). Releases the GIL.
+    ``J`` (``inf`` where the state left ``|x| < 1e8``). Compiled with numba (then it releases
+    the GIL); pure Python without it.
     """
-    N = ubar.shape[0]
+    N = int(params.n_steps)
+    x0 = as_float_array(x0, (9,), "x0")
+    xbar = as_float_array(xbar, (N + 1, 9), "xbar")
+    ubar = as_float_array(ubar, (N, 3), "ubar")
+    K = as_float_array(K, (N, 3, 9), "K")
+    d = as_float_array(d, (N, 3), "d")
+    run_spec = as_float_array(run_spec, (SPEC_SIZE,), "run_spec")
+    term_spec = as_float_array(term_spec, (SPEC_SIZE,), "term_spec")
     X = np.empty((N + 1, 9))
     U = np.empty((N, 3))
     ok, J = _forward_cost(x0, xbar, ubar, K, d, float(eta), params.constants, float(params.dt),

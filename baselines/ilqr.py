@@ -59,18 +59,22 @@ class ILQRConfig:
         mu_growth: ``Delta_0`` of the adaptive ``mu``: where ``Q_uu + mu I`` is not positive
             definite or the line search fails, ``Delta = max(Delta_0, Delta Delta_0)`` and
             ``mu = max(mu Delta, r_uu)`` (Tassa, Erez & Todorov 2012, with a first jump to
-            ``r_uu = 2 w2 dt``, the effort Hessian, below which ``mu`` changes nothing); after
-            an accepted step ``Delta = 1``, ``mu = max(config.mu, mu / Delta_0)``.
+            ``r_uu = 2 w2 dt``, the effort Hessian, below which ``mu`` changes nothing; with
+            ``regularization="state"`` ``mu`` regularizes ``S`` and the jump is to
+            ``r_uu / dt^2``); after an accepted step ``Delta = 1``,
+            ``mu = max(config.mu, mu / Delta_0)``.
         mu_max: give up (``stop_reason="regularization"``) beyond this ``mu``.
         xi1, xi2: acceptance interval (4.13) of the line search (thesis ``0.1, 10``).
         gamma: step shrink factor of the line search (``< 1``).
         eta_min: smallest step tried before the line search counts as failed.
-        max_iter: iteration limit.
+        max_iter: limit on the iterations attempted (an iteration whose line search fails
+            counts too, so ``stop_reason="max_iter"`` can come with fewer accepted ones).
         backend: ``"auto"`` (numba if installed), ``"numba"`` or ``"numpy"``.
         second_order: add DDP's second-order dynamics term ``sum_i v'_i f_i,xx`` to ``Q_xx``
             (default). Far from a minimum the term can make ``Q_uu`` indefinite (large
-            costates); an iteration whose DDP pass fails then takes the Gauss-Newton (iLQR)
-            pass at the same ``mu`` before ``mu`` is raised. ``False`` is the thesis's iLQR.
+            costates); an iteration whose DDP pass fails then takes the iLQR pass (no
+            ``f_xx`` term; the cost Hessians as ``hessian`` says) at the same ``mu`` before
+            ``mu`` is raised. ``False`` is the thesis's iLQR.
         parallel: :func:`solve_batch` solves problems on parallel threads (compiled backend).
         threads: number of threads (``0``: numba's thread count, else the CPU count).
         hessian: ``"exact"`` (the second-order expansion (4.3) as the thesis writes it) or
@@ -131,13 +135,13 @@ class ILQRSolution:
     Attributes:
         controls: ``u^1..u^N`` (N, 3) [N·m/s].
         states: ``x^1..x^{N+1}`` (N+1, 9).
-        gains: feedback gains ``K^k`` (N, 3, 9) of the last backward pass: the local optimal
-            feedback ``u = ubar^k + K^k (x - xbar^k)``.
+        gains: feedback gains ``K^k`` (N, 3, 9) of a backward pass along the returned
+            ``states, controls``: the local optimal feedback ``u = ubar^k + K^k (x - xbar^k)``.
         cost: ``J`` (3.5); ``cost_terms``: its ``terminal``, ``running`` and ``effort`` parts.
         cost_history: ``J`` of the reference at every iteration (``[0]`` is the initial one).
         iterations: accepted iterations; ``stop_reason``: why it stopped.
         second_order_iterations: accepted iterations whose step used DDP's term (the others
-            fell back to the Gauss-Newton pass, or ``second_order`` was off).
+            fell back to the iLQR pass, or ``second_order`` was off).
         time_s: wall time; ``start``: name of the initial guess.
         state_history: trajectories per iteration when ``keep_history``.
     """
@@ -247,14 +251,14 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
     if config.backend == "numba" and not HAVE_NUMBA:
         raise ValueError("backend='numba' needs numba: pip install arm-holding-rod[fast]")
     compiled = HAVE_NUMBA and config.backend != "numpy"
-    if compiled:
-        for t in tasks:
-            if t.running_spec is None or t.terminal_spec is None:
-                raise ValueError(f"task {t.name!r} has a cost term without a compiled form "
-                                 "(arm_env.costs.CostTerm._slots); use backend='numpy'")
-            if t.running_spec.ndim != 1 or t.terminal_spec.ndim != 1:
+    for t in tasks:
+        for spec in (t.running_spec, t.terminal_spec):
+            if spec is not None and spec.ndim != 1:
                 raise ValueError(f"task {t.name!r} has stacked (array-valued) cost parameters; "
                                  "solve one task instance per problem")
+        if compiled and (t.running_spec is None or t.terminal_spec is None):
+            raise ValueError(f"task {t.name!r}: {t.spec_problem()}; the compiled solver needs "
+                             "cost vectors (arm_env.costs.pack): use backend='numpy'")
 
     def one(b: int) -> ILQRSolution:
         return _solve_one(tasks[b], params, inits[b], config, names[b], compiled)
@@ -262,8 +266,15 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
     threads = _thread_count(config) if compiled and config.parallel else 1
     if threads <= 1 or B == 1:
         return [one(b) for b in range(B)]
-    with ThreadPoolExecutor(max_workers=min(threads, B)) as pool:
-        return list(pool.map(one, range(B)))
+    pool = ThreadPoolExecutor(max_workers=min(threads, B))
+    try:
+        futures = [pool.submit(one, b) for b in range(B)]
+        return [f.result() for f in futures]
+    except BaseException:
+        pool.shutdown(wait=True, cancel_futures=True)  # an error: stop starting new problems
+        raise
+    finally:
+        pool.shutdown(wait=True)
 
 
 def _thread_count(config: ILQRConfig) -> int:
@@ -318,6 +329,30 @@ class _Passes:
         return Xn[0], Un[0], (self.cost(Xn[0], Un[0]) if ok[0] else np.inf)
 
 
+def _final_gains(passes: _Passes, X: np.ndarray, U: np.ndarray, mu: float,
+                 config: ILQRConfig, K: np.ndarray) -> np.ndarray:
+    """Feedback gains of a backward pass along the returned ``(X, U)`` (the last accepted step
+    was planned along the previous iterate): at the floor ``config.mu`` first, then with the
+    solver's fallback and ``mu`` growth; ``K`` unchanged if no pass succeeds."""
+    second_order, mu = config.second_order, config.mu
+    while mu <= config.mu_max:
+        Kb, _, fail, _, _ = passes.backward(X, U, mu, second_order)
+        if fail < 0:
+            return Kb
+        if second_order:
+            second_order = False
+        else:
+            mu = max(mu * config.mu_growth, _mu_jump(passes.task, passes.params, config))
+    return K
+
+
+def _mu_jump(task: Task, params: ArmParams, config: ILQRConfig) -> float:
+    """The first raised ``mu``: ``r_uu = 2 w2 dt``, where it starts to change ``Q_uu``
+    (``S + mu I`` adds ``mu dt^2`` to ``Q_uu``, so ``r_uu / dt^2`` for state regularization)."""
+    r_uu = 2.0 * task.w2 * params.dt
+    return r_uu / params.dt**2 if config.regularization == "state" else r_uu
+
+
 def _solve_one(task: Task, params: ArmParams, U: np.ndarray, config: ILQRConfig, name: str,
                compiled: bool) -> ILQRSolution:
     """iLQR (§4) on one problem; see the module docstring."""
@@ -331,15 +366,12 @@ def _solve_one(task: Task, params: ArmParams, U: np.ndarray, config: ILQRConfig,
     history = [float(J)]
     state_hist = [X.copy()] if config.keep_history else []
     mu, iterations, reason, n_second = config.mu, 0, "max_iter", 0
-    growth, delta = config.mu_growth, 1.0
-    mu_jump = 2.0 * task.w2 * params.dt  # r_uu; S + mu I adds mu f_u'f_u = mu dt^2 to Q_uu
-    if config.regularization == "state":
-        mu_jump /= params.dt**2
+    growth, delta, mu_jump = config.mu_growth, 1.0, _mu_jump(task, params, config)
     K = np.zeros((N, 3, 9))
     expected = np.nan
     for _ in range(int(config.max_iter)):
         # backward pass: where Q_uu is not positive definite, first drop DDP's term (the
-        # Gauss-Newton pass at the same mu), then raise mu
+        # iLQR pass at the same mu), then raise mu
         second_order = config.second_order
         while True:
             Kb, db, fail, dv1, dv2 = passes.backward(X, U, mu, second_order)
@@ -393,6 +425,8 @@ def _solve_one(task: Task, params: ArmParams, U: np.ndarray, config: ILQRConfig,
         if config.stop == "expected" and abs(actual) < config.expected_tol * max(1.0, abs(Jn)):
             reason = "cost_change"
             break
+    if reason in ("thesis_eps", "cost_change", "max_iter") and iterations > 0:
+        K = _final_gains(passes, X, U, mu, config, K)
     terms = {k: float(v) for k, v in task.cost_terms(params, X, U).items()}
     return ILQRSolution(
         task=task, params=params, controls=U.copy(), states=X.copy(), gains=K.copy(),

@@ -13,9 +13,13 @@ starting from ``v^{N+1} = q_x(xbar^{N+1})``, ``S_{N+1} = q_xx`` (the consistent 
 without second-order dynamics terms. Returns the expected change of the cost along
 ``du(eta) = K dx + eta d``: ``dJ(eta) = eta * dv1 + eta^2 * dv2``.
 
-Two implementations with the same arithmetic: :func:`backward_pass_numba` (explicit loops,
-compiled) and :func:`backward_pass_numpy` (per-step numpy products). Both return ``-1`` on
-success or the step index where ``Q_uu`` was not positive definite.
+Implementations: :func:`backward_pass_arm`, the solver's (compiled; computes the Jacobians,
+the cost expansion and, optionally, DDP's second-order term ``Q_xx += sum_i v'_i f_i,xx`` per
+step, and uses the structure of the arm's ``f_x, f_u``); :func:`backward_pass_numpy` (per-step
+numpy products on precomputed expansions, DDP's term from ``accel_hessians``: the solver's
+``backend="numpy"``); and :func:`backward_pass_numba` (the generic dense recursion compiled, a
+reference for the benchmark). All return ``-1`` on success or the step index where ``Q_uu``
+was not positive definite.
 """
 
 from __future__ import annotations
@@ -23,7 +27,8 @@ from __future__ import annotations
 import numpy as np
 
 from arm_env._jit import HAVE_NUMBA, njit, prange
-from arm_env.costs import WEIGHT_SLOTS, _cost_kernel
+from arm_env.arrays import as_float_array
+from arm_env.costs import SPEC_SIZE, WEIGHT_SLOTS, _cost_kernel
 from arm_env.dynamics import _accel_from_trig, _accel_hessian_from, _accel_jacobian_from, _trig
 
 
@@ -66,7 +71,9 @@ def _gains_and_value(k, Qx, Qu, Qxx, Quu, Qux, Qreg, rhs, sol, K, d, v, S, mu, r
     ``v = Qx + K'(Quu d + Qu) + Qux' d``, ``S = Qxx + K'Quu K + K'Qux + Qux'K`` (Tassa et al.
     2012). With ``Qreg = Quu + mu I`` (control regularization) ``Quu K = -Qux - mu K`` and
     ``Quu d = -Qu - mu d``, so these are ``S = Qxx + (Qux - mu K)' K``,
-    ``v = Qx + (Qux - mu K)' d``: the same numbers with half the products. Returns
+    ``v = Qx + (Qux - mu K)' d``: the same numbers with half the products (to rounding: unlike
+    the full form, which is stationary in ``K``, these pass ``K``'s rounding on at first order;
+    6e-13 relative against 1e-14 on the Fig. 3 solution, where ``cond(Qreg) <= 12``). Returns
     ``(ok, d'Q_u, d'Q_uu d / 2)``; ``ok`` is False where ``Qreg`` is not positive definite.
     ``sol`` holds ``[K | d]`` afterwards.
     """
@@ -230,7 +237,8 @@ def backward_pass_numba(fx, fu, lx, lxx, lu, luu, vN, SN, mu, reg_state=False):
 
 def backward_pass_numpy(fx, fu, lx, lxx, lu, luu, vN, SN, mu, reg_state=False,
                         accel_hessians=None, dt=None):
-    """Pure-numpy backward pass with the same arithmetic and signature as the compiled one.
+    """Pure-numpy backward pass with the arithmetic of the compiled ones (the signature of
+    :func:`backward_pass_numba`, plus DDP's term).
 
     ``accel_hessians`` (B, N, 3, 9, 9), ``d2 ddtheta_r / dx2`` along the reference, adds DDP's
     second-order term ``dt sum_r v'_{3+r} d2 ddtheta_r / dx2`` to ``Q_xx`` (as
@@ -238,6 +246,9 @@ def backward_pass_numpy(fx, fu, lx, lxx, lu, luu, vN, SN, mu, reg_state=False,
     """
     B, N, nx, _ = fx.shape
     nu = fu.shape[-1]
+    if accel_hessians is not None and dt is None:
+        raise ValueError("accel_hessians needs the step dt (f_i,xx = dt d2 ddtheta / dx2)")
+    step_dt = 0.0 if dt is None else float(dt)
     K = np.zeros((B, N, nu, nx))
     d = np.zeros((B, N, nu))
     fail = np.full(B, -1, dtype=np.int64)
@@ -252,7 +263,7 @@ def backward_pass_numpy(fx, fu, lx, lxx, lu, luu, vN, SN, mu, reg_state=False,
             Qx, Qu = lx[b, k] + A.T @ v, lu[b, k] + Bk.T @ v
             Qxx = lxx[b, k] + A.T @ SA
             if accel_hessians is not None:
-                Qxx = Qxx + np.tensordot(dt * v[3:6], accel_hessians[b, k], 1)
+                Qxx = Qxx + np.tensordot(step_dt * v[3:6], accel_hessians[b, k], 1)
             Quu = luu[b, k] + Bk.T @ SB
             Qux = Bk.T @ SA
             if reg_state:
@@ -398,16 +409,22 @@ def _backward_arm(X, U, run_spec, term_spec, kc, dt, w2, gn, second_order, mu, r
 
 def backward_pass_arm(X, U, run_spec, term_spec, params, w2, gauss_newton=False,
                       second_order=True, mu=1e-8, reg_state=False):
-    """Compiled backward pass of one problem along ``X (N+1, 9)``, ``U (N, 3)``.
+    """The solver's backward pass of one problem along ``X (N+1, 9)``, ``U (N, 3)``.
 
-    The cost is given by its cost vectors (``Task.running_spec``, ``Task.terminal_spec``) and
-    the effort weight ``w2``. Returns ``K (N,3,9)``, ``d (N,3)``, ``fail``, ``dv1``, ``dv2``
-    (as :func:`backward_pass_numpy` for one problem). Releases the GIL.
+    The cost is given by its cost vectors (``Task.running_spec``, ``Task.terminal_spec``,
+    shape ``(SPEC_SIZE,)``) and the effort weight ``w2``; ``second_order`` adds DDP's term.
+    Returns ``K (N,3,9)``, ``d (N,3)``, ``fail``, ``dv1``, ``dv2`` as
+    :func:`backward_pass_numpy` does for one problem (``K``, ``d`` zero before a failed
+    step). Compiled with numba (then it releases the GIL); pure Python without it (slow).
     """
-    n = U.shape[0]
-    K = np.empty((n, 3, 9))
-    d = np.empty((n, 3))
+    n = int(params.n_steps)
+    X = as_float_array(X, (n + 1, 9), "X")
+    U = as_float_array(U, (n, 3), "U")
+    run_spec = as_float_array(run_spec, (SPEC_SIZE,), "run_spec")
+    term_spec = as_float_array(term_spec, (SPEC_SIZE,), "term_spec")
+    K = np.zeros((n, 3, 9))
+    d = np.zeros((n, 3))
     fail, dv1, dv2 = _backward_arm(X, U, run_spec, term_spec, params.constants, float(params.dt),
                                    float(w2), bool(gauss_newton), bool(second_order), float(mu),
                                    bool(reg_state), K, d)
-    return K, d, fail, dv1, dv2
+    return K, d, int(fail), float(dv1), float(dv2)

@@ -79,7 +79,6 @@ def test_bad_initial_controls_raise() -> None:
     assert solve_batch([], SHORT) == []
 
 
-@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
 def test_stacked_task_is_refused_with_a_clear_error() -> None:
     """A task whose parameters are stacked (as the vector env builds them) is not one problem."""
     from arm_env.costs import GripperPointError
@@ -299,3 +298,121 @@ def test_threaded_batches_give_the_same_solutions() -> None:
             assert b.iterations == a.iterations
             assert b.cost == a.cost
             np.testing.assert_array_equal(b.controls, a.controls)
+
+
+# ----------------------------------------------------------------------- the passes
+def _expansion_point(name: str, params: ArmParams):
+    """A trajectory a few iterations into a solve (away from the optimum and from zero)."""
+    task = make_task(name, params)
+    sol = solve(task, params, config=ILQRConfig(max_iter=3))
+    return task, sol.states, sol.controls
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+@pytest.mark.parametrize("name", ["reach_point", "reach_speed", "obstacle", "reach_state"])
+def test_one_pass_agrees_between_backends_in_every_mode(name: str) -> None:
+    """The compiled fused pass and the numpy pass: same failure step, gains and expected
+    decrease to rounding, for both regularizations, both Hessians, with and without DDP's
+    term, at several mu (a single pass: no chaotic amplification over iterations)."""
+    from arm_env.baselines.ilqr import _Passes
+
+    task, X, U = _expansion_point(name, SHORT)
+    for reg in ("control", "state"):
+        for hessian in ("exact", "gauss_newton"):
+            cfg = ILQRConfig(regularization=reg, hessian=hessian)
+            fast, ref = _Passes(task, SHORT, cfg, True), _Passes(task, SHORT, cfg, False)
+            for second_order in (True, False):
+                for mu in (1e-8, 1e-3, 10.0):
+                    a = fast.backward(X, U, mu, second_order)
+                    b = ref.backward(X, U, mu, second_order)
+                    assert a[2] == b[2], (reg, hessian, second_order, mu)
+                    scale = max(1.0, np.abs(b[0]).max())
+                    np.testing.assert_allclose(a[0], b[0], rtol=0, atol=1e-9 * scale)
+                    np.testing.assert_allclose(a[1], b[1], rtol=0,
+                                               atol=1e-9 * max(1.0, np.abs(b[1]).max()))
+                    assert a[3] == pytest.approx(b[3], rel=1e-9, abs=1e-12)
+                    assert a[4] == pytest.approx(b[4], rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+def test_pass_wrappers_check_their_inputs() -> None:
+    """numba does not check bounds: the wrappers refuse wrong shapes and types clearly."""
+    from arm_env.baselines.forward import forward_pass_arm
+    from arm_env.baselines.riccati import backward_pass_arm
+
+    task, X, U = _expansion_point("reach_point", SHORT)
+    rs, ts, w2 = task.running_spec, task.terminal_spec, task.w2
+    with pytest.raises(ValueError, match="X must have shape"):
+        backward_pass_arm(X[:-1], U, rs, ts, SHORT, w2)
+    with pytest.raises(ValueError, match="term_spec"):
+        backward_pass_arm(X, U, rs, ts[:12], SHORT, w2)
+    with pytest.raises(ValueError, match="run_spec"):
+        backward_pass_arm(X, U, None, ts, SHORT, w2)
+    K = np.zeros((SHORT.n_steps, 3, 9))
+    with pytest.raises(ValueError, match="K must have shape"):
+        forward_pass_arm(X[0], X, U, K[:-5], U * 0, 1.0, rs, ts, SHORT, w2)
+    with pytest.raises(ValueError, match="x0"):
+        forward_pass_arm(X[0, :3], X, U, K, U * 0, 1.0, rs, ts, SHORT, w2)
+    # lists are converted, not misread
+    Xl = forward_pass_arm(list(X[0]), X, U, K, U * 0, 1.0, rs, ts, SHORT, w2)[0]
+    np.testing.assert_allclose(Xl, X, rtol=0, atol=1e-12 * np.abs(X).max())
+    from arm_env.costs import cost_derivatives
+
+    with pytest.raises(ValueError, match="cost vector"):
+        cost_derivatives(SHORT, ts[:12], X[0], 0)
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+def test_failed_pass_returns_zero_gains_before_the_failing_step() -> None:
+    """As the numpy pass: steps not reached are zero, never leftover memory."""
+    from arm_env.baselines.ilqr import _Passes
+
+    task, X, U = _expansion_point("obstacle", SHORT)
+    cfg = ILQRConfig()
+    a = _Passes(task, SHORT, cfg, True).backward(X, U, -1.0, False)  # mu < 0: Q_uu + mu I fails
+    b = _Passes(task, SHORT, cfg, False).backward(X, U, -1.0, False)
+    assert a[2] == b[2] >= 0
+    np.testing.assert_array_equal(a[0][: a[2] + 1], 0.0)
+    np.testing.assert_array_equal(a[1][: a[2] + 1], 0.0)
+
+
+def test_gains_belong_to_the_returned_trajectory() -> None:
+    """Whatever the stop rule, ``gains`` come from a pass along the returned states/controls."""
+    from arm_env.baselines.ilqr import _Passes
+
+    task = make_task("reach_point", SHORT)
+    for cfg in (ILQRConfig(stop="thesis"), ILQRConfig(stop="thesis", second_order=False)):
+        sol = solve(task, SHORT, config=cfg)
+        assert sol.stop_reason == "thesis_eps"
+        passes = _Passes(task, SHORT, cfg, HAVE_NUMBA)
+        # DDP's pass at the floor mu (if configured), else the iLQR pass
+        for second_order in (True, False) if cfg.second_order else (False,):
+            fresh = passes.backward(sol.states, sol.controls, cfg.mu, second_order)
+            if fresh[2] < 0:
+                break
+        assert fresh[2] < 0
+        np.testing.assert_allclose(sol.gains, fresh[0], rtol=0,
+                                   atol=1e-9 * np.abs(fresh[0]).max())
+    # the stop by the expected decrease keeps the gains of its own pass, along the final iterate
+    sol = solve(task, SHORT)
+    assert sol.stop_reason == "expected_decrease"
+    early = solve(task, SHORT, config=ILQRConfig(max_iter=sol.iterations))
+    np.testing.assert_array_equal(early.states, sol.states)
+
+
+def test_history_and_second_order_bookkeeping() -> None:
+    task = make_task("obstacle", SHORT)
+    sol = solve(task, SHORT, config=ILQRConfig(keep_history=True))
+    assert len(sol.state_history) == sol.iterations + 1 == len(sol.cost_history)
+    np.testing.assert_array_equal(sol.state_history[-1], sol.states)
+    # the fallback to the iLQR pass fires on this task, and DDP's term is used most of the time
+    assert 0 < sol.second_order_iterations < sol.iterations
+
+
+def test_stacked_task_is_refused_on_the_numpy_path_too() -> None:
+    from arm_env.costs import GripperPointError
+
+    task = make_task("reach_point", SHORT).replace(
+        terminal=GripperPointError(np.array([[1.6, 1.2], [1.0, 2.0]])))
+    with pytest.raises(ValueError, match="stacked"):
+        solve(task, SHORT, config=ILQRConfig(backend="numpy"))

@@ -1,0 +1,27 @@
+"""Input checks for the compiled kernels' public wrappers.
+
+numba does not check bounds: an array of the wrong shape handed to a compiled pass reads past
+its end and returns garbage. The wrappers therefore pass every array through
+:func:`as_float_array` first, which gives a clear ``ValueError`` instead.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+
+def as_float_array(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
+    """``value`` as a C-contiguous float64 array of exactly ``shape``, else ``ValueError``.
+
+    Also rejects values that are not numeric arrays (``None``, ragged lists).
+    """
+    try:
+        arr = np.ascontiguousarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a float array of shape {shape}, got "
+                         f"{type(value).__name__}") from exc
+    if arr.shape != tuple(shape):
+        raise ValueError(f"{name} must have shape {tuple(shape)}, got {arr.shape}")
+    return arr
