@@ -41,7 +41,8 @@ def drop_stale_caches(cache_dirs: Iterable[Path], sources: Iterable[Path]) -> li
     another file, the stale machine code keeps running. A marker file in each cache folder
     records a hash of ``sources``; where it differs, the folder's ``*.nbi``/``*.nbc`` files go
     (recompiled on first use); a missing folder is created with its marker. Unwritable folders
-    are left alone. Returns the deleted files.
+    are left alone. With ``NUMBA_CACHE_DIR`` set numba caches elsewhere, which this does not
+    watch. Returns the deleted files.
     """
     digest = hashlib.sha1()
     for src in sources:
