@@ -22,6 +22,7 @@ from gymnasium import spaces
 
 from arm_env import dynamics
 from arm_env._jit import HAVE_NUMBA
+from arm_env.arrays import as_float_array
 from arm_env.params import ArmParams
 from arm_env.tasks import GOAL_DIM, TASK_NAMES, Task, make_task, sample_task
 
@@ -485,14 +486,7 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
 
     # ------------------------------------------------------------------ helpers
     def _as_action(self, action: Any) -> np.ndarray:
-        try:
-            u = np.array(action, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"action must be 3 numbers (torque rates in N m/s), "
-                             f"got {action!r}") from exc
-        if u.shape != (CONTROL_DIM,):
-            raise ValueError(f"action must have shape (3,), got shape {u.shape}")
-        return u
+        return as_float_array(action, (CONTROL_DIM,), "action (torque rates [N m/s])")
 
     def _observation(self) -> np.ndarray:
         if self.observation_mode == "state":

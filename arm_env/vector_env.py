@@ -23,6 +23,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from arm_env import dynamics
+from arm_env.arrays import as_float_array
 from arm_env.costs import CostTerm
 from arm_env.env import (
     CONTROL_DIM,
@@ -463,14 +464,8 @@ class ArmHoldingRodVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ validation
     def _as_actions(self, actions: Any) -> np.ndarray:
-        try:
-            U = np.array(actions, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"actions must be a ({self.num_envs}, 3) array of torque rates "
-                             f"[N m/s], got {actions!r}") from exc
-        if U.shape != (self.num_envs, CONTROL_DIM):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 3), got {U.shape}")
-        return U
+        return as_float_array(actions, (self.num_envs, CONTROL_DIM),
+                              "actions (torque rates [N m/s])")
 
     def _check_actions(self, U: np.ndarray, stepping: np.ndarray | None) -> None:
         m = np.abs(U).max(axis=1)
