@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from arm_env.train.common import atomic_write, limit_threads
+from arm_env.train.common import atomic_write, limit_threads, script_main
 
 
 @dataclasses.dataclass
@@ -368,10 +368,7 @@ def run_from_args(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m arm_env.train.bc [options]``."""
-    parser = argparse.ArgumentParser(prog="arm-rod bc", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_arguments(parser)
-    return run_from_args(parser.parse_args(argv))
+    return script_main("arm-rod bc", __doc__, add_arguments, run_from_args, argv)
 
 
 if __name__ == "__main__":

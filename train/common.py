@@ -103,3 +103,15 @@ def env_task(env: Any) -> Any:
     if task is None:
         raise AttributeError("environment exposes no .task")
     return task
+
+
+def script_main(prog: str, doc: str | None, add_arguments: Any, run_from_args: Any,
+                argv: Any = None) -> int:
+    """``main(argv)`` of a training script: its parser (``add_arguments``), then
+    ``run_from_args(args)`` (the same two functions ``arm-rod <command>`` uses)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog=prog, description=doc,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(parser)
+    return run_from_args(parser.parse_args(argv))

@@ -56,6 +56,7 @@ from arm_env.train.common import (
     episode_seed,
     limit_threads,
     make_env,
+    script_main,
 )
 
 TMP_PREFIX = ".arm-rod-tmp-"
@@ -549,10 +550,7 @@ def run_from_args(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m arm_env.train.demos [options]``."""
-    parser = argparse.ArgumentParser(prog="arm-rod demos", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_arguments(parser)
-    return run_from_args(parser.parse_args(argv))
+    return script_main("arm-rod demos", __doc__, add_arguments, run_from_args, argv)
 
 
 if __name__ == "__main__":

@@ -36,7 +36,14 @@ from typing import Any
 
 import numpy as np
 
-from arm_env.train.common import ENV_ID, atomic_write, limit_threads, save_figure, write_json
+from arm_env.train.common import (
+    ENV_ID,
+    atomic_write,
+    limit_threads,
+    save_figure,
+    script_main,
+    write_json,
+)
 
 CONFIG_PATH = Path(__file__).with_name("ppo.yaml")
 NON_PPO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "eval_freq",
@@ -301,10 +308,7 @@ def run_from_args(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m arm_env.train.ppo [options]``."""
-    parser = argparse.ArgumentParser(prog="arm-rod ppo", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_arguments(parser)
-    return run_from_args(parser.parse_args(argv))
+    return script_main("arm-rod ppo", __doc__, add_arguments, run_from_args, argv)
 
 
 if __name__ == "__main__":
