@@ -329,21 +329,30 @@ class _Passes:
         return Xn[0], Un[0], (self.cost(Xn[0], Un[0]) if ok[0] else np.inf)
 
 
-def _final_gains(passes: _Passes, X: np.ndarray, U: np.ndarray, mu: float,
-                 config: ILQRConfig, K: np.ndarray) -> np.ndarray:
-    """Feedback gains of a backward pass along the returned ``(X, U)`` (the last accepted step
-    was planned along the previous iterate): at the floor ``config.mu`` first, then with the
-    solver's fallback and ``mu`` growth; ``K`` unchanged if no pass succeeds."""
-    second_order, mu = config.second_order, config.mu
-    while mu <= config.mu_max:
-        Kb, _, fail, _, _ = passes.backward(X, U, mu, second_order)
-        if fail < 0:
-            return Kb
+def _regularized_backward(passes: _Passes, X: np.ndarray, U: np.ndarray, mu: float,
+                          delta: float, config: ILQRConfig):
+    """A backward pass along ``(X, U)`` at ``mu``; where ``Q_uu`` is not positive definite,
+    first the iLQR pass (no DDP term) at the same ``mu``, then ``mu`` raised by the schedule
+    (``ILQRConfig.mu_growth``). Returns ``(pass or None, mu, delta, second_order)``: ``None``
+    once ``mu`` exceeds ``mu_max``; ``second_order`` tells whether DDP's term was used."""
+    second_order = config.second_order
+    mu_jump = _mu_jump(passes.task, passes.params, config)
+    while True:
+        res = passes.backward(X, U, mu, second_order)
+        if res[2] < 0:
+            return res, mu, delta, second_order
         if second_order:
             second_order = False
-        else:
-            mu = max(mu * config.mu_growth, _mu_jump(passes.task, passes.params, config))
-    return K
+            continue
+        mu, delta = _raise_mu(mu, delta, mu_jump, config)
+        if mu > config.mu_max:
+            return None, mu, delta, False
+
+
+def _raise_mu(mu: float, delta: float, mu_jump: float, config: ILQRConfig) -> tuple[float, float]:
+    """One increase of the schedule (``ILQRConfig.mu_growth``): ``(mu, Delta)``."""
+    delta = max(config.mu_growth, delta * config.mu_growth)
+    return max(mu * delta, mu_jump), delta
 
 
 def _mu_jump(task: Task, params: ArmParams, config: ILQRConfig) -> float:
@@ -366,27 +375,15 @@ def _solve_one(task: Task, params: ArmParams, U: np.ndarray, config: ILQRConfig,
     history = [float(J)]
     state_hist = [X.copy()] if config.keep_history else []
     mu, iterations, reason, n_second = config.mu, 0, "max_iter", 0
-    growth, delta, mu_jump = config.mu_growth, 1.0, _mu_jump(task, params, config)
+    delta, mu_jump = 1.0, _mu_jump(task, params, config)
     K = np.zeros((N, 3, 9))
     expected = np.nan
     for _ in range(int(config.max_iter)):
-        # backward pass: where Q_uu is not positive definite, first drop DDP's term (the
-        # iLQR pass at the same mu), then raise mu
-        second_order = config.second_order
-        while True:
-            Kb, db, fail, dv1, dv2 = passes.backward(X, U, mu, second_order)
-            if fail < 0:
-                break
-            if second_order:
-                second_order = False
-                continue
-            delta = max(growth, delta * growth)
-            mu = max(mu * delta, mu_jump)
-            if mu > config.mu_max:
-                reason = "regularization"
-                break
-        if fail >= 0:
+        res, mu, delta, second_order = _regularized_backward(passes, X, U, mu, delta, config)
+        if res is None:
+            reason = "regularization"
             break
+        Kb, db, _, dv1, dv2 = res
         expected = -(dv1 + dv2)
         if config.stop == "expected" and expected <= config.expected_tol * max(1.0, abs(J)):
             K, reason = Kb, "expected_decrease"
@@ -405,8 +402,7 @@ def _solve_one(task: Task, params: ArmParams, U: np.ndarray, config: ILQRConfig,
                 break
             eta *= config.gamma
         if not accepted:  # line search failed: regularize and retry
-            delta = max(growth, delta * growth)
-            mu = max(mu * delta, mu_jump)
+            mu, delta = _raise_mu(mu, delta, mu_jump, config)
             if mu > config.mu_max:
                 reason = "line_search"
                 break
@@ -418,7 +414,7 @@ def _solve_one(task: Task, params: ArmParams, U: np.ndarray, config: ILQRConfig,
         if config.keep_history:
             state_hist.append(Xn.copy())
         delta = 1.0
-        mu = max(config.mu, mu / growth)
+        mu = max(config.mu, mu / config.mu_growth)
         if config.stop == "thesis" and abs(actual) < config.eps:
             reason = "thesis_eps"
             break
@@ -426,7 +422,11 @@ def _solve_one(task: Task, params: ArmParams, U: np.ndarray, config: ILQRConfig,
             reason = "cost_change"
             break
     if reason in ("thesis_eps", "cost_change", "max_iter") and iterations > 0:
-        K = _final_gains(passes, X, U, mu, config, K)
+        # the last accepted step was planned along the previous iterate: gains of a pass
+        # along the returned one, from the floor mu
+        res = _regularized_backward(passes, X, U, config.mu, 1.0, config)[0]
+        if res is not None:
+            K = res[0]
     terms = {k: float(v) for k, v in task.cost_terms(params, X, U).items()}
     return ILQRSolution(
         task=task, params=params, controls=U.copy(), states=X.copy(), gains=K.copy(),
