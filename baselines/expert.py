@@ -8,10 +8,11 @@ method in ``methods`` (:data:`METHODS`; all problems on parallel threads,
 polish from that solution with DDP and the ``"expected"`` stop rule makes it a converged
 stationary point of (3.5).
 
-Measured (40 random tasks, 8 per task variant): the pair ``("ddp", "gauss_newton")`` ends in the
-best minimum that any of the four combinations of DDP / iLQR and exact / Gauss-Newton cost
-Hessians finds, on every task; one method alone misses it by 1.6 % (exact Hessians) to 6.6 %
-(Gauss-Newton) of ``J`` on average. Different Hessians end in different local minima.
+Measured (``benchmarks/solver_variants.py``: 40 random tasks, 8 per task variant): the pair
+``("ddp", "gauss_newton")`` ends in the best minimum that any of the four combinations of
+DDP / iLQR and exact / Gauss-Newton cost Hessians finds on 39 tasks (mean excess 0.00 %); one
+method alone misses it by 1.6 % (exact Hessians) to 6.6 % (Gauss-Newton) of ``J`` on average.
+Different Hessians end in different local minima.
 """
 
 from __future__ import annotations
