@@ -296,9 +296,6 @@ class _Passes:
         self.reg_state = config.regularization == "state"
         self.x0 = np.asarray(task.x_start, dtype=np.float64)
 
-    def cost(self, X: np.ndarray, U: np.ndarray) -> float:
-        return evaluate(self.task, self.params, X, U)
-
     def backward(self, X: np.ndarray, U: np.ndarray, mu: float, second_order: bool):
         """``K, d, fail (-1: success), dv1, dv2`` along ``(X, U)``."""
         t, p = self.task, self.params
@@ -326,7 +323,7 @@ class _Passes:
             return Xn, Un, Jn
         Xn, Un, ok = forward_pass(self.x0[None], X[None], U[None], K[None], d[None],
                                   np.array([eta]), p.constants, p.dt, backend="numpy")
-        return Xn[0], Un[0], (self.cost(Xn[0], Un[0]) if ok[0] else np.inf)
+        return Xn[0], Un[0], (evaluate(t, p, Xn[0], Un[0]) if ok[0] else np.inf)
 
 
 def _regularized_backward(passes: _Passes, X: np.ndarray, U: np.ndarray, mu: float,
@@ -368,8 +365,9 @@ def _solve_one(task: Task, params: ArmParams, U: np.ndarray, config: ILQRConfig,
     t0 = time.perf_counter()
     passes = _Passes(task, params, config, compiled)
     N = params.n_steps
-    X = open_loop_rollout(params, passes.x0[None], U[None], config.backend)[0]
-    J = passes.cost(X, U)
+    # the initial trajectory: the forward pass with no feedback and no step (K = 0, eta = 0)
+    X, U, J = passes.forward(np.zeros((N + 1, 9)), U, np.zeros((N, 3, 9)), np.zeros((N, 3)),
+                             0.0)
     if not np.isfinite(J):
         raise ValueError("the initial controls make the arm diverge (non-finite cost)")
     history = [float(J)]
