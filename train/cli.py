@@ -1,19 +1,22 @@
-"""``arm-rod``: the project's command line.
+"""``arm-rod``: the project's command line (the application layer).
 
 ``arm-rod main`` runs the main job (environment demo, thesis reproduction, quick leaderboard);
-each other subcommand forwards its arguments to one module's ``main(argv)``.
+each other subcommand forwards its arguments to one module's ``main(argv)``. A file-system
+fault (a missing input, a read-only or full output folder, an output path that is a file)
+ends the command with one line naming the path and exit status 1, not a traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import time
 from collections.abc import Sequence
 
 COMMANDS: dict[str, tuple[str, str]] = {
-    "demo": ("arm_env.demo", "run a random, the zero and the iLQR policy; save frames"),
+    "demo": ("arm_env.train.demo", "run a random, the zero and the iLQR policy; save frames"),
     "reproduce": ("arm_env.baselines.reproduce", "reproduce the thesis figures 2-9"),
     "demos": ("arm_env.train.demos", "generate expert demonstrations (Minari dataset)"),
     "bc": ("arm_env.train.bc", "behaviour cloning on a demonstration dataset"),
@@ -22,9 +25,20 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+def describe_os_error(exc: OSError) -> str:
+    """One line for a file-system fault: what went wrong and on which path."""
+    what = exc.strerror or str(exc) or type(exc).__name__
+    paths = [p for p in (exc.filename, getattr(exc, "filename2", None)) if p is not None]
+    return f"{what}: {' -> '.join(repr(os.fspath(p)) for p in paths)}" if paths else what
+
+
 def _run(command: str, argv: Sequence[str]) -> int:
     module = importlib.import_module(COMMANDS[command][0])
-    return int(module.main(list(argv)) or 0)
+    try:
+        return int(module.main(list(argv)) or 0)
+    except OSError as exc:
+        print(f"arm-rod {command}: error: {describe_os_error(exc)}", file=sys.stderr)
+        return 1
 
 
 def run_main_job(quick: bool, out: str) -> int:
