@@ -132,11 +132,19 @@ def test_bad_action_raises(action, match: str) -> None:
 
 
 def test_action_dtypes_accepted() -> None:
+    """float32 arrays, lists of ints and tuples step exactly as the float64 array does."""
+    reference = ArmHoldingRodEnv()
+    reference.reset(seed=0)
     env = ArmHoldingRodEnv()
     env.reset(seed=0)
-    env.step(np.ones(3, dtype=np.float32))
-    env.step([1, 2, 3])
-    env.step((0.5, 0.5, 0.5))
+    for action, same in ((np.ones(3, dtype=np.float32), np.ones(3)),
+                         ([1, 2, 3], np.array([1.0, 2.0, 3.0])),
+                         ((0.5, 0.5, 0.5), np.full(3, 0.5))):
+        obs, reward = env.step(action)[:2]
+        obs_ref, reward_ref = reference.step(same)[:2]
+        np.testing.assert_array_equal(obs, obs_ref)
+        assert reward == reward_ref
+    assert not np.array_equal(env.state, env.task.x_start)  # the actions moved the arm
 
 
 def test_step_after_end_raises() -> None:
