@@ -15,25 +15,12 @@ import numpy as np
 
 import arm_env  # noqa: F401  (registers ArmHoldingRod-v0)
 from arm_env.atomic import atomic_write
+from arm_env.rollout import rollout_episode
 
 
 def _save_atomic(image, path: str, **kwargs) -> None:
     fmt = os.path.splitext(path)[1].lstrip(".").upper()
     atomic_write(path, lambda tmp: image.save(tmp, format=fmt, **kwargs))
-
-
-def run_episode(env: gym.Env, policy, seed: int, every: int) -> tuple[float, list[np.ndarray]]:
-    """Return and frames (every ``every`` steps) of one episode."""
-    obs, info = env.reset(seed=seed)
-    frames, total, done, k = [env.render()], 0.0, False, 0
-    while not done:
-        obs, reward, terminated, truncated, info = env.step(policy(obs))
-        total += float(reward)
-        k += 1
-        done = terminated or truncated
-        if k % every == 0 or done:
-            frames.append(env.render())
-    return total, frames
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -64,12 +51,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         from arm_env.baselines.policy import ILQRPolicy
 
         expert = ILQRPolicy(env, mode="closed_loop", search="single")
-        policies["iLQR"] = lambda obs: expert.predict(obs)[0]
+        policies["iLQR"] = expert
     n = env.unwrapped.n_steps
     every = max(1, n // (args.frames - 1))
     rows, gif = [], []
     for name, policy in policies.items():
-        ret, frames = run_episode(env, policy, args.seed, every)
+        episode = rollout_episode(env, policy, seed=args.seed, render_every=every)
+        ret, frames = episode.total_return, episode.frames
         print(f"{name:6s} policy on {args.task}: return {ret:.4g} (= -J, the cost (3.5))")
         picks = [frames[i] for i in np.linspace(0, len(frames) - 1, args.frames).astype(int)]
         rows.append(np.concatenate(picks, axis=1))
