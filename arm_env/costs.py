@@ -343,7 +343,8 @@ class ObstacleBarrier(CostTerm):
     quadratic with the same value, slope and curvature at ``delta``; it keeps growing towards
     the centre. So the cost is finite and twice continuously differentiable everywhere, and
     crossing into the obstacle always costs more than skimming it (a capped or smoothed
-    ``|s|^-2`` would let a trajectory tunnel through its thin ridge). SPEC §3 decisions.
+    ``|s|^-2`` would let a trajectory tunnel through its thin ridge). See
+    docs/tasks.md#obstacle-barrier and docs/decisions.md#d3-obstacle-barrier.
     """
 
     center: tuple[float, float]

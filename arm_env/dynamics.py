@@ -253,7 +253,8 @@ def _as_control(u: np.ndarray, name: str = "u") -> np.ndarray:
 def mass_matrix(params: ArmParams, theta: np.ndarray) -> np.ndarray:
     """Inertia matrix ``M(theta)`` of (2.4), shape ``(..., 3, 3)``.
 
-    ``M_ij = mu_ij l_i l_j cos(th_i - th_j) + delta_ij beta m_i l_i^2 / 12`` (SPEC §1).
+    ``M_ij = mu_ij l_i l_j cos(th_i - th_j) + delta_ij beta m_i l_i^2 / 12``
+    (docs/model.md#inertia-matrix-and-bias).
     """
     theta = np.asarray(theta, dtype=np.float64)
     k = params.constants

@@ -422,10 +422,12 @@ GENERAL_NOTES = (
     "at each iteration, earlier paler) follows them.",
     "Fig. 6-9 have no parameters in the thesis (weights, targets and obstacles are '??') and no "
     "iteration counts; the targets, obstacle and weights used are this project's decisions "
-    "(README, 'Tasks'), so only the qualitative behaviour is reproduced.",
+    "([docs/decisions.md, D4](../docs/decisions.md#d4-defaults-for-the-unspecified-parameters)),"
+    " so only the qualitative behaviour is reproduced.",
     "Why iteration counts differ from the thesis's 14 and 4 (possible causes; the thesis gives "
     "too little to decide): (i) its expansion (4.3)-(4.6), (4.10) counts the control gradient "
-    "twice (SPEC §6); we use the consistent form, so our steps differ from its literal steps; "
+    "twice ([docs/decisions.md, E1](../docs/decisions.md#e1-expansion-about-the-corrected-"
+    "trajectory)); we use the consistent form, so our steps differ from its literal steps; "
     "(ii) the line-search factor gamma is not given (we use 0.5) and our regularization mu "
     "adapts; (iii) rule (4.1) is an absolute threshold |ΔJ| < 1e-2, so the count depends on the "
     "scale of J and fires on plateaus, more so at coarse dt; (iv) it is not said whether the "
@@ -572,7 +574,9 @@ def render_markdown(result: Reproduction, ff_image: str, conv_image: str) -> str
                 f"* **The thesis's warm start saves {verdict} iterations** here "
                 f"({w.iterations} vs {z.iterations} from zeros; thesis: 4 vs "
                 f"14). As stated (w1hat = w2hat = 1e-2, no dt in the sums, P = I) its effort "
-                f"sum over N = {thesis_rs.params.n_steps} steps dominates, so (SPEC §6) the LQ "
+                f"sum over N = {thesis_rs.params.n_steps} steps dominates, so ([docs/decisions.md, "
+                f"E7](../docs/decisions.md#e7-the-warm-start-as-stated-barely-moves-the-arm)) "
+                f"the LQ "
                 f"arm barely moves, and its initial J is "
                 f"{format_cost(j0['thesis:warm'])} against {format_cost(j0['zeros'])} for zero "
                 f"control. "

@@ -9,7 +9,8 @@ For each step ``k = N .. 1`` (0-based ``N-1 .. 0`` here), with ``A = f_x``, ``B 
     S = Q_xx + K' Q_uu K + K' Q_ux + Q_ux' K
 
 starting from ``v^{N+1} = q_x(xbar^{N+1})``, ``S_{N+1} = q_xx`` (the consistent form of
-(4.3)-(4.6), SPEC §6). ``mu`` is the regularization (4.12). The thesis's Phi-form equals this
+(4.3)-(4.6), docs/decisions.md#e1-expansion-about-the-corrected-trajectory). ``mu`` is the
+regularization (4.12), docs/expert.md#regularization. The thesis's Phi-form equals this
 without second-order dynamics terms. Returns the expected change of the cost along
 ``du(eta) = K dx + eta d``: ``dJ(eta) = eta * dv1 + eta^2 * dv2``.
 

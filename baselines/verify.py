@@ -11,11 +11,12 @@ reports how much lower it gets, together with the first-order measure
 
 * ``method="lbfgs"``: scipy's L-BFGS-B on the exact adjoint gradient, tight tolerances;
 * ``method="ipopt"``: CasADi + IPOPT on a **separate implementation** of the problem: the
-  inertia matrix ``M`` and bias ``L`` of SPEC §1 (2.4) built symbolically from the segment
-  lengths and masses, the Euler step (3.4) and every task's cost term written again in CasADi
-  operations, multiple shooting (states and controls as variables, the steps as equality
-  constraints), exact Hessians. It shares no model code with the expert, so agreement also
-  checks the model. ``casadi`` is imported lazily (``pip install arm-holding-rod[bench]``).
+  inertia matrix ``M`` and bias ``L`` of (2.4) (docs/model.md#inertia-matrix-and-bias) built
+  symbolically from the segment lengths and masses, the Euler step (3.4) and every task's cost
+  term written again in CasADi operations, multiple shooting (states and controls as
+  variables, the steps as equality constraints), exact Hessians. It shares no model code with
+  the expert, so agreement also checks the model. ``casadi`` is imported lazily
+  (``pip install arm-holding-rod[bench]``).
 
 The cost each optimizer reaches is always re-evaluated with the package's own rollout and
 :meth:`arm_env.tasks.Task.total_cost` on its controls, so the numbers compare like with like.
@@ -46,7 +47,8 @@ from arm_env.params import ArmParams
 from arm_env.tasks import Task
 
 METHODS = ("lbfgs", "ipopt")
-# beta of SPEC §1 (rotational inertia factor), written here again on purpose
+# beta of docs/model.md#inertia-convention (rotational inertia factor), written here again on
+# purpose
 _BETA = {"physical": 1.0, "thesis": 4.0}
 
 
@@ -142,7 +144,9 @@ def run_lbfgs(task: Task, params: ArmParams, controls: np.ndarray, *, max_iter: 
 
 # ----------------------------------------------------------------------- CasADi model
 def _casadi_model(params: ArmParams):
-    """Symbolic Euler step (3.4) ``F(x, u) -> x + dt (A(x) + B u)`` with ``M``, ``L`` of SPEC §1.
+    """Symbolic Euler step (3.4) ``F(x, u) -> x + dt (A(x) + B u)`` with ``M``, ``L`` of (2.4).
+
+    The formulas of docs/model.md#inertia-matrix-and-bias:
 
     ``a_ki = 1 (i<k), 1/2 (i=k), 0 (i>k)``, ``mu_ij = sum_k m_k a_ki a_kj``,
     ``M_ij = mu_ij l_i l_j cos(th_i - th_j) + delta_ij beta m_i l_i^2 / 12``,
@@ -187,7 +191,8 @@ def _casadi_gripper(params: ArmParams, x: Any) -> tuple[Any, Any]:
 
 
 def _casadi_term(term: CostTerm | None, params: ArmParams, x: Any) -> Any:
-    """One cost term of SPEC §3 in CasADi operations (its formula, not the package's code)."""
+    """One cost term (docs/tasks.md#cost-terms) in CasADi operations (its formula, not the
+    package's code)."""
     import casadi as ca
 
     if term is None:
@@ -204,9 +209,9 @@ def _casadi_term(term: CostTerm | None, params: ArmParams, x: Any) -> Any:
     if isinstance(term, GripperVelocityError):  # §6.1, Fig. 7
         return ca.sumsqr(vel - ca.DM(term.target))
     if isinstance(term, ObstacleBarrier):
-        # §6.2 with r^2 (SPEC decision): s^-2 for s >= delta, below it the quadratic with the
-        # same value, slope and curvature at delta (written as a Taylor expansion about
-        # max(s, delta), which is exactly s^-2 above delta).
+        # §6.2 with r^2 (docs/decisions.md#d3-obstacle-barrier): s^-2 for s >= delta, below it
+        # the quadratic with the same value, slope and curvature at delta (written as a Taylor
+        # expansion about max(s, delta), which is exactly s^-2 above delta).
         s = ca.sumsqr(pos - ca.DM(term.center)) - term.radius ** 2
         sp = ca.fmax(s, term.delta)
         ds = ca.fmin(s - term.delta, 0.0)

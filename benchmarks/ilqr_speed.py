@@ -1,8 +1,9 @@
 """Speed of the iLQR expert (thesis §4) on the Fig. 3 problem, against other solvers.
 
 Problem: ``make_task("reach_state", preset="thesis")`` (4.14), ``dt = 1e-3``, ``N = 1000``, from
-zero control (4.15), in both inertia conventions (SPEC §1). Measured side by side in one
-process, each the minimum over ``--repeat`` runs (the machine is shared; timings are noisy):
+zero control (4.15), in both inertia conventions (docs/model.md#inertia-convention). Measured
+side by side in one process, each the minimum over ``--repeat`` runs (the machine is shared;
+timings are noisy):
 
 * ours: :func:`~arm_env.baselines.ilqr.solve` with the default config (DDP's second-order
   term; after a warm-up call that compiles numba), its time per iteration, and the thesis's

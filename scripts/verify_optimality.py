@@ -1,6 +1,7 @@
 """Is the expert optimal? Independent optimizers from its solution on the thesis's grid.
 
-For every task (SPEC §3) on the full problem (``dt = 1e-3``, ``N = 1000``, (3.4)-(3.5)):
+For every task (docs/tasks.md#the-five-tasks) on the full problem (``dt = 1e-3``,
+``N = 1000``, (3.4)-(3.5)):
 
 1. the expert, :func:`arm_env.baselines.expert.solve_expert` (multi-start iLQR, §4-§5);
 2. scipy L-BFGS-B on the exact adjoint gradient from its controls;

@@ -1,4 +1,4 @@
-"""Test configuration: headless SDL and single-threaded torch (see /work/shared/NOTES.md).
+"""Test configuration: headless SDL and single-threaded torch (docs/dependencies.md).
 
 Without a display, SDL would load its offscreen (Mesa/LLVM) driver when Gymnasium's
 ``check_env`` opens the 'human' render mode; importing torch's dynamo afterwards segfaults.
@@ -13,7 +13,7 @@ os.environ["SDL_VIDEODRIVER"] = "dummy"
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
-try:  # torch's default 2 threads collapse under load (NOTES.md)
+try:  # torch's default 2 threads collapse under load (docs/dependencies.md#torch)
     import torch
 
     torch.set_num_threads(1)

@@ -1,7 +1,8 @@
 """Tests of the arm model (2.4) and its Euler step (3.4) against independent derivations.
 
-* ``M`` and ``L`` against a symbolic Euler-Lagrange derivation (sympy) built from SPEC §1
-  (König's theorem), for both inertia conventions and for random arm parameters;
+* ``M`` and ``L`` against a symbolic Euler-Lagrange derivation (sympy) built from the energies
+  of docs/model.md#energies (König's theorem), for both inertia conventions and for random arm
+  parameters;
 * energy conservation in free fall and the power balance ``dE/dt = dtheta . tau``;
 * the exact step Jacobians against central differences;
 * batched == looped, numba kernels == numpy path, gripper velocity == d/dt gripper position;
@@ -20,7 +21,7 @@ from arm_env._jit import HAVE_NUMBA
 from arm_env.params import INERTIA_CONVENTIONS, ArmParams
 
 CONVENTIONS = ("physical", "thesis")
-OMEGA_FACTOR = {"physical": 1, "thesis": 2}  # w_i = factor * dtheta_i (SPEC §1)
+OMEGA_FACTOR = {"physical": 1, "thesis": 2}  # w_i = factor * dtheta_i (docs/model.md)
 
 
 def random_states(rng: np.random.Generator, n: int, scale_w: float = 3.0,

@@ -210,7 +210,7 @@ def test_stop_reasons() -> None:
 @pytest.mark.parametrize("name", ["reach_point", "reach_state", "obstacle"])
 def test_thesis_rule_stops_earlier_than_expected_rule(name: str) -> None:
     """(4.1) ``|dJ| < eps`` stops once a step gains less than eps = 1e-2; the expected-decrease
-    rule goes on to a stationary point (SPEC §6: (4.1) can fire on a plateau)."""
+    rule goes on to a stationary point (docs/decisions.md#e8-the-stop-rule-fires-on-plateaus)."""
     task = make_task(name, SHORT)
     thesis = solve(task, SHORT, config=ILQRConfig(stop="thesis"))
     expected = solve(task, SHORT, config=ILQRConfig(stop="expected"))

@@ -1,4 +1,4 @@
-"""Tests of the task variants (SPEC §3): construction, validation, sampling and the cost (3.5)."""
+"""Tests of the task variants (docs/tasks.md): construction, validation, sampling, cost (3.5)."""
 
 from __future__ import annotations
 

@@ -176,7 +176,8 @@ def test_tuned_warm_start_reaches_ik_posture():
 
 
 def test_thesis_warm_start_barely_moves_lq_arm():
-    """Measured fact (SPEC §6): with ``w1hat = w2hat = 1e-2`` the LQ arm hardly moves."""
+    """Measured fact (docs/decisions.md, E7): with ``w1hat = w2hat = 1e-2`` the LQ arm hardly
+    moves."""
     task = make_task("reach_state", PARAMS, preset="thesis")
     A, B = integrator_chain(PARAMS.dt)
     xs, _ = lq_solve(A, B, twist_matrix(), 1e-2, 1e-2, np.eye(6), np.asarray(task.x_start)[:6],
