@@ -82,8 +82,71 @@ if HAVE_NUMBA:  # before any compiled function is first called (numba loads cach
                       [Path(__file__).resolve().parent / n for n in KERNEL_SOURCES])
 
 
+def drop_caches(folder: Path) -> list[Path]:
+    """Delete the cached machine code (``*.nbi``/``*.nbc``) in ``folder`` and, where ``folder``
+    is one of this package's cache folders, in all of them; return the deleted files.
+
+    Other files (``*.pyc``, the marker of :func:`drop_stale_caches`) stay. Files another
+    process deleted first, or that cannot be deleted, are skipped.
+    """
+    folder = Path(folder).resolve()
+    package = [d.resolve() for d in _package_cache_dirs()]
+    folders = [folder] + ([d for d in package if d != folder] if folder in package else [])
+    removed: list[Path] = []
+    for d in folders:
+        for f in sorted(d.glob("*.nbi")) + sorted(d.glob("*.nbc")):
+            try:
+                f.unlink()
+            except OSError:
+                continue
+            removed.append(f)
+    return removed
+
+
+if HAVE_NUMBA:
+    import warnings
+
+    from numba.core.caching import FunctionCache
+
+    class RecoveringCache(FunctionCache):
+        """numba's on-disk cache of one function, recovering from unreadable cache files.
+
+        numba unpickles ``*.nbi``/``*.nbc`` files without a guard: one truncated, emptied or
+        overwritten file raises (``UnpicklingError``, ``EOFError``, ...) at every later first
+        call of the function, in every process, until deleted by hand. Here a load error
+        drops the cache (:func:`drop_caches`), warns once, and returns nothing, so that numba
+        compiles the function again and saves a fresh cache. A save that fails (full disk,
+        unreadable old index) warns and leaves the function compiled but uncached.
+        """
+
+        def load_overload(self, sig: Any, target_context: Any) -> Any:
+            try:
+                return super().load_overload(sig, target_context)
+            except Exception as exc:  # any unreadable cache: recompile
+                removed = drop_caches(Path(self.cache_path))
+                warnings.warn(
+                    f"numba cache of {self._py_func.__module__}.{self._py_func.__qualname__} "
+                    f"in {self.cache_path} is unreadable ({type(exc).__name__}: {exc}); "
+                    f"dropped {len(removed)} cached kernel files there, recompiling",
+                    RuntimeWarning, stacklevel=2)
+                return None
+
+        def save_overload(self, sig: Any, data: Any) -> None:
+            try:
+                super().save_overload(sig, data)
+            except Exception as exc:  # a cache that cannot be written: no cache
+                warnings.warn(
+                    f"numba cache of {self._py_func.__module__}.{self._py_func.__qualname__} "
+                    f"could not be saved in {self.cache_path} ({type(exc).__name__}: {exc}); "
+                    f"it is compiled again in the next process", RuntimeWarning, stacklevel=2)
+
+
 def njit(fn: Callable[..., Any] | None = None, **kwargs: Any) -> Any:
-    """``numba.njit(cache=True, ...)`` when numba is available, else the function itself."""
+    """``numba.njit(cache=True, ...)`` when numba is available, else the function itself.
+
+    A cached function loads through :class:`RecoveringCache`: a corrupted cache file is
+    dropped and the function recompiled instead of failing.
+    """
 
     def wrap(f: Callable[..., Any]) -> Callable[..., Any]:
         if not HAVE_NUMBA:
@@ -92,7 +155,10 @@ def njit(fn: Callable[..., Any] | None = None, **kwargs: Any) -> Any:
         # numpy's semantics (x / 0 -> inf, no ZeroDivisionError), as on the numpy path; it
         # also spares the zero test before every division (~10 % on the solver's passes)
         kwargs.setdefault("error_model", "numpy")
-        return numba.njit(**kwargs)(f)
+        dispatcher = numba.njit(**kwargs)(f)
+        if kwargs["cache"] and hasattr(dispatcher, "enable_caching"):
+            dispatcher._cache = RecoveringCache(dispatcher.py_func)
+        return dispatcher
 
     return wrap(fn) if fn is not None else wrap
 
