@@ -79,6 +79,21 @@ def recover_dir(path: str | os.PathLike[str]) -> Path | None:
     return path
 
 
+def recover_dirs(parent: str | os.PathLike[str]) -> list[Path]:
+    """:func:`recover_dir` for every interrupted swap of a folder directly in ``parent``.
+
+    Returns the folders moved back; a missing ``parent`` has none.
+    """
+    parent = Path(parent)
+    suffix = f"{_OLD_MARK}keep"
+    restored: list[Path] = []
+    for old in sorted(parent.glob(f".*{suffix}")):
+        path = parent / old.name[1:-len(suffix)]
+        if old.name[1:-len(suffix)] and _old_copy(path) == old and recover_dir(path):
+            restored.append(path)
+    return restored
+
+
 def replace_dir(new: str | os.PathLike[str], path: str | os.PathLike[str]) -> Path:
     """Move the complete folder ``new`` onto ``path``, never losing the old ``path``.
 

@@ -26,9 +26,19 @@ default; each worker with 1 thread) or on Ray (``--backend ray``); the dataset d
 the seed, not on the backend or the number of workers.
 
 **Atomicity.** The dataset is built in a hidden temporary root next to its destination and
-renamed into place only once complete (``--overwrite`` swaps out an existing one the same
-way). An interrupted run leaves no dataset and no half-written folder; a rerun starts clean
-(episodes are not resumed: with the expert's speed a rerun costs the same as a resume).
+renamed into place only once complete; ``--overwrite`` swaps out an existing one with
+:func:`arm_env.atomic.replace_dir`, which keeps the old copy beside it until the new one is in
+place, and the next run moves it back if a kill came between the two renames. An interrupted
+run leaves no dataset and no half-written folder; a rerun starts clean (episodes are not
+resumed: with the expert's speed a rerun costs the same as a resume).
+
+**Faults.** Free space and the file-size limit are checked before the episodes are computed
+and again before writing (from the episodes' arrays). The HDF5 file is written by a separate
+process: h5py crashes (SIGSEGV) when it closes a file after a failed write (full disk,
+``ulimit -f``), and a crash there costs only that process. Any write error ends the run with
+one line naming the dataset, the folder and the cause, exit status 1, and the old dataset
+unchanged. Worker processes exit as soon as their parent dies (``kill -9`` included) instead of
+blocking on the pool's pipes forever.
 """
 
 from __future__ import annotations
@@ -36,9 +46,15 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import errno
+import io
+import json
 import os
+import re
 import shutil
+import signal
 import sys
+import threading
 import time
 import uuid
 import warnings
@@ -49,6 +65,7 @@ from typing import Any
 
 import numpy as np
 
+from arm_env.atomic import recover_dir, recover_dirs, replace_dir
 from arm_env.train.common import (
     ENV_ID,
     THREAD_VARS,
@@ -61,6 +78,25 @@ from arm_env.train.common import (
 
 TMP_PREFIX = ".arm-rod-tmp-"
 DEFAULT_NAMESPACE = "arm"
+SPACE_FACTOR = 1.3
+"""HDF5 file size / bytes of the episodes' arrays: 1.27 measured (1000-step episodes)."""
+SPACE_PER_EPISODE = 32 * 1024
+"""HDF5 bytes per episode beyond its arrays (groups, attributes, chunk padding) [B]."""
+SPACE_MARGIN = 1024 * 1024
+"""Free space left over after the dataset: metadata files, namespace file [B]."""
+WRITE_ERRNOS = (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)
+"""The errors of a write that ran out of room (disk, file-size limit, quota)."""
+
+
+class DatasetWriteError(OSError):
+    """Writing the dataset's files failed (no room, I/O error, the writer process died).
+
+    ``str()`` is the one-line message alone; ``errno`` is the cause's (or ``None``).
+    """
+
+    def __init__(self, message: str, err: int | None = None) -> None:
+        super().__init__(message)
+        self.errno = err
 
 
 @dataclasses.dataclass(frozen=True)
@@ -219,8 +255,47 @@ def expert_episode(env_kwargs: dict[str, Any], seed: int, search: str = "expert"
     }
 
 
+def exit_with_parent(poll_s: float = 1.0) -> None:
+    """Make this child process (pool worker, writer) end with ``os._exit(1)`` once its parent dies.
+
+    A spawned pool worker holds both ends of the pool's pipes, so it never sees EOF when its
+    parent is killed: it blocks forever, reparented. A daemon thread waits on the parent's
+    sentinel (``multiprocessing.parent_process()``, readable once the parent is gone) and,
+    every ``poll_s`` seconds, checks ``os.getppid()`` (it changes on reparenting). On Linux
+    ``PR_SET_PDEATHSIG`` also has the kernel send ``SIGKILL`` when the parent dies, which ends
+    even a worker stuck in compiled code that holds the GIL. Does nothing in the main process.
+    """
+    import multiprocessing as mp
+
+    parent = mp.parent_process()
+    if parent is None:
+        return
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(Exception):
+            import ctypes
+
+            pr_set_pdeathsig = 1
+            ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, int(signal.SIGKILL))
+    ppid = parent.pid
+    sentinel = parent.sentinel
+
+    def watch() -> None:
+        from multiprocessing.connection import wait
+
+        while os.getppid() == ppid:
+            if sentinel is None:
+                time.sleep(poll_s)
+            elif wait([sentinel], timeout=poll_s):
+                break
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 def _worker_init() -> None:
-    """Process-pool initializer: one thread per worker (see :func:`common.limit_threads`)."""
+    """Process-pool initializer: one thread per worker (see :func:`common.limit_threads`); the
+    worker exits when the parent dies (:func:`exit_with_parent`)."""
+    exit_with_parent()
     limit_threads(1)
 
 
@@ -332,17 +407,67 @@ def _pid_alive(pid: int) -> bool:
 
 
 def clean_stale_tmp(root: Path) -> list[Path]:
-    """Remove temporary build roots left by killed runs (their process no longer exists)."""
+    """Remove temporary build roots left by killed runs (their process no longer exists).
+
+    A build root never holds the only copy of a dataset: the old dataset of an ``--overwrite``
+    swap waits beside its destination (:func:`arm_env.atomic.replace_dir`), not in here. A
+    root left by an earlier version of this script may still hold one (``old``, moved out of
+    its destination): it goes back to its destination if that is free; a root whose ``old``
+    can be neither restored nor identified is kept. Returns the removed roots.
+    """
     removed = []
     for tmp in root.glob(TMP_PREFIX + "*"):
         try:
             pid = int(tmp.name[len(TMP_PREFIX):].split("-")[0])
         except ValueError:
             continue
-        if not _pid_alive(pid):
-            shutil.rmtree(tmp, ignore_errors=True)
-            removed.append(tmp)
+        if _pid_alive(pid):
+            continue
+        legacy = tmp / "old"
+        if legacy.is_dir() and not _restore_legacy_old(root, legacy):
+            warnings.warn(f"kept {tmp}: it holds a dataset ({legacy}) that could not be "
+                          f"identified or moved back", RuntimeWarning, stacklevel=2)
+            continue
+        shutil.rmtree(tmp, ignore_errors=True)
+        removed.append(tmp)
     return removed
+
+
+def _restore_legacy_old(root: Path, old: Path) -> bool:
+    """Move the dataset ``old`` back to ``root / <its id>`` unless a dataset is there; return
+    whether ``old`` may go (restored, or its destination holds a dataset)."""
+    try:
+        meta = json.loads((old / "data" / "metadata.json").read_text(encoding="utf-8"))
+        dest = root / str(meta["dataset_id"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+    if (dest / "data").is_dir():
+        return True
+    try:
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        if dest.exists():
+            dest.rmdir()  # an empty leftover folder only; anything else raises and keeps old
+        os.replace(old, dest)
+    except OSError:
+        return False
+    return True
+
+
+def recover_swaps(root: Path) -> list[Path]:
+    """Move back every dataset an ``--overwrite`` swap under ``root`` left aside when killed
+    between its two renames (:func:`arm_env.atomic.recover_dirs` in each namespace folder).
+
+    Returns the restored dataset folders.
+    """
+    restored: list[Path] = []
+    if not root.is_dir():
+        return restored
+    for folder, dirs, _ in os.walk(root):
+        restored += recover_dirs(folder)
+        # descend into namespaces only: not into datasets (data/), hidden or temporary folders
+        dirs[:] = [d for d in dirs if not d.startswith(".")
+                   and not (Path(folder) / d / "data").is_dir()]
+    return restored
 
 
 def _ensure_namespace(namespace: str | None) -> None:
@@ -362,27 +487,228 @@ def _episode_buffers(episodes: list[dict[str, Any]]) -> list[Any]:
             for i, ep in enumerate(episodes)]
 
 
+# ---------------------------------------------------------------------- room for the files
+def _array_bytes(ep: dict[str, Any]) -> int:
+    arrays = [v for v in ep.values() if isinstance(v, np.ndarray)]
+    arrays += [np.asarray(v) for v in ep.get("infos", {}).values()]
+    return int(sum(a.nbytes for a in arrays))
+
+
+def estimate_dataset_bytes(episodes: list[dict[str, Any]]) -> int:
+    """Bytes the dataset of ``episodes`` takes on disk (an estimate from their arrays)."""
+    return int(SPACE_FACTOR * sum(_array_bytes(ep) for ep in episodes)
+               + SPACE_PER_EPISODE * len(episodes))
+
+
+def estimate_config_bytes(cfg: DemoConfig) -> int:
+    """Bytes the dataset of ``cfg`` will take, from one step of its environment (before any
+    episode is computed; an episode that ends early takes less)."""
+    env = make_env(**cfg.env_kwargs())
+    try:
+        obs, info0 = env.reset(seed=0)
+        action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
+        obs1, reward, terminated, truncated, info1 = env.step(action)
+        n = int(env.unwrapped.params.n_steps)
+    finally:
+        env.close()
+    one = _stack_infos([info0, info1])
+    ep = {"observations": np.stack([obs, obs1]), "actions": action[None],
+          "rewards": np.zeros(1), "terminations": np.zeros(1, bool),
+          "truncations": np.zeros(1, bool), "infos": one}
+    per_step = _array_bytes(ep) / 2  # two observations and infos, one action
+    return int(SPACE_FACTOR * per_step * (n + 1) * cfg.episodes
+               + SPACE_PER_EPISODE * cfg.episodes)
+
+
+def _existing_parent(path: Path) -> Path:
+    while not path.exists() and path.parent != path:
+        path = path.parent
+    return path
+
+
+def _file_size_limit() -> int | None:
+    """The soft ``RLIMIT_FSIZE`` (``ulimit -f``) in bytes, ``None`` if unlimited or unknown."""
+    try:
+        import resource
+    except ImportError:  # pragma: no cover - not on Windows
+        return None
+    soft = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    return None if soft == resource.RLIM_INFINITY else int(soft)
+
+
+def _mb(n: float) -> str:
+    return f"{n / 1e6:.3g} MB"
+
+
+def check_space(root: Path, need: int, dataset_id: str) -> None:
+    """Raise :class:`DatasetWriteError` (``ENOSPC`` / ``EFBIG``) if ``need`` bytes (plus
+    :data:`SPACE_MARGIN`) do not fit under ``root``, or one file of ``need`` bytes exceeds the
+    file-size limit (``ulimit -f``)."""
+    free = shutil.disk_usage(_existing_parent(root)).free
+    if free < need + SPACE_MARGIN:
+        raise DatasetWriteError(
+            f"no room for Minari dataset {dataset_id!r} under {root}: it needs about "
+            f"{_mb(need + SPACE_MARGIN)}, {_mb(free)} free; nothing was written", errno.ENOSPC)
+    limit = _file_size_limit()
+    if limit is not None and limit < need + SPACE_MARGIN:
+        raise DatasetWriteError(
+            f"Minari dataset {dataset_id!r} (about {_mb(need)}) exceeds the file-size limit "
+            f"(ulimit -f) of {_mb(limit)} under {root}; raise it or write fewer episodes; "
+            f"nothing was written", errno.EFBIG)
+
+
+# ---------------------------------------------------------------------- the writer process
+def _write_files(tmp_root: Path, dataset_id: str, episodes: list[dict[str, Any]], spec: Any,
+                 ref_min_score: float, ref_max_score: float, description: str) -> None:
+    """Write the Minari dataset under the datasets root ``tmp_root`` (in the writer process)."""
+    from minari import create_dataset_from_buffers
+
+    import arm_env
+
+    with _minari_root(tmp_root), warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        create_dataset_from_buffers(
+            dataset_id, _episode_buffers(episodes), env=spec,
+            algorithm_name="iLQR closed loop (arm_env.baselines.ilqr)",
+            author="ArmHoldingRod contributors", author_email="n/a",
+            code_permalink="https://github.com/arm-holding-rod/arm-holding-rod",
+            ref_min_score=ref_min_score, ref_max_score=ref_max_score,
+            num_episodes_average_score=len(episodes), description=description,
+            requirements=[f"arm-holding-rod=={arm_env.__version__}"])
+
+
+def _errno_of(exc: BaseException) -> int | None:
+    """The errno of an ``OSError``, or the ``errno = N`` that HDF5 writes into its messages."""
+    if isinstance(exc, OSError) and exc.errno:
+        return int(exc.errno)
+    found = re.search(r"errno = (\d+)", str(exc))
+    return int(found.group(1)) if found else None
+
+
+def _report(exc: BaseException) -> tuple[Any, ...]:
+    """``("error", errno, first line, file)`` of an exception, for the parent (an interrupt
+    is ``("interrupted",)``)."""
+    if isinstance(exc, KeyboardInterrupt):
+        return ("interrupted",)
+    text = " ".join(str(exc).split())
+    found = re.search(r"filename = '([^']*)'", text)
+    filename = found.group(1) if found else getattr(exc, "filename", None)
+    return ("error", _errno_of(exc), f"{type(exc).__name__}: {text[:300]}",
+            None if filename is None else str(filename))
+
+
+def _writer_main(conn: Any, tmp_root: str, payload: dict[str, Any]) -> None:
+    """Body of the writer process: write, then send ``("ok",)`` or :func:`_report`'s tuple.
+
+    h5py reports a failed write (full disk, file-size limit) while it unwinds and then crashes
+    inside HDF5 when it closes the file. The first such report (``sys.unraisablehook``) is
+    sent to the parent at once and the process leaves with ``os._exit`` before the crash.
+    What the write prints to ``sys.stderr`` is held back and shown only if it succeeds (the
+    parent prints the one line of a failure).
+    """
+    exit_with_parent()
+    stderr, held = sys.stderr, io.StringIO()
+
+    def fail(exc: BaseException) -> None:
+        with contextlib.suppress(Exception):
+            conn.send(_report(exc))
+        os._exit(3)  # no finalizers: h5py may crash closing a file after an error
+
+    def on_unraisable(unraisable: Any) -> None:
+        exc = unraisable.exc_value
+        if exc is not None and ("write failed" in str(exc) or _errno_of(exc) in WRITE_ERRNOS):
+            fail(exc)
+        sys.__unraisablehook__(unraisable)
+
+    sys.unraisablehook = on_unraisable
+    sys.stderr = held
+    try:
+        _write_files(Path(tmp_root), **payload)
+    except BaseException as exc:  # reported to the parent, which raises
+        fail(exc)
+    sys.stderr = stderr
+    stderr.write(held.getvalue())
+    conn.send(("ok",))
+    conn.close()
+
+
+def _writer_context() -> Any:
+    """``fork`` on Linux (the writer shares the episodes without a copy and starts in
+    milliseconds; it runs no threads of its parent, only minari, h5py and the environment's
+    constructor), ``spawn`` elsewhere."""
+    import multiprocessing as mp
+
+    if sys.platform.startswith("linux") and "fork" in mp.get_all_start_methods():
+        return mp.get_context("fork")
+    return mp.get_context("spawn")  # pragma: no cover - not Linux
+
+
+def _write_isolated(tmp_root: Path, payload: dict[str, Any]
+                    ) -> tuple[int | None, str, str | None] | None:
+    """Run :func:`_write_files` in a child process; ``None`` on success, else the errno (or
+    ``None``), one line saying what went wrong and the file it happened in (or ``None``). An
+    interrupt kills the child."""
+    ctx = _writer_context()
+    recv, send = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_writer_main, args=(send, str(tmp_root), payload),
+                       name="arm-rod-demos-writer")
+    message: tuple[Any, ...] | None = None
+    try:
+        proc.start()
+        send.close()
+        with contextlib.suppress(EOFError):
+            message = recv.recv()
+        proc.join()
+    except BaseException:
+        if proc.pid is not None:
+            proc.kill()
+            proc.join()
+        raise
+    finally:
+        recv.close()
+    if message == ("ok",) and proc.exitcode == 0:
+        return None
+    if message == ("interrupted",):
+        raise KeyboardInterrupt
+    if message is not None and message[0] == "error":
+        return message[1], message[2], message[3]
+    code = proc.exitcode
+    how = (f"signal {signal.Signals(-code).name}" if code is not None and code < 0
+           else f"exit status {code}")
+    return None, f"the writer process died ({how}) without a report", None
+
+
 def write_dataset(cfg: DemoConfig, episodes: list[dict[str, Any]]) -> Path:
     """Write ``episodes`` as the Minari dataset ``cfg.resolved_id()``, atomically.
 
+    The files are written by a separate process into a temporary root, then swapped in with
+    :func:`arm_env.atomic.replace_dir`. Room for them is checked first (:func:`check_space`).
+
     Returns:
         the dataset's folder.
+
+    Raises:
+        FileExistsError: the dataset exists and ``cfg.overwrite`` is not set.
+        DatasetWriteError: no room, or writing failed; the old dataset (if any) is unchanged.
     """
     import gymnasium as gym
-    from minari import create_dataset_from_buffers
     from minari.dataset.minari_dataset import parse_dataset_id
-
-    import arm_env
 
     dataset_id = cfg.resolved_id()
     namespace = parse_dataset_id(dataset_id)[0]
     root = datasets_root()
     final = root / dataset_id
+    recover_dir(final)
+    if final.exists() and not cfg.overwrite:
+        raise FileExistsError(_exists_message(dataset_id, final))
+    n_steps = int(sum(len(ep["rewards"]) for ep in episodes))
+    assert n_steps > 0
+    need = estimate_dataset_bytes(episodes)
+    check_space(root, need, dataset_id)
     spec = dataclasses.replace(gym.spec(ENV_ID), kwargs={**gym.spec(ENV_ID).kwargs,
                                                          **cfg.env_kwargs()})
     expert = float(np.mean([ep["expert_return"] for ep in episodes]))
     zero = float(np.mean([ep["zero_return"] for ep in episodes]))
-    n_steps = int(sum(len(ep["rewards"]) for ep in episodes))
     description = (
         f"{len(episodes)} iLQR expert episodes (closed loop) of ArmHoldingRod-v0, task "
         f"{cfg.task!r}, random task instances (seed {cfg.seed}; episode i resets with "
@@ -390,30 +716,38 @@ def write_dataset(cfg: DemoConfig, episodes: list[dict[str, Any]]) -> Path:
         f"per step. ref_min_score = zero policy mean return ({zero:.4g}), ref_max_score = "
         f"expert mean return ({expert:.4g}): normalized score = fraction of optimal.")
     tmp_root = root / f"{TMP_PREFIX}{os.getpid()}-{uuid.uuid4().hex[:8]}"
-    trash = None
+    kept = "the existing dataset is unchanged" if final.exists() else "nothing was written"
     try:
-        with _minari_root(tmp_root), warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            create_dataset_from_buffers(
-                dataset_id, _episode_buffers(episodes), env=spec,
-                algorithm_name="iLQR closed loop (arm_env.baselines.ilqr)",
-                author="ArmHoldingRod contributors", author_email="n/a",
-                code_permalink="https://github.com/arm-holding-rod/arm-holding-rod",
-                ref_min_score=zero, ref_max_score=expert, num_episodes_average_score=len(
-                    episodes), description=description,
-                requirements=[f"arm-holding-rod=={arm_env.__version__}"])
+        failure = _write_isolated(tmp_root, {
+            "dataset_id": dataset_id, "episodes": episodes, "spec": spec,
+            "ref_min_score": zero, "ref_max_score": expert, "description": description})
+        if failure is not None:
+            raise DatasetWriteError(_failure_message(dataset_id, final, need, *failure)
+                                    + f"; {kept}", failure[0])
         _ensure_namespace(namespace)
         final.parent.mkdir(parents=True, exist_ok=True)
-        if final.exists():
-            if not cfg.overwrite:
-                raise FileExistsError(_exists_message(dataset_id, final))
-            trash = tmp_root / "old"
-            os.replace(final, trash)
-        os.replace(tmp_root / dataset_id, final)
+        if final.exists() and not cfg.overwrite:  # written by another run meanwhile
+            raise FileExistsError(_exists_message(dataset_id, final))
+        replace_dir(tmp_root / dataset_id, final)
     finally:
         shutil.rmtree(tmp_root, ignore_errors=True)
-    assert n_steps > 0
     return final
+
+
+def _failure_message(dataset_id: str, final: Path, need: int, err: int | None, detail: str,
+                     filename: str | None) -> str:
+    """One line on a failed write: the dataset, its destination, the cause, the file."""
+    where = [f"in {filename}"] if filename else []
+    if err in (errno.ENOSPC, errno.EDQUOT):
+        free = shutil.disk_usage(_existing_parent(final.parent)).free
+        where.append(f"about {_mb(need)} needed, {_mb(free)} free")
+    elif err == errno.EFBIG:
+        limit = _file_size_limit()
+        where.append(f"about {_mb(need)} needed"
+                     + (f", file-size limit (ulimit -f) {_mb(limit)}" if limit else ""))
+    cause = f"[Errno {err}] {os.strerror(err)}" if err else detail
+    return (f"cannot write Minari dataset {dataset_id!r} to {final}: {cause}"
+            + (f" ({'; '.join(where)})" if where else ""))
 
 
 def _exists_message(dataset_id: str, path: Path) -> str:
@@ -463,8 +797,11 @@ def generate(cfg: DemoConfig) -> dict[str, Any]:
         summary dict: ``dataset_id``, ``path``, ``episodes``, ``steps``, ``expert_return``,
         ``zero_return`` (means), ``size_bytes``, ``wall_s``, ``episodes_per_s``.
     """
+    root = datasets_root()
+    recover_swaps(root)
+    clean_stale_tmp(root)
     validate(cfg)
-    clean_stale_tmp(datasets_root())
+    check_space(root, estimate_config_bytes(cfg), cfg.resolved_id())
     workers = max(1, min(cfg.workers or os.cpu_count() or 1, cfg.episodes))
     env_kwargs = cfg.env_kwargs()
     jobs = [(env_kwargs, i, episode_seed(cfg.seed, i), cfg.search) for i in range(cfg.episodes)]
@@ -539,6 +876,9 @@ def run_from_args(args: argparse.Namespace) -> int:
     except (ValueError, FileExistsError) as exc:
         print(f"arm-rod demos: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # no room, a failed write, an unwritable folder
+        print(f"arm-rod demos: error: {exc}", file=sys.stderr)
+        return 1
     print(f"wrote {summary['dataset_id']} ({summary['episodes']} episodes, "
           f"{summary['steps']} steps, {summary['size_bytes'] / 1e6:.2f} MB) to "
           f"{summary['path']} in {summary['wall_s']:.1f} s "
