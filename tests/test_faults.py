@@ -312,3 +312,45 @@ def test_workers_exit_when_the_parent_is_killed(root: Path, delay: float) -> Non
         for k in kids:  # never leave them behind, whatever the outcome
             if _alive(k):
                 os.kill(k, signal.SIGKILL)
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+def test_the_writer_exits_when_the_parent_is_killed(root: Path) -> None:
+    """The process writing the HDF5 file (here held in a slow write) ends with its parent."""
+    code = textwrap.dedent(f"""
+        import time
+        import minari
+        from arm_env.train import demos
+
+        def slow(*args, **kwargs):
+            time.sleep(60)
+
+        minari.create_dataset_from_buffers = slow
+        demos.main({["--episodes", "1", "--dataset-id", "arm/fault-v0"] + TINY!r})
+        """)
+    env = {**os.environ, "MINARI_DATASETS_PATH": str(root)}
+    parent = subprocess.Popen([sys.executable, "-c", code], env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    kids: list[int] = []
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not kids:
+            assert parent.poll() is None, "demos ended before its writer started"
+            time.sleep(0.05)
+            kids = _children(parent.pid)
+        assert kids, "no writer process appeared"
+        time.sleep(0.3)  # the writer is running (forked: at once)
+        parent.kill()
+        parent.wait()
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and any(_alive(k) for k in kids):
+            time.sleep(0.05)
+        assert [k for k in kids if _alive(k)] == []
+        assert not (root / "arm" / "fault-v0").exists()
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+            parent.wait()
+        for k in kids:
+            if _alive(k):
+                os.kill(k, signal.SIGKILL)

@@ -745,6 +745,14 @@ def _failure_message(dataset_id: str, final: Path, need: int, err: int | None, d
         limit = _file_size_limit()
         where.append(f"about {_mb(need)} needed"
                      + (f", file-size limit (ulimit -f) {_mb(limit)}" if limit else ""))
+    elif err is None:  # no report (h5py's crash): say so if room was short
+        free = shutil.disk_usage(_existing_parent(final.parent)).free
+        limit = _file_size_limit()
+        if free < need + SPACE_MARGIN:
+            where.append(f"probably a full disk: about {_mb(need)} needed, {_mb(free)} free")
+        elif limit is not None and limit < need + SPACE_MARGIN:
+            where.append(f"probably the file-size limit (ulimit -f) of {_mb(limit)}: about "
+                         f"{_mb(need)} needed")
     cause = f"[Errno {err}] {os.strerror(err)}" if err else detail
     return (f"cannot write Minari dataset {dataset_id!r} to {final}: {cause}"
             + (f" ({'; '.join(where)})" if where else ""))
