@@ -78,6 +78,12 @@ def test_quick_leaderboard(tmp_path, monkeypatch) -> None:
         assert score[("nominal", "ilqr-closed", task)] == pytest.approx(1.0, abs=1e-6)
     data = json.loads((out / "leaderboard.json").read_text())
     assert data["quick"] and np.isfinite([r["return_mean"] for r in data["rows"]]).all()
+    # the records to redraw from are JSON and arrays, not a pickle; a redraw reproduces the table
+    assert (out / "models" / "records.npz").exists()
+    assert not (out / "models" / "records.pkl").exists()
+    table = (out / "leaderboard.csv").read_text()
+    assert lb.main(["--redraw", "--out", str(out)]) == 0
+    assert (out / "leaderboard.csv").read_text() == table
 
 
 def test_cli_errors(tmp_path, capsys) -> None:

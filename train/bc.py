@@ -16,8 +16,13 @@
    back a policy with SB3's ``predict(obs, state=None, episode_start=None,
    deterministic=True) -> (actions, state)``, for a single or a batch of observations.
 
-torch uses 1 thread (NOTES.md). ``--quick`` trains a small network for a few epochs on the
-first episodes (seconds on a CPU), for tests.
+The model file holds only tensors, strings and numbers (``torch.save`` of plain containers;
+settings and history as JSON text) and is read with ``torch.load(weights_only=True)``, so
+loading a file never runs code: a file that holds anything else (a crafted pickle, or a model
+of an older version of this script, which pickled numpy arrays) is refused with an error.
+
+torch uses 1 thread. ``--quick`` trains a small network for a few epochs on the first
+episodes (seconds on a CPU), for tests; flags given with ``--quick`` override its settings.
 """
 
 from __future__ import annotations
@@ -28,13 +33,23 @@ import json
 import math
 import sys
 import time
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from arm_env.train.common import atomic_write, limit_threads, script_main
+from arm_env.train.common import (
+    atomic_write,
+    float_arg,
+    int_arg,
+    limit_threads,
+    script_main,
+)
+
+BC_FORMAT = "arm-rod-bc-v2"
+"""``format`` entry of a model file written by :meth:`BCPolicy.save`."""
 
 
 @dataclasses.dataclass
@@ -70,8 +85,49 @@ class BCConfig:
     @classmethod
     def quick(cls, **overrides: Any) -> BCConfig:
         """A configuration that trains in seconds (tests, the README's smoke run)."""
-        base = {"hidden": (64, 64), "epochs": 3, "batch_size": 256, "max_episodes": 8}
-        return cls(**{**base, **overrides})
+        return cls(**{**QUICK, **overrides})
+
+    def validate(self) -> BCConfig:
+        """Raise ``ValueError`` naming the first setting out of range; return ``self``."""
+
+        def integer(name: str, low: int, allow_none: bool = False) -> None:
+            value = getattr(self, name)
+            if value is None and allow_none:
+                return
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
+                    or value < low:
+                raise ValueError(f"BC setting {name} must be an integer >= {low}, got {value!r}")
+
+        def number(name: str, ok: Any, want: str) -> None:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) \
+                    or not math.isfinite(value) or not ok(value):
+                raise ValueError(f"BC setting {name} must be a finite number {want}, got "
+                                 f"{value!r}")
+
+        if isinstance(self.datasets, str) or not self.datasets or not all(
+                isinstance(d, str) and d for d in self.datasets):
+            raise ValueError(f"BC setting datasets must be a non-empty list of dataset ids, "
+                             f"got {self.datasets!r}")
+        if not isinstance(self.out, (str, Path)) or not str(self.out):
+            raise ValueError(f"BC setting out must be a file path, got {self.out!r}")
+        integer("max_episodes", 1, allow_none=True)
+        integer("epochs", 1)
+        integer("batch_size", 1)
+        integer("seed", 0)
+        number("val_fraction", lambda v: 0 <= v < 1, "in [0, 1)")
+        number("lr", lambda v: v > 0, "> 0")
+        number("weight_decay", lambda v: v >= 0, ">= 0")
+        hidden = tuple(self.hidden) if isinstance(self.hidden, (list, tuple)) else None
+        if hidden is None or not all(isinstance(w, (int, np.integer)) and not isinstance(
+                w, bool) and w >= 1 for w in hidden):
+            raise ValueError(f"BC setting hidden must be a list of layer widths >= 1, got "
+                             f"{self.hidden!r}")
+        return self
+
+
+QUICK: dict[str, Any] = {"hidden": (64, 64), "epochs": 3, "batch_size": 256, "max_episodes": 8}
+"""Settings of :meth:`BCConfig.quick` (``--quick``); any flag given explicitly wins."""
 
 
 # ---------------------------------------------------------------------- data
@@ -204,34 +260,118 @@ class BCPolicy:
         return (act[0] if single else act), state
 
     def save(self, path: str | Path) -> Path:
-        """Save weights, normalization and settings to ``path`` (atomically)."""
+        """Save weights, normalization and settings to ``path`` (atomically).
+
+        The file holds only tensors, strings, numbers and lists (settings and history as JSON
+        text), so :meth:`load` reads it with ``torch.load(weights_only=True)``.
+        """
         import torch
 
+        def tensor(x: np.ndarray) -> Any:
+            return torch.from_numpy(np.array(x, dtype=np.float64 if np.asarray(x).dtype ==
+                                             np.float64 else np.float32))
+
         payload = {
-            "format": "arm-rod-bc-v1",
-            "state_dict": self.net.state_dict(),
-            "hidden": list(self.meta.get("hidden", [])),
-            "obs_mean": self.obs_mean, "obs_std": self.obs_std,
-            "act_mean": self.act_mean, "act_std": self.act_std,
-            "action_low": self.action_low, "action_high": self.action_high,
-            "env_kwargs": self.env_kwargs, "meta": self.meta,
+            "format": BC_FORMAT,
+            "state_dict": {k: v.detach().cpu().clone() for k, v in
+                           self.net.state_dict().items()},
+            "hidden": [int(w) for w in self.meta.get("hidden", [])],
+            "obs_mean": tensor(self.obs_mean), "obs_std": tensor(self.obs_std),
+            "act_mean": tensor(self.act_mean), "act_std": tensor(self.act_std),
+            "action_low": tensor(self.action_low), "action_high": tensor(self.action_high),
+            "env_kwargs_json": json.dumps(_jsonable(self.env_kwargs)),
+            "meta_json": json.dumps(_jsonable(self.meta)),
         }
         return atomic_write(path, lambda p: torch.save(payload, p))
 
     @classmethod
     def load(cls, path: str | Path) -> BCPolicy:
-        """Load a policy saved by :meth:`save`."""
+        """Load a policy saved by :meth:`save`; never runs code from the file.
+
+        Raises:
+            FileNotFoundError: ``path`` does not exist.
+            ValueError: ``path`` is not a model file of this format (``torch.load`` with
+                ``weights_only=True`` refuses anything but tensors and plain containers, so a
+                crafted pickle is refused before any of it runs).
+        """
+        import pickle
+
         import torch
 
-        payload = torch.load(path, map_location="cpu", weights_only=False)
-        if not isinstance(payload, dict) or payload.get("format") != "arm-rod-bc-v1":
-            raise ValueError(f"{path} is not a behaviour-cloning model of arm_env.train.bc")
-        obs_dim, act_dim = len(payload["obs_mean"]), len(payload["act_mean"])
-        net = build_mlp(obs_dim, act_dim, payload["hidden"])
-        net.load_state_dict(payload["state_dict"])
-        return cls(net, payload["obs_mean"], payload["obs_std"], payload["act_mean"],
-                   payload["act_std"], payload["action_low"], payload["action_high"],
-                   payload["env_kwargs"], payload["meta"])
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"BC model {path} not found" if not path.exists()
+                                    else f"BC model {path} is not a file")
+        try:
+            with warnings.catch_warnings():  # torch warns about foreign pickle protocols
+                warnings.simplefilter("ignore")
+                payload = torch.load(path, map_location="cpu", weights_only=True)
+        except pickle.UnpicklingError:
+            raise ValueError(
+                f"not a BC model file: {path} holds objects other than tensors and plain "
+                f"containers; loading them would need pickle, which can run code, so the file "
+                f"is refused (a model written by an older version of arm_env.train.bc: "
+                f"retrain it with `arm-rod bc`)") from None
+        except Exception as exc:  # torch's readers: truncated, empty or foreign files
+            text = str(exc).strip()
+            reason = text.splitlines()[0] if text and not isinstance(exc, KeyError) else \
+                "not a torch.save file"
+            raise ValueError(f"not a BC model file: {path} ({reason})") from None
+        return cls._from_payload(payload, path)
+
+    @classmethod
+    def _from_payload(cls, payload: Any, path: Path) -> BCPolicy:
+        """Check every entry of a loaded model file and build the policy."""
+        import torch
+
+        def bad(why: str) -> ValueError:
+            return ValueError(f"not a BC model file of arm_env.train.bc: {path} ({why})")
+
+        if not isinstance(payload, dict) or not isinstance(payload.get("format"), str):
+            raise bad("no 'format' entry")
+        if payload["format"] != BC_FORMAT:
+            raise bad(f"format {payload['format']!r}, this version reads {BC_FORMAT!r}")
+        vectors = {}
+        for key in ("obs_mean", "obs_std", "act_mean", "act_std", "action_low", "action_high"):
+            value = payload.get(key)
+            if not isinstance(value, torch.Tensor) or value.ndim != 1 \
+                    or not value.is_floating_point():
+                raise bad(f"{key} is not a 1-D float tensor")
+            vectors[key] = value.numpy().copy()
+            if not np.all(np.isfinite(vectors[key])):
+                raise bad(f"{key} is not finite")
+        obs_dim, act_dim = len(vectors["obs_mean"]), len(vectors["act_mean"])
+        if len(vectors["obs_std"]) != obs_dim or any(
+                len(vectors[k]) != act_dim for k in ("act_std", "action_low", "action_high")):
+            raise bad("normalization vectors of inconsistent lengths")
+        if np.any(vectors["obs_std"] <= 0) or np.any(vectors["act_std"] <= 0):
+            raise bad("a normalization std is not positive")
+        hidden = payload.get("hidden")
+        if not isinstance(hidden, list) or not all(
+                isinstance(w, int) and not isinstance(w, bool) and w >= 1 for w in hidden):
+            raise bad("hidden is not a list of layer widths")
+        state = payload.get("state_dict")
+        if not isinstance(state, dict) or not all(
+                isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()):
+            raise bad("state_dict is not a dict of tensors")
+        texts = {}
+        for key in ("env_kwargs_json", "meta_json"):
+            try:
+                texts[key] = json.loads(payload.get(key))
+            except (TypeError, ValueError):
+                raise bad(f"{key} is not JSON text") from None
+            if not isinstance(texts[key], dict):
+                raise bad(f"{key} is not a JSON object")
+        net = build_mlp(obs_dim, act_dim, hidden)
+        try:
+            net.load_state_dict(state)
+        except RuntimeError as exc:
+            raise bad(f"weights do not fit an MLP {obs_dim} -> {hidden} -> {act_dim}: "
+                      f"{str(exc).splitlines()[0]}") from None
+        return cls(net, vectors["obs_mean"].astype(np.float32),
+                   vectors["obs_std"].astype(np.float32), vectors["act_mean"].astype(np.float32),
+                   vectors["act_std"].astype(np.float32), vectors["action_low"],
+                   vectors["action_high"], texts["env_kwargs_json"], texts["meta_json"])
 
 
 # ---------------------------------------------------------------------- training
@@ -241,6 +381,7 @@ def train(cfg: BCConfig) -> tuple[BCPolicy, dict[str, Any]]:
     Returns:
         the policy and a summary (losses per epoch, sizes, wall time).
     """
+    cfg.validate()
     limit_threads(1)
     import torch
     from tqdm.auto import tqdm
@@ -320,37 +461,61 @@ def _jsonable(obj: Any) -> Any:
 
 # ---------------------------------------------------------------------- command line
 def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """Add the behaviour-cloning options to ``parser``."""
+    """Add the behaviour-cloning options to ``parser``.
+
+    Flags that ``--quick`` changes default to ``None`` here, so that a flag given explicitly
+    wins over the quick setting (:func:`config_from_args`).
+    """
     d = BCConfig()
+
+    def dflt(name: str) -> str:
+        full = getattr(d, name)
+        full = " ".join(map(str, full)) if isinstance(full, tuple) else full
+        if name in QUICK:
+            q = QUICK[name]
+            q = " ".join(map(str, q)) if isinstance(q, tuple) else q
+            return f"default {full}; --quick: {q}"
+        return f"default {full}"
+
     parser.add_argument("--dataset", "-d", action="append", dest="datasets",
                         help=f"Minari dataset id (repeatable; default {d.datasets[0]})")
     parser.add_argument("--out", default=d.out, help="model file (default %(default)s)")
-    parser.add_argument("--max-episodes", type=int, default=None,
-                        help="use at most this many episodes per dataset")
-    parser.add_argument("--val-fraction", type=float, default=d.val_fraction)
-    parser.add_argument("--hidden", type=int, nargs="+", default=list(d.hidden))
-    parser.add_argument("--epochs", type=int, default=d.epochs)
-    parser.add_argument("--batch-size", type=int, default=d.batch_size)
-    parser.add_argument("--lr", type=float, default=d.lr)
-    parser.add_argument("--seed", type=int, default=d.seed)
-    parser.add_argument("--quick", action="store_true", help="seconds-long smoke run")
+    parser.add_argument("--max-episodes", type=int_arg(1), default=None, metavar="N",
+                        help="use at most N episodes per dataset (default all; --quick: "
+                             f"{QUICK['max_episodes']})")
+    parser.add_argument("--val-fraction", type=float_arg(0.0, 1.0, high_open=True),
+                        default=None, metavar="F",
+                        help=f"fraction of episodes held out, in [0, 1) ({dflt('val_fraction')})")
+    parser.add_argument("--hidden", type=int_arg(1), nargs="+", default=None, metavar="W",
+                        help=f"hidden layer widths ({dflt('hidden')})")
+    parser.add_argument("--epochs", type=int_arg(1), default=None, help=dflt("epochs"))
+    parser.add_argument("--batch-size", type=int_arg(1), default=None,
+                        help=dflt("batch_size"))
+    parser.add_argument("--lr", type=float_arg(0.0, low_open=True), default=None,
+                        help=f"Adam learning rate, > 0 ({dflt('lr')})")
+    parser.add_argument("--weight-decay", type=float_arg(0.0), default=None,
+                        help=f"Adam weight decay, >= 0 ({dflt('weight_decay')})")
+    parser.add_argument("--seed", type=int_arg(0), default=None, help=dflt("seed"))
+    parser.add_argument("--quick", action="store_true",
+                        help="seconds-long smoke run: small network, few epochs and episodes "
+                             "(explicit flags override these)")
     parser.add_argument("--no-progress", action="store_true")
     parser.set_defaults(func=run_from_args)
     return parser
 
 
+_FLAG_FIELDS = ("max_episodes", "val_fraction", "hidden", "epochs", "batch_size", "lr",
+                "weight_decay", "seed")
+
+
 def config_from_args(args: argparse.Namespace) -> BCConfig:
-    """Build a :class:`BCConfig` from parsed arguments (``--quick`` sets small defaults)."""
-    kwargs: dict[str, Any] = {"datasets": args.datasets or BCConfig().datasets,
-                              "out": args.out, "val_fraction": args.val_fraction,
-                              "seed": args.seed, "progress": not args.no_progress}
-    if args.quick:
-        cfg = BCConfig.quick(**kwargs)
-        if args.max_episodes is not None:
-            cfg.max_episodes = args.max_episodes
-        return cfg
-    return BCConfig(**kwargs, max_episodes=args.max_episodes, hidden=tuple(args.hidden),
-                    epochs=args.epochs, batch_size=args.batch_size, lr=args.lr)
+    """Build a :class:`BCConfig` from parsed arguments: ``--quick`` (or the full defaults),
+    then every flag given explicitly on top."""
+    base = BCConfig.quick() if args.quick else BCConfig()
+    given: dict[str, Any] = {f: getattr(args, f, None) for f in _FLAG_FIELDS}
+    given = {k: (tuple(v) if k == "hidden" else v) for k, v in given.items() if v is not None}
+    return dataclasses.replace(base, datasets=args.datasets or BCConfig().datasets,
+                               out=args.out, progress=not args.no_progress, **given)
 
 
 def run_from_args(args: argparse.Namespace) -> int:

@@ -7,9 +7,12 @@ leaves a half-written model, table or figure behind.
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import json
+import math
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -103,6 +106,56 @@ def env_task(env: Any) -> Any:
     if task is None:
         raise AttributeError("environment exposes no .task")
     return task
+
+
+# ---------------------------------------------------------------------- command-line checks
+def int_arg(min_value: int | None = None) -> Callable[[str], int]:
+    """An argparse ``type``: an integer ``>= min_value`` (argparse names the flag on error)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+        if min_value is not None and value < min_value:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {min_value}, got {text!r}")
+        return value
+
+    return parse
+
+
+def float_arg(low: float | None = None, high: float | None = None, *,
+              low_open: bool = False, high_open: bool = False) -> Callable[[str], float]:
+    """An argparse ``type``: a finite float in ``[low, high]`` (``low_open``/``high_open``
+    exclude the ends); NaN and infinities are refused."""
+    lo_txt = "" if low is None else f"{'>' if low_open else '>='} {low:g}"
+    hi_txt = "" if high is None else f"{'<' if high_open else '<='} {high:g}"
+    want = " and ".join(t for t in (lo_txt, hi_txt) if t)
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+        bad = not math.isfinite(value)
+        bad = bad or (low is not None and (value <= low if low_open else value < low))
+        bad = bad or (high is not None and (value >= high if high_open else value > high))
+        if bad:
+            raise argparse.ArgumentTypeError(
+                f"must be a finite number{' ' + want if want else ''}, got {text!r}")
+        return value
+
+    return parse
+
+
+def require_file(path: str | os.PathLike[str], what: str) -> Path:
+    """``path`` as a :class:`Path` if it is a file; else a one-line error naming it."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{what} {path} not found")
+    if not path.is_file():
+        raise IsADirectoryError(f"{what} {path} is not a file")
+    return path
 
 
 def script_main(prog: str, doc: str | None, add_arguments: Any, run_from_args: Any,

@@ -10,11 +10,31 @@
    ``ilqr-open`` / ``ilqr-closed`` / ``ilqr-receding`` (:class:`arm_env.baselines.policy.
    ILQRPolicy`), ``bc-N`` (behaviour cloning from ``N`` expert demonstrations per task,
    trained here unless given) and ``ppo`` (trained here with ``ppo.yaml`` unless given).
-   ``--policy NAME=SPEC`` adds a row: SPEC is a BC model (``.pt``), an SB3 model (``.zip`` or a
-   folder written by :mod:`arm_env.train.ppo`), or a Python entry point ``module:callable``
-   called as ``callable(env)`` once per episode and returning an object with SB3's
-   ``predict(obs, state, episode_start, deterministic)``; it may carry ``observation``
-   (``"state"``/``"goal"``, default ``"goal"``) and ``control_dt`` attributes.
+   ``--policy NAME=SPEC`` adds a row; SPEC is one of
+
+   * ``path.pt``: a BC model of :mod:`arm_env.train.bc` (tensors only; loading it runs no
+     code, and a file holding anything else is refused);
+   * ``[ALGO:]path.zip`` or ``[ALGO:]FOLDER``: an SB3 model (PPO, SAC, TD3, A2C, ... and
+     sb3-contrib's if installed), the algorithm read from the zip unless ``ALGO`` names it
+     (``SAC:run/model.zip``). FOLDER is a folder of :mod:`arm_env.train.ppo` (``model.zip``)
+     or an rl-zoo3 run folder ``logs/<algo>/<ENV_ID>_<n>`` (``<ENV_ID>.zip``);
+   * ``module:callable``: a Python entry point called as ``callable(env)`` once per episode
+     and returning an object with SB3's ``predict(obs, state, episode_start,
+     deterministic)``; it may carry ``observation`` (``"state"``/``"goal"``, default
+     ``"goal"``) and ``control_dt`` attributes.
+
+   **An SB3 model or VecNormalize file runs code when loaded, as any pickle does**: name only
+   files you trust. They are loaded only from the path you name: the ``.zip`` (or the model
+   file of the FOLDER you name), and its ``VecNormalize`` statistics from fixed names in that
+   model's own folder F only: ``F/PREFIX_vecnormalize_N_steps.pkl`` beside a checkpoint
+   ``F/PREFIX_N_steps.zip``, then ``F/vecnormalize.pkl``, then rl-zoo3's
+   ``F/S/vecnormalize.pkl`` where S is ``ArmHoldingRod-v0``, the model file's name without
+   ``.zip``, or F's name without its ``_<n>``. ``--vecnormalize NAME=PATH`` names the file
+   instead, ``--vecnormalize NAME=none`` loads none. Where none is found and the run's
+   records (``meta.json``, rl-zoo3's ``config.yml``) do not say the model was trained without
+   them, a warning says so. Nothing is searched elsewhere; ``--redraw`` loads no model at
+   all. The PPO rows trained here are SB3 models in ``WORK/ppo/<task>/``, reused (loaded) by
+   a later run with the same ``--work``: keep WORK a folder only you write to.
 3. **Tracks.** ``nominal``; ``motor_noise`` (signal-dependent noise on the torque,
    :class:`arm_env.train.wrappers.MotorNoise`) and ``disturbance`` (a torque pulse,
    :class:`arm_env.train.wrappers.TorqueDisturbance`). Every policy acts at the suite's
@@ -24,14 +44,17 @@
    (return = ``-J`` (3.5)); normalized score ``(R - R_zero) / (R_ilqr - R_zero)`` per episode
    (zero policy = 0, the iLQR optimum of the nominal problem = 1), success % (final gripper
    within the task's radius), cost gap to iLQR ``(J - J*) / J*`` %, wall time per episode.
-5. **Outputs** (``--out``, default ``results/``; all atomic): ``leaderboard.md``,
-   ``leaderboard.csv``, ``leaderboard.json``, ``leaderboard_paths.png`` (gripper paths of each
-   policy on the same tasks), ``leaderboard_scores.png`` (normalized scores per track, task
-   and policy) and, with a PPO row trained here, ``leaderboard_ppo_curves.png``. The
-   Markdown and JSON record the command, date, commit, training budgets (demonstrations, BC
-   demo counts, PPO timesteps per task: ``--ppo-timesteps`` / ``--ppo-config``) and wall
-   times. Models, datasets and ``records.pkl`` (every episode with its path, to redraw the
-   figures) go to ``--work`` (default ``OUT/models``, git-ignored for ``results/``).
+5. **Outputs** (``--out``, default ``results/``): ``leaderboard.md``, ``leaderboard.csv``,
+   ``leaderboard.json``, ``leaderboard_paths.png`` (gripper paths of each policy on the same
+   tasks), ``leaderboard_scores.png`` (normalized scores per track, task and policy) and,
+   with a PPO row trained here, ``leaderboard_ppo_curves.png``. All are rendered into a
+   hidden folder first and moved in together only when every one is complete, so a failed
+   run leaves the previous reports as they were. The Markdown and JSON record the command,
+   date, commit, training budgets (demonstrations, BC demo counts, PPO timesteps per task:
+   ``--ppo-timesteps`` / ``--ppo-config``) and wall times. Models, datasets and
+   ``records.npz`` (every episode with its path, to redraw the figures; JSON text and
+   arrays, read with ``allow_pickle=False``) go to ``--work`` (default ``OUT/models``,
+   git-ignored for ``results/``); each PPO run folder there is swapped in whole.
 
 ``--quick`` evaluates the first instance of two tasks at ``dt = 1e-2`` (``N = 100``) with tiny
 training budgets (BC from 3 demonstrations, PPO for 1024 steps): a smoke test of the whole
@@ -49,8 +72,11 @@ import io
 import json
 import os
 import shlex
+import shutil
 import sys
+import tempfile
 import time
+import zipfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -61,7 +87,9 @@ from arm_env.train.common import (
     atomic_write,
     env_task,
     episode_seed,
+    int_arg,
     make_env,
+    require_file,
     save_figure,
     write_json,
     write_text,
@@ -73,6 +101,11 @@ NOMINAL_BOUND = 1000.0
 PERTURBED_BOUND = 1e9
 QUICK_TASKS = ("reach_point", "obstacle")
 QUICK_DT = 1e-2
+RECORDS_FILE = "records.npz"
+RECORDS_FORMAT = "arm-rod-leaderboard-records-v1"
+REPORT_FILES = ("leaderboard.md", "leaderboard.csv", "leaderboard.json",
+                "leaderboard_paths.png", "leaderboard_scores.png",
+                "leaderboard_ppo_curves.png")
 
 
 # ---------------------------------------------------------------------- suite
@@ -120,8 +153,21 @@ def generate_suite(version: int = 1, per_task: int = 4, seed: int = 20_240_601) 
 
 
 def load_suite(path: str | Path = SUITE_PATH, quick: bool = False) -> dict[str, Any]:
-    """The suite; ``quick``: the first instance of :data:`QUICK_TASKS` at ``dt = 1e-2``."""
-    suite = json.loads(Path(path).read_text(encoding="utf-8"))
+    """The suite; ``quick``: the first instance of :data:`QUICK_TASKS` at ``dt = 1e-2``.
+
+    Raises:
+        FileNotFoundError: ``path`` does not exist.
+        ValueError: it is not a suite (JSON with ``version``, ``env`` and ``episodes``).
+    """
+    path = require_file(path, "evaluation suite")
+    try:
+        suite = json.loads(path.read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise ValueError(f"evaluation suite {path} is not valid JSON ({exc})") from None
+    if not isinstance(suite, dict) or not isinstance(suite.get("episodes"), list) or not \
+            suite["episodes"] or not isinstance(suite.get("env"), dict) or "version" not in suite:
+        raise ValueError(f"evaluation suite {path} lacks 'version', 'env' or a non-empty "
+                         f"'episodes' list")
     if quick:
         first: dict[str, dict[str, Any]] = {}
         for ep in suite["episodes"]:
@@ -209,8 +255,27 @@ class _PerTask:
         return self.cache[name]
 
 
-def entry_from_spec(name: str, spec: str | dict[str, str]) -> PolicyEntry:
-    """A row from a model path, an SB3 folder, ``module:callable``, or ``{task: path}``."""
+def _split_algo(spec: str) -> tuple[str | None, str]:
+    """``ALGO:path`` -> ``(ALGO, path)`` where ALGO names an SB3 algorithm and path is a
+    ``.zip`` or an existing path; else ``(None, spec)`` (``ppo:make`` stays an entry point)."""
+    from arm_env.train.ppo import SB3_ALGORITHMS
+
+    head, sep, tail = spec.partition(":")
+    if sep and head.lower().replace("-", "_") in SB3_ALGORITHMS and tail and (
+            tail.endswith(".zip") or Path(tail).exists()):
+        return head, tail
+    return None, spec
+
+
+def entry_from_spec(name: str, spec: str | dict[str, str],
+                    vecnormalize: str | None = None) -> PolicyEntry:
+    """A row from a BC model, an SB3 model or folder (``[ALGO:]path``), ``module:callable``,
+    or ``{task: path}``; ``vecnormalize``: the SB3 model's statistics file or ``"none"``.
+
+    Raises:
+        ValueError: the model file is missing or not a model, or the entry point cannot be
+            imported (the message names the row and the path).
+    """
     if isinstance(spec, dict):
         entries = {task: entry_from_spec(name, path) for task, path in spec.items()}
         first = next(iter(entries.values()))
@@ -218,25 +283,46 @@ def entry_from_spec(name: str, spec: str | dict[str, str]) -> PolicyEntry:
                                            for t, e in entries.items()}),
                            first.observation, first.control_dt,
                            f"per-task models: {json.dumps(spec)}")
-    path = Path(spec)
-    if path.suffix == ".pt" and path.exists():
+    algo, target = _split_algo(spec)
+    path = Path(target)
+    if path.suffix == ".pt" and algo is None:
         from arm_env.train.bc import BCPolicy
 
-        policy = BCPolicy.load(path)
+        if not path.exists():
+            raise ValueError(f"policy {name}: BC model file {path} not found (SPEC is a .pt BC "
+                             f"model, a .zip or folder SB3 model, or an entry point "
+                             f"'module:callable')")
+        try:
+            policy = BCPolicy.load(path)
+        except (FileNotFoundError, ValueError) as exc:
+            raise ValueError(f"policy {name}: {exc}") from None
         return PolicyEntry(name, lambda env: policy, policy.env_kwargs.get("observation",
                                                                            "goal"),
                            policy.env_kwargs.get("dt"), f"BC model {spec}")
-    if path.exists() and (path.is_dir() or path.suffix == ".zip"):
+    if algo is not None or path.suffix == ".zip" or path.is_dir():
         from arm_env.train.ppo import SB3Policy
 
-        sb3 = SB3Policy(path)
+        if not path.exists():
+            raise ValueError(f"policy {name}: SB3 model {path} not found")
+        try:
+            sb3 = SB3Policy(path, algo=algo, vecnormalize=vecnormalize)
+        except (FileNotFoundError, IsADirectoryError, ValueError) as exc:
+            raise ValueError(f"policy {name}: {exc}") from None
         return PolicyEntry(name, lambda env: sb3, sb3.observation, sb3.control_dt,
-                           f"SB3 model {spec}")
+                           sb3.description)
+    if vecnormalize is not None:
+        raise ValueError(f"policy {name}: --vecnormalize applies to SB3 models only")
     if ":" in spec and not path.exists():
         module, _, attr = spec.partition(":")
-        obj = importlib.import_module(module)
-        for part in attr.split("."):
-            obj = getattr(obj, part)
+        try:
+            obj = importlib.import_module(module)
+            for part in attr.split("."):
+                obj = getattr(obj, part)
+        except (ImportError, AttributeError, ValueError) as exc:
+            raise ValueError(f"policy {name}: cannot load entry point {spec!r}: {exc}") \
+                from None
+        if not callable(obj):
+            raise ValueError(f"policy {name}: entry point {spec!r} is not callable")
         return PolicyEntry(name, obj, getattr(obj, "observation", "goal"),
                            getattr(obj, "control_dt", None), f"entry point {spec}")
     raise ValueError(f"policy {name}: {spec!r} is neither a model file (.pt, .zip, SB3 "
@@ -691,30 +777,50 @@ def plot_ppo_curves(work: Path, tasks: Sequence[str], path: Path) -> Path | None
 def write_reports(records: list[dict[str, Any]], refs: dict[str, Any],
                   entries: Sequence[PolicyEntry], suite: dict[str, Any],
                   out: str | Path, run: dict[str, Any] | None = None) -> dict[str, Path]:
-    """Write the Markdown, CSV and JSON tables and the two figures (atomically).
+    """Write the Markdown, CSV and JSON tables and the figures to ``out`` as one set.
+
+    Every file is rendered into a fresh hidden folder in ``out`` first; only when all are
+    complete are they moved onto their names (one ``os.replace`` each) and a PPO-curve figure
+    of an earlier run that this run does not draw is removed. A failure while rendering leaves
+    the previous reports as they were (the hidden folder is removed). ``out`` may hold other
+    files (``results/``): only :data:`REPORT_FILES` are touched.
 
     ``run`` (command, date, budgets, wall times) goes into the Markdown and the JSON.
     """
     out = Path(out)
-    rows = summarize(records)
-    paths = {
-        "md": write_text(out / "leaderboard.md", _markdown(rows, entries, suite, run,
-                                                             records)),
-        "csv": write_text(out / "leaderboard.csv", _csv(rows)),
-        "json": write_json(out / "leaderboard.json", {
-            "suite_version": suite["version"], "quick": bool(suite.get("quick")),
-            "env": suite["env"], "run": run or {}, "references": refs, "rows": rows,
-            "episodes": [{k: v for k, v in r.items() if k != "path"} for r in records],
-            "policies": {e.name: e.description for e in entries}}),
-        "paths_png": plot_paths(records, suite, out / "leaderboard_paths.png",
-                                [e.name for e in entries]),
-        "scores_png": plot_scores(rows, entries, out / "leaderboard_scores.png"),
-    }
-    if run and run.get("work") and "ppo" in run.get("training", {}):
-        curves = plot_ppo_curves(Path(run["work"]), list(run["training"]["ppo"]["tasks"]),
-                                 out / "leaderboard_ppo_curves.png")
-        if curves is not None:
-            paths["ppo_curves_png"] = curves
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"output folder {out} exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    stage = Path(tempfile.mkdtemp(prefix=".leaderboard.new-", dir=out))
+    try:
+        rows = summarize(records)
+        paths = {
+            "md": write_text(stage / "leaderboard.md", _markdown(rows, entries, suite, run,
+                                                                   records)),
+            "csv": write_text(stage / "leaderboard.csv", _csv(rows)),
+            "json": write_json(stage / "leaderboard.json", {
+                "suite_version": suite["version"], "quick": bool(suite.get("quick")),
+                "env": suite["env"], "run": run or {}, "references": refs, "rows": rows,
+                "episodes": [{k: v for k, v in r.items() if k != "path"} for r in records],
+                "policies": {e.name: e.description for e in entries}}),
+            "paths_png": plot_paths(records, suite, stage / "leaderboard_paths.png",
+                                    [e.name for e in entries]),
+            "scores_png": plot_scores(rows, entries, stage / "leaderboard_scores.png"),
+        }
+        if run and run.get("work") and "ppo" in run.get("training", {}):
+            curves = plot_ppo_curves(Path(run["work"]), list(run["training"]["ppo"]["tasks"]),
+                                     stage / "leaderboard_ppo_curves.png")
+            if curves is not None:
+                paths["ppo_curves_png"] = curves
+        for key, staged in paths.items():
+            os.replace(staged, out / staged.name)
+            paths[key] = out / staged.name
+        written = {p.name for p in paths.values()}
+        for name in REPORT_FILES:
+            if name not in written and (out / name).is_file():
+                (out / name).unlink()
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
     return paths
 
 
@@ -731,11 +837,16 @@ def train_rows(suite: dict[str, Any], work: Path, bc_demos: Sequence[int], ppo: 
     ``ppo_timesteps`` overrides ``n_timesteps`` of ``ppo_config`` (default ``train/ppo.yaml``)
     for every task. ``info`` (if given) receives the budgets and wall times of each stage.
     """
+    from arm_env.atomic import recover_dir
     from arm_env.train import bc as bc_mod
     from arm_env.train import demos as demos_mod
     from arm_env.train import ppo as ppo_mod
 
     info = {} if info is None else info
+    if any(isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1
+           for n in bc_demos):
+        raise ValueError(f"BC demo counts (--bc-demos) must be integers >= 1, got "
+                         f"{list(bc_demos)}")
     ppo_config = Path(ppo_config) if ppo_config else ppo_mod.CONFIG_PATH
     tasks = list(dict.fromkeys(ep["task"]["name"] for ep in suite["episodes"]))
     os.environ.setdefault("MINARI_DATASETS_PATH", str((work / "minari").resolve()))
@@ -767,7 +878,11 @@ def train_rows(suite: dict[str, Any], work: Path, bc_demos: Sequence[int], ppo: 
                     cfg_cls = bc_mod.BCConfig.quick if quick else bc_mod.BCConfig
                     bc_mod.train(cfg_cls(datasets=[dataset_id], out=str(out), max_episodes=n,
                                          seed=seed, progress=progress))
-                hist = bc_mod.BCPolicy.load(out).meta.get("history", [])
+                try:
+                    hist = bc_mod.BCPolicy.load(out).meta.get("history", [])
+                except ValueError as exc:
+                    raise ValueError(f"{exc}; delete {out} to have the leaderboard retrain "
+                                     f"it") from None
                 vals = [h["val_loss"] for h in hist if np.isfinite(h["val_loss"])]
                 bc_info[f"{task}-N{n}"] = {"reused": reused,
                                            "wall_s": time.perf_counter() - t0,
@@ -783,10 +898,14 @@ def train_rows(suite: dict[str, Any], work: Path, bc_demos: Sequence[int], ppo: 
                        "quick": quick, "tasks": ppo_info}
         for task in tasks:
             out = work / "ppo" / task
+            recover_dir(out)
             hp = ppo_mod.load_hyperparams(task, quick, ppo_config)
             want = int(ppo_timesteps if ppo_timesteps is not None else hp["n_timesteps"])
             meta_path = out / "meta.json"
-            meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+            try:
+                meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+            except ValueError:
+                meta = {}  # not a finished run of ours: train afresh (the folder is replaced)
             reused = (out / "model.zip").exists() and meta.get("timesteps", -1) >= want \
                 and meta.get("quick") == quick
             if not reused:
@@ -810,29 +929,46 @@ def train_rows(suite: dict[str, Any], work: Path, bc_demos: Sequence[int], ppo: 
 def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add the leaderboard options to ``parser``."""
     parser.add_argument("--quick", action="store_true",
-                        help="2 tasks at dt=1e-2, tiny training budgets (smoke test)")
+                        help="2 tasks at dt=1e-2, tiny training budgets (smoke test); "
+                             "--bc-demos and --ppo-timesteps given explicitly still win")
     parser.add_argument("--suite", default=str(SUITE_PATH), help="evaluation suite JSON")
     parser.add_argument("--out", default="results", help="output folder")
     parser.add_argument("--work", default=None,
-                        help="folder for trained models (default OUT/models) and, unless "
-                             "$MINARI_DATASETS_PATH is set, the demonstration datasets")
+                        help="folder for trained models (default OUT/models), records.npz "
+                             "and, unless $MINARI_DATASETS_PATH is set, the demonstration "
+                             "datasets. Models found there are reused: the PPO rows' SB3 "
+                             "models run code when loaded, so use a WORK only you write to")
     parser.add_argument("--policy", action="append", default=[], metavar="NAME=SPEC",
-                        help="extra row: model file, SB3 folder or module:callable")
-    parser.add_argument("--bc-demos", type=int, nargs="*", default=None,
-                        help="BC rows from N demos per task (default 10 50; quick: 3)")
+                        help="extra row: a BC model (.pt; runs no code), an SB3 model "
+                             "[ALGO:]path.zip or [ALGO:]FOLDER (ALGO e.g. SAC; default: read "
+                             "from the zip), or module:callable. An SB3 model or VecNormalize "
+                             "file RUNS CODE when loaded, as any pickle does: name only files "
+                             "you trust. VecNormalize statistics are looked up only in the "
+                             "model's own folder F: F/PREFIX_vecnormalize_N_steps.pkl for a "
+                             "checkpoint F/PREFIX_N_steps.zip, F/vecnormalize.pkl, "
+                             "F/S/vecnormalize.pkl (rl-zoo3; S: ArmHoldingRod-v0, the "
+                             "model's file name without .zip, or F's name without _<n>)")
+    parser.add_argument("--vecnormalize", action="append", default=[], metavar="NAME=PATH",
+                        help="VecNormalize statistics of the SB3 row NAME (a pickle: runs "
+                             "code when loaded), or NAME=none to load none and not warn")
+    parser.add_argument("--bc-demos", type=int_arg(1), nargs="*", default=None, metavar="N",
+                        help="BC rows from N demos per task, each >= 1 (default 10 50; "
+                             "quick: 3; no value: no BC rows)")
     parser.add_argument("--no-ppo", action="store_true", help="skip the PPO row")
-    parser.add_argument("--ppo-timesteps", type=int, default=None, metavar="N",
-                        help="PPO timesteps per task (default: n_timesteps of the config)")
+    parser.add_argument("--ppo-timesteps", type=int_arg(1), default=None, metavar="N",
+                        help="PPO timesteps per task, >= 1 (default: n_timesteps of the "
+                             "config)")
     parser.add_argument("--ppo-config", default=None, metavar="YAML",
                         help="PPO hyperparameters (default train/ppo.yaml)")
     parser.add_argument("--no-train", action="store_true", help="no BC / PPO rows")
     parser.add_argument("--tracks", nargs="+", default=list(ROBUSTNESS_TRACKS),
                         choices=list(ROBUSTNESS_TRACKS))
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int_arg(0), default=0, help="training seed (>= 0)")
     parser.add_argument("--generate-suite", action="store_true",
                         help="write a new suite to --suite (refuses to overwrite) and exit")
     parser.add_argument("--redraw", action="store_true",
-                        help="rewrite the reports from WORK/records.pkl of an earlier run and exit")
+                        help="rewrite the reports from WORK/records.npz of an earlier run "
+                             "and exit (loads no model)")
     parser.add_argument("--no-progress", action="store_true")
     parser.set_defaults(func=run_from_args)
     return parser
@@ -845,59 +981,96 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     return add_arguments(parser)
 
 
+def _pairs(values: Sequence[str], flag: str) -> list[tuple[str, str]]:
+    """``NAME=VALUE`` arguments of ``flag`` as pairs (one-line errors for malformed ones)."""
+    out = []
+    for spec in values:
+        name, sep, value = spec.partition("=")
+        if not sep or not name.strip() or not value:
+            raise ValueError(f"{flag} needs NAME={'SPEC' if flag == '--policy' else 'PATH'}, "
+                             f"got {spec!r}")
+        out.append((name.strip(), value))
+    return out
+
+
+def _extra_entries(args: argparse.Namespace, taken: Sequence[str]) -> list[PolicyEntry]:
+    """The ``--policy`` rows (with their ``--vecnormalize``), checked before any training."""
+    policies = _pairs(args.policy, "--policy")
+    stats = dict(_pairs(args.vecnormalize, "--vecnormalize"))
+    names = [n for n, _ in policies]
+    for name in stats:
+        if name not in names:
+            raise ValueError(f"--vecnormalize {name}=...: no --policy {name}=... row")
+    seen = set(taken)
+    for name in names:
+        if name in seen:
+            raise ValueError(f"--policy {name}=...: the row name {name!r} is taken")
+        seen.add(name)
+    return [entry_from_spec(name, spec, stats.get(name)) for name, spec in policies]
+
+
 def run_from_args(args: argparse.Namespace) -> int:
-    """Run the leaderboard from parsed arguments."""
+    """Run the leaderboard from parsed arguments; bad input ends in one line, exit 2."""
+    try:
+        return _run(args)
+    except (ValueError, FileNotFoundError, FileExistsError, IsADirectoryError,
+            NotADirectoryError) as exc:
+        print(f"arm-rod leaderboard: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _run(args: argparse.Namespace) -> int:
     if args.generate_suite:
         path = Path(args.suite)
         if path.exists():
-            print(f"arm-rod leaderboard: error: {path} exists; a new suite needs a new "
-                  f"version file", file=sys.stderr)
-            return 2
+            raise FileExistsError(f"{path} exists; a new suite needs a new version file")
         write_json(path, generate_suite())
         print(f"wrote {path}")
         return 0
+    out = Path(args.out)
+    work = Path(args.work) if args.work else out / "models"
+    for folder, flag in ((out, "--out"), (work, "--work")):
+        if folder.exists() and not folder.is_dir():
+            raise NotADirectoryError(f"{flag} {folder} exists and is not a folder")
     if args.redraw:
-        work = Path(args.work) if args.work else Path(args.out) / "models"
-        paths = redraw(work, args.out)
+        paths = redraw(work, out)
         print("wrote " + ", ".join(str(p) for p in paths.values()))
         return 0
     from arm_env.train.common import limit_threads
+    from arm_env.train.ppo import CONFIG_PATH, load_hyperparams
 
     limit_threads(1)
     t_run = time.perf_counter()
     progress = not args.no_progress
     suite = load_suite(args.suite, quick=args.quick)
-    out = Path(args.out)
-    work = Path(args.work) if args.work else out / "models"
+    train = not args.no_train
+    bc_demos = args.bc_demos if args.bc_demos is not None else ([3] if args.quick else [10, 50])
+    if train and not args.no_ppo:  # a bad config fails now, not after the BC training
+        for task in dict.fromkeys(ep["task"]["name"] for ep in suite["episodes"]):
+            load_hyperparams(task, args.quick, args.ppo_config or CONFIG_PATH)
     entries = builtin_entries()
+    planned = [e.name for e in entries]
+    if train:
+        planned += [f"bc-{n}" for n in bc_demos] + ([] if args.no_ppo else ["ppo"])
+    extra = _extra_entries(args, planned)
     run_info: dict[str, Any] = {
         "command": getattr(args, "command", None) or "arm-rod leaderboard",
         "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
         "git_commit": _git_commit(), "cpus": os.cpu_count(), "suite": str(args.suite),
         "tracks": list(args.tracks), "training": {}}
-    try:
-        if not args.no_train:
-            bc_demos = args.bc_demos if args.bc_demos is not None else (
-                [3] if args.quick else [10, 50])
-            t0 = time.perf_counter()
-            entries += train_rows(suite, work, bc_demos, not args.no_ppo, args.quick,
-                                  args.seed, progress, ppo_timesteps=args.ppo_timesteps,
-                                  ppo_config=args.ppo_config, info=run_info["training"])
-            run_info["training"]["wall_s"] = time.perf_counter() - t0
-        for spec in args.policy:
-            name, sep, value = spec.partition("=")
-            if not sep:
-                raise ValueError(f"--policy needs NAME=SPEC, got {spec!r}")
-            entries.append(entry_from_spec(name, value))
-    except (ValueError, FileExistsError, ImportError, AttributeError) as exc:
-        print(f"arm-rod leaderboard: error: {exc}", file=sys.stderr)
-        return 2
+    if train:
+        t0 = time.perf_counter()
+        entries += train_rows(suite, work, bc_demos, not args.no_ppo, args.quick,
+                              args.seed, progress, ppo_timesteps=args.ppo_timesteps,
+                              ppo_config=args.ppo_config, info=run_info["training"])
+        run_info["training"]["wall_s"] = time.perf_counter() - t0
+    entries += extra
     t0 = time.perf_counter()
     records, refs = evaluate(entries, suite, args.tracks, progress)
     run_info["evaluation_wall_s"] = time.perf_counter() - t0
     run_info["total_wall_s"] = time.perf_counter() - t_run
     run_info["work"] = str(work)
-    _save_records(work / "records.pkl", records, refs, entries, suite, run_info)
+    _save_records(work / RECORDS_FILE, records, refs, entries, suite, run_info)
     paths = write_reports(records, refs, entries, suite, out, run_info)
     print(f"evaluated {len(entries)} policies x {len(suite['episodes'])} episodes x "
           f"{len(args.tracks)} tracks in {run_info['evaluation_wall_s']:.1f} s (total "
@@ -906,23 +1079,108 @@ def run_from_args(args: argparse.Namespace) -> int:
     return 0
 
 
+def _plain(obj: Any) -> Any:
+    """JSON for numpy scalars and arrays and paths (records, references, run info)."""
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serializable: {type(obj).__name__}")
+
+
 def _save_records(path: Path, records: list[dict[str, Any]], refs: dict[str, Any],
                   entries: Sequence[PolicyEntry], suite: dict[str, Any],
                   run: dict[str, Any]) -> Path:
-    """Pickle everything :func:`write_reports` needs (paths included), to redraw the figures."""
-    import pickle
+    """Save everything :func:`write_reports` needs (paths included) to ``path`` (``.npz``).
 
+    No pickle: a JSON text array ``meta`` (records without their paths, references, rows,
+    suite, run) and two float/int arrays, ``paths`` (all gripper paths stacked, (P, 2)) and
+    ``offsets`` (record ``i`` is ``paths[offsets[i]:offsets[i + 1]]``); written atomically.
+    """
     rows = [{"name": e.name, "observation": e.observation, "control_dt": e.control_dt,
              "description": e.description} for e in entries]
-    payload = {"records": records, "refs": refs, "entries": rows, "suite": suite, "run": run}
-    return atomic_write(path, lambda p: p.write_bytes(pickle.dumps(payload)))
+    tracks = [np.asarray(r["path"], dtype=np.float64).reshape(-1, 2) for r in records]
+    offsets = np.cumsum([0] + [len(t) for t in tracks]).astype(np.int64)
+    meta = {"format": RECORDS_FORMAT,
+            "records": [{k: v for k, v in r.items() if k != "path"} for r in records],
+            "refs": refs, "entries": rows, "suite": suite, "run": run}
+    text = np.array(json.dumps(meta, default=_plain))
+    stacked = np.concatenate(tracks) if tracks else np.zeros((0, 2))
+
+    def writer(tmp: Path) -> None:
+        with open(tmp, "wb") as f:
+            np.savez_compressed(f, meta=text, paths=stacked, offsets=offsets)
+
+    return atomic_write(path, writer)
+
+
+def load_records(path: str | Path) -> dict[str, Any]:
+    """Read a records file of :func:`_save_records` (``allow_pickle=False``: never runs code).
+
+    Raises:
+        FileNotFoundError: no such file (the message says when a ``records.pkl`` of an older
+            version lies beside it; it is never loaded, since a pickle can run code).
+        ValueError: not a records file of this format.
+    """
+    path = Path(path)
+    if not path.is_file():
+        legacy = path.with_name("records.pkl")
+        hint = (f"; {legacy} is a pickle written by an older version and is not loaded (loading "
+                f"a pickle can run code): rerun the leaderboard to write {path.name}"
+                if legacy.exists() else "; a leaderboard run writes it to its --work folder")
+        raise FileNotFoundError(f"leaderboard records {path} not found{hint}")
+
+    def bad(why: str) -> ValueError:
+        return ValueError(f"not a leaderboard records file: {path} ({why})")
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if not {"meta", "paths", "offsets"} <= set(z.files):
+                raise bad("missing arrays meta, paths or offsets")
+            text, stacked, offsets = z["meta"], z["paths"], z["offsets"]
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        if isinstance(exc, ValueError) and str(exc).startswith("not a leaderboard"):
+            raise
+        raise bad(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
+    if text.shape != () or text.dtype.kind != "U":
+        raise bad("meta is not one text")
+    try:
+        meta = json.loads(str(text[()]))
+    except ValueError:
+        raise bad("meta is not JSON") from None
+    if not isinstance(meta, dict) or meta.get("format") != RECORDS_FORMAT:
+        raise bad(f"format {meta.get('format') if isinstance(meta, dict) else None!r}, this "
+                  f"version reads {RECORDS_FORMAT!r}")
+    records = meta.get("records")
+    if not isinstance(records, list) or not all(isinstance(r, dict) for r in records):
+        raise bad("records is not a list of objects")
+    if stacked.ndim != 2 or stacked.shape[1] != 2 or stacked.dtype.kind != "f" \
+            or offsets.shape != (len(records) + 1,) or offsets.dtype.kind != "i" \
+            or offsets[0] != 0 or offsets[-1] != len(stacked) or np.any(np.diff(offsets) < 0):
+        raise bad("paths and offsets do not fit the records")
+    need = {"track", "policy", "task", "episode", "return", "normalized_score",
+            "cost_gap_pct", "success", "wall_s"}
+    for i, r in enumerate(records):
+        if not need <= set(r):
+            raise bad(f"record {i} lacks {sorted(need - set(r))}")
+        r["path"] = stacked[offsets[i]:offsets[i + 1]]
+    for key, kind in (("refs", dict), ("entries", list), ("suite", dict), ("run", dict)):
+        if not isinstance(meta.get(key), kind):
+            raise bad(f"{key} is not a JSON {kind.__name__}")
+    if not all(isinstance(e, dict) and {"name", "observation", "control_dt", "description"}
+               <= set(e) for e in meta["entries"]):
+        raise bad("entries lack name, observation, control_dt or description")
+    if not {"version", "env", "episodes"} <= set(meta["suite"]):
+        raise bad("suite lacks version, env or episodes")
+    return meta
 
 
 def redraw(work: str | Path, out: str | Path) -> dict[str, Path]:
-    """Rewrite the reports of ``out`` from ``work/records.pkl`` (no training, no evaluation)."""
-    import pickle
-
-    payload = pickle.loads((Path(work) / "records.pkl").read_bytes())
+    """Rewrite the reports of ``out`` from ``work/records.npz`` (no training, no evaluation,
+    no model loaded)."""
+    payload = load_records(Path(work) / RECORDS_FILE)
     entries = [PolicyEntry(e["name"], lambda env: None, e["observation"], e["control_dt"],
                            e["description"]) for e in payload["entries"]]
     return write_reports(payload["records"], payload["refs"], entries, payload["suite"], out,
