@@ -550,7 +550,7 @@ def check_space(root: Path, need: int, dataset_id: str) -> None:
             f"no room for Minari dataset {dataset_id!r} under {root}: it needs about "
             f"{_mb(need + SPACE_MARGIN)}, {_mb(free)} free; nothing was written", errno.ENOSPC)
     limit = _file_size_limit()
-    if limit is not None and limit < need + SPACE_MARGIN:
+    if limit is not None and limit < need:
         raise DatasetWriteError(
             f"Minari dataset {dataset_id!r} (about {_mb(need)}) exceeds the file-size limit "
             f"(ulimit -f) of {_mb(limit)} under {root}; raise it or write fewer episodes; "
@@ -750,7 +750,7 @@ def _failure_message(dataset_id: str, final: Path, need: int, err: int | None, d
         limit = _file_size_limit()
         if free < need + SPACE_MARGIN:
             where.append(f"probably a full disk: about {_mb(need)} needed, {_mb(free)} free")
-        elif limit is not None and limit < need + SPACE_MARGIN:
+        elif limit is not None and limit < need:
             where.append(f"probably the file-size limit (ulimit -f) of {_mb(limit)}: about "
                          f"{_mb(need)} needed")
     cause = f"[Errno {err}] {os.strerror(err)}" if err else detail
