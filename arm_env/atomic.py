@@ -100,7 +100,8 @@ def replace_dir(new: str | os.PathLike[str], path: str | os.PathLike[str]) -> Pa
     The old folder (if any) is first renamed to ``.NAME.old-keep``, then ``new`` is renamed
     onto ``path``, then the old copy is removed. Each step is one ``os.replace``; a kill at
     any point leaves either the old or the new folder in place, or the old copy that
-    :func:`recover_dir` (called first here, and by readers) moves back.
+    :func:`recover_dir` (called first here, and by readers) moves back. An exception in the
+    second rename (``ENOTEMPTY``, ``EXDEV``, an interrupt) moves the old folder back at once.
     """
     new, path = Path(new), Path(path)
     recover_dir(path)
@@ -109,7 +110,11 @@ def replace_dir(new: str | os.PathLike[str], path: str | os.PathLike[str]) -> Pa
         if not path.is_dir():
             raise NotADirectoryError(f"{path} exists and is not a folder")
         os.replace(path, old)
-    os.replace(new, path)
+    try:
+        os.replace(new, path)
+    except BaseException:
+        recover_dir(path)
+        raise
     shutil.rmtree(old, ignore_errors=True)
     return path
 

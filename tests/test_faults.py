@@ -78,7 +78,7 @@ def _folder(path: Path, text: str) -> Path:
 
 def test_replace_dir_interrupted_between_renames_is_recovered(tmp_path: Path,
                                                               monkeypatch) -> None:
-    class Killed(BaseException):
+    class Interrupt(BaseException):
         pass
 
     dest, new = _folder(tmp_path / "ds", "old"), _folder(tmp_path / "new", "new")
@@ -87,15 +87,18 @@ def test_replace_dir_interrupted_between_renames_is_recovered(tmp_path: Path,
     def replace(src, dst):
         calls.append((Path(src), Path(dst)))
         if len(calls) == 2:  # old moved aside; the new folder not yet in place
-            raise Killed
+            raise Interrupt
         real(src, dst)
 
     monkeypatch.setattr(os, "replace", replace)
-    with pytest.raises(Killed):
+    with pytest.raises(Interrupt):
         atomic.replace_dir(new, dest)
     monkeypatch.setattr(os, "replace", real)
-    assert not dest.exists() and calls[0] == (dest, tmp_path / ".ds.old-keep")
-    # any later reader or writer moves the old folder back
+    # an exception there moves the old folder back at once ...
+    assert calls[:2] == [(dest, tmp_path / ".ds.old-keep"), (new, dest)]
+    assert (dest / "f.txt").read_text() == "old" and (new / "f.txt").exists()
+    # ... and after a kill (no exception handler runs) any later reader or writer does
+    os.replace(dest, tmp_path / ".ds.old-keep")
     assert atomic.recover_dirs(tmp_path) == [dest]
     assert (dest / "f.txt").read_text() == "old" and not (tmp_path / ".ds.old-keep").exists()
     # a completed swap whose cleanup was killed: the new folder stays, the old copy goes
