@@ -205,6 +205,18 @@ def test_algorithm_is_read_from_the_zip(algo: str, tmp_path: Path) -> None:
     assert detect_algorithm(read_sb3_data(tmp_path / "m.zip")) == algo
 
 
+def test_unit_action_model_without_records_is_scaled_to_the_bound(tmp_path: Path) -> None:
+    from gymnasium.wrappers import RescaleAction
+    from stable_baselines3 import PPO
+
+    env = RescaleAction(make_env(observation="goal"), -1.0, 1.0)
+    PPO("MlpPolicy", env, n_steps=8, batch_size=8, device="cpu", seed=0).save(tmp_path / "m.zip")
+    policy = SB3Policy(tmp_path / "m.zip", vecnormalize="none")
+    obs = np.random.default_rng(2).normal(size=(5, 17))
+    unit = policy.model.predict(obs.astype(np.float32), deterministic=True)[0]
+    np.testing.assert_allclose(policy.predict(obs)[0], 1000.0 * np.clip(unit, -1, 1))
+
+
 def _vecnormalize(path: Path) -> object:
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 

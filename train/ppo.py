@@ -577,8 +577,9 @@ class SB3Policy:
             (``<ENV_ID>.zip``, ``best_model.zip``, ``<ENV_ID>/vecnormalize.pkl``) or an SB3
             ``.zip`` file. Without ``meta.json`` (or rl-zoo3's ``args.yml``
             ``env_kwargs``), the observation mode follows the model's observation size (9:
-            state, 17: goal) and actions are mapped from ``[-1, 1]`` to the environment's
-            bounds only if the model's action space is ``[-1, 1]``.
+            state, 17: goal) and actions are mapped from ``[-1, 1]`` to ``+-action_bound``
+            (rl-zoo3's ``env_kwargs``, else the environment's default 1000 N·m/s) only if the
+            model's action space is ``[-1, 1]``.
         best: prefer ``best_model.zip`` over the final model in a folder.
         algo: the algorithm (``"SAC"``, ...); default: ``meta.json``'s, else read from the
             zip's ``data`` entry (:func:`detect_algorithm`).
@@ -630,9 +631,12 @@ class SB3Policy:
         self.control_dt = float(dt) if isinstance(dt, (int, float)) and dt > 0 else None
         unit = bool(np.allclose(space.low, -1) and np.allclose(space.high, 1))
         self.rescaled = self.meta.get("action_rescaled", unit)
-        self.action_low = np.asarray(self.meta.get("action_low", space.low), dtype=np.float64)
-        self.action_high = np.asarray(self.meta.get("action_high", space.high),
-                                      dtype=np.float64)
+        # a [-1, 1] model acted through a rescaling wrapper on +-action_bound
+        bound = float(env_kwargs.get("action_bound", 1000.0))
+        self.action_low = np.asarray(self.meta.get("action_low", -bound if unit else space.low),
+                                     dtype=np.float64)
+        self.action_high = np.asarray(self.meta.get("action_high", bound if unit else
+                                                    space.high), dtype=np.float64)
 
         self.vecnormalize = None
         self.vecnormalize_path: Path | None = None
