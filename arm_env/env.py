@@ -12,6 +12,7 @@ available (see :mod:`arm_env._jit`), the same kernel in numpy otherwise.
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -24,7 +25,24 @@ from arm_env import dynamics
 from arm_env._jit import HAVE_NUMBA
 from arm_env.arrays import as_float_array
 from arm_env.params import ArmParams
-from arm_env.tasks import GOAL_DIM, TASK_NAMES, Task, make_task, sample_task
+from arm_env.tasks import (
+    GOAL_DIM,
+    OBSTACLE_BOUND,
+    PRESETS,
+    STATE_BOUND,
+    TASK_NAMES,
+    Task,
+    check_task,
+    make_task,
+    sample_task,
+)
+from arm_env.validation import (
+    ArgumentTypeError,
+    check_bool,
+    check_choice,
+    check_real,
+    check_vector,
+)
 
 STATE_DIM = dynamics.STATE_DIM
 CONTROL_DIM = dynamics.CONTROL_DIM
@@ -32,6 +50,12 @@ OBSERVATION_MODES = ("state", "goal")
 DEFAULT_ACTION_BOUND = 1000.0  # N m / s
 DEFAULT_DIVERGENCE_LIMIT = 1e6
 DEFAULT_DIVERGENCE_PENALTY = 1e4
+# Accepted ranges of the environment's own arguments (EnvConfig); with the ranges of the task
+# (arm_env.tasks) they keep every reward finite: e.g. w2 |u|^2 <= 1e12 * 3 * 1e18.
+ACTION_BOUND_MAX = 1e9  # N m / s
+DIVERGENCE_LIMIT_MAX = STATE_BOUND  # every state the env can be in is an admissible start
+DIVERGENCE_PENALTY_MAX = 1e12
+GOAL_BOUND = OBSTACLE_BOUND  # |goal_i| <= 1e4 (targets, velocities, obstacles; arm_env.tasks)
 
 # keyword arguments of make_task that describe the task's geometry (not its weights)
 _GEOMETRY_KEYS = ("x_start", "target", "target_state", "target_velocity", "obstacle")
@@ -112,7 +136,17 @@ def gripper_xy(params: ArmParams, x: np.ndarray) -> tuple[float, float]:
 # ---------------------------------------------------------------------------- configuration
 @dataclass
 class EnvConfig:
-    """Validated constructor arguments shared by the single and the vector environment."""
+    """Validated constructor arguments shared by the single and the vector environment.
+
+    Accepted (``ValueError`` otherwise, naming the argument; bools and strings are not
+    numbers): ``task`` a name of :data:`~arm_env.tasks.TASK_NAMES` or a
+    :class:`~arm_env.tasks.Task`; ``preset`` ``"default"`` or ``"thesis"``; ``random_task``
+    a bool; ``params`` an :class:`~arm_env.params.ArmParams` or ``None`` (else the arm
+    parameters as keywords, each in :class:`ArmParams`'s range); ``observation`` ``"state"``
+    or ``"goal"``; ``action_bound`` in ``(0, 1e9]`` N·m/s; ``divergence_limit`` in
+    ``(0, 1e8]``; ``divergence_penalty`` in ``[0, 1e12]``; task options as
+    :func:`~arm_env.tasks.make_task` takes them.
+    """
 
     params: ArmParams
     task_name: str
@@ -140,27 +174,28 @@ class EnvConfig:
         param_kwargs = {k: kwargs.pop(k) for k in _PARAM_KEYS if k in kwargs}
         if params is not None and param_kwargs:
             raise ValueError(f"give either params= or {sorted(param_kwargs)}, not both")
+        if params is not None and not isinstance(params, ArmParams):
+            raise ArgumentTypeError(f"params must be an arm_env.params.ArmParams or None, got "
+                                    f"{params!r}")
         params = params if params is not None else ArmParams(**param_kwargs)
-        if observation not in OBSERVATION_MODES:
-            raise ValueError(f"observation must be one of {OBSERVATION_MODES}, "
-                             f"got {observation!r}")
-        for name, val in (("action_bound", action_bound), ("divergence_limit", divergence_limit)):
-            if not (isinstance(val, (int, float, np.integer, np.floating))
-                    and math.isfinite(val) and val > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {val!r}")
-        if not (math.isfinite(divergence_penalty) and divergence_penalty >= 0):
-            raise ValueError(f"divergence_penalty must be finite and >= 0, "
-                             f"got {divergence_penalty!r}")
+        check_choice(preset, "preset", PRESETS)
+        random_task = check_bool(random_task, "random_task")
+        check_choice(observation, "observation mode", OBSERVATION_MODES)
+        action_bound = check_real(action_bound, "action_bound", 0.0, ACTION_BOUND_MAX,
+                                  lo_open=True)
+        divergence_limit = check_real(divergence_limit, "divergence_limit", 0.0,
+                                      DIVERGENCE_LIMIT_MAX, lo_open=True)
+        divergence_penalty = check_real(divergence_penalty, "divergence_penalty", 0.0,
+                                        DIVERGENCE_PENALTY_MAX)
         options = {k: v for k, v in kwargs.items() if v is not None}
         default_task = None
         if isinstance(task, Task):
             if options or random_task:
                 raise ValueError("task= given as a Task takes no task options or random_task")
+            check_task(task, params)
             default_task, name = task, task.name
         else:
-            name = task
-            if name not in TASK_NAMES:
-                raise ValueError(f"unknown task {name!r}; choose one of {list(TASK_NAMES)}")
+            name = check_choice(task, "task", TASK_NAMES)
             if random_task:
                 geometry = sorted(set(options) & set(_GEOMETRY_KEYS))
                 if geometry:
@@ -170,9 +205,8 @@ class EnvConfig:
                 sample_task(name, np.random.default_rng(0), params, preset, **options)
             else:
                 default_task = make_task(name, params, preset=preset, **options)
-        cfg = cls(params, name, preset, bool(random_task), options, observation,
-                  float(action_bound), float(divergence_limit), float(divergence_penalty),
-                  default_task)
+        cfg = cls(params, name, preset, random_task, options, observation, action_bound,
+                  divergence_limit, divergence_penalty, default_task)
         if default_task is not None:
             cfg.check_start(default_task.x_start)
         return cfg
@@ -185,9 +219,10 @@ class EnvConfig:
         """``Box`` of the state (``|x_i| <= divergence_limit``), then phase and goal if asked."""
         lim = self.divergence_limit
         low, high = np.full(STATE_DIM, -lim), np.full(STATE_DIM, lim)
-        if self.observation == "goal":
-            low = np.concatenate([low, [0.0], np.full(GOAL_DIM, -lim)])
-            high = np.concatenate([high, [1.0], np.full(GOAL_DIM, lim)])
+        if self.observation == "goal":  # goals lie within +-1e4 (arm_env.tasks' ranges)
+            glim = max(lim, GOAL_BOUND)
+            low = np.concatenate([low, [0.0], np.full(GOAL_DIM, -glim)])
+            high = np.concatenate([high, [1.0], np.full(GOAL_DIM, glim)])
         return spaces.Box(low, high, dtype=np.float64)
 
     def action_space(self) -> spaces.Box:
@@ -195,17 +230,23 @@ class EnvConfig:
         return spaces.Box(-b, b, shape=(CONTROL_DIM,), dtype=np.float64)
 
     def check_start(self, x_start: Any) -> tuple[float, ...]:
-        x = np.asarray(x_start, dtype=np.float64)
-        if x.shape != (STATE_DIM,):
-            raise ValueError(f"x_start must have 9 values, got shape {x.shape}")
-        if not (np.all(np.isfinite(x)) and np.abs(x).max() <= self.divergence_limit):
+        """``x_start`` as 9 floats: real numbers, finite, ``|x_i| <= divergence_limit``."""
+        x = check_vector(x_start, "x_start", STATE_DIM)
+        if max(abs(v) for v in x) > self.divergence_limit:
             raise ValueError(f"x_start must be finite and within divergence_limit="
-                             f"{self.divergence_limit}, got {x.tolist()}")
-        return tuple(float(v) for v in x)
+                             f"{self.divergence_limit}, got {list(x)}")
+        return x
 
     def episode_task(self, rng: np.random.Generator, options: Mapping[str, Any] | None) -> Task:
         """The task of a new episode: ``options`` (see the environment's ``reset``), else the
-        configured task, else (``random_task``) one drawn by :func:`sample_task` from ``rng``."""
+        configured task, else (``random_task``) one drawn by :func:`sample_task` from ``rng``.
+
+        Every task goes through the same checks as the constructor's: the fields by
+        :class:`Task`, the arm-dependent ones (reachable target, start gripper and target
+        outside the obstacle) by :func:`~arm_env.tasks.check_task`, the start against
+        ``divergence_limit`` by :meth:`check_start`; an ``x_start`` option included."""
+        if options is not None and not isinstance(options, Mapping):
+            raise ArgumentTypeError(f"reset options must be a dict or None, got {options!r}")
         opts = dict(options or {})
         unknown = set(opts) - set(_RESET_KEYS)
         if unknown:
@@ -214,6 +255,7 @@ class EnvConfig:
         opts = {k: v for k, v in opts.items() if v is not None}
         chosen = opts.pop("task", None)
         x_start = opts.pop("x_start", None)
+        checked = False  # task made by make_task / sample_task, which run check_task
         if isinstance(chosen, Task):
             if opts:
                 raise ValueError(f"reset options {sorted(opts)} cannot modify a given Task; "
@@ -223,8 +265,9 @@ class EnvConfig:
             name = self.task_name if chosen is None else chosen
             if not isinstance(name, str) or name not in TASK_NAMES:
                 raise ValueError(f"unknown task {name!r}; choose one of {list(TASK_NAMES)}")
+            checked = True
             if chosen is None and not opts and self.default_task is not None:
-                task = self.default_task
+                task = self.default_task  # checked at construction
             elif self.random_task and not (set(opts) & set(_GEOMETRY_KEYS)):
                 weights = {k: v for k, v in self.task_options.items() if k in _WEIGHT_KEYS}
                 task = sample_task(name, rng, self.params, self.preset, **{**weights, **opts})
@@ -234,9 +277,39 @@ class EnvConfig:
                 task = make_task(name, self.params, preset=self.preset, **{**base, **opts})
         if x_start is not None:
             task = task.replace(x_start=self.check_start(x_start))
+            checked = False
         else:
             self.check_start(task.x_start)
+        if not checked:
+            check_task(task, self.params)
         return task
+
+
+def _rearm_passive_checker(env: gym.Env) -> None:
+    """Let Gymnasium's ``PassiveEnvChecker`` check the next reset again after this one raised.
+
+    ``PassiveEnvChecker.reset`` (Gymnasium 1.x) marks the first reset as checked *before*
+    calling it; when that call raises it keeps no reset data, and its first ``step`` then
+    fails with ``TypeError: cannot unpack non-iterable NoneType`` however valid the next
+    reset and step are. The checker calling this reset is found on the call stack (it is
+    the wrapper whose ``unwrapped`` is ``env``); only a checker in exactly that state (reset
+    marked checked, no reset data, no step yet) is re-armed."""
+    try:
+        from gymnasium.wrappers import PassiveEnvChecker
+    except ImportError:  # pragma: no cover - every Gymnasium 1.x has it
+        return
+    frame = sys._getframe(1)
+    for _ in range(64):  # the wrappers of gym.make are a few frames up
+        if frame is None:
+            return
+        obj = frame.f_locals.get("self")
+        if (isinstance(obj, PassiveEnvChecker) and obj.unwrapped is env
+                and getattr(obj, "checked_reset", False) is True
+                and getattr(obj, "checked_step", True) is False
+                and getattr(obj, "_previous_data", ()) is None):
+            obj.checked_reset = False
+            return
+        frame = frame.f_back
 
 
 def _raise_bad_action(status: int, action: np.ndarray, bound: float) -> None:
@@ -357,6 +430,12 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
       ``pip install arm-holding-rod[render]``). ``render_fps`` is ``1 / dt`` (real time).
 
     A bad task name, an unreachable target or an invalid weight raises ``ValueError``.
+    Every argument is checked for type, finiteness and range, with a message naming it (the
+    ranges: :class:`EnvConfig`, :class:`~arm_env.params.ArmParams`,
+    :class:`~arm_env.tasks.Task`); in those ranges every reward and observation is finite.
+    ``reset(options=...)`` runs the same checks (an ``x_start`` whose gripper lies inside the
+    obstacle is refused as at construction), and a reset that raises leaves the environment
+    needing a reset (``step`` raises ``RuntimeError``).
 
     ## Version History
 
@@ -415,9 +494,19 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-        """Start an episode at ``task.x_start`` (see the class docstring for ``options``)."""
-        super().reset(seed=seed)
-        self.task = self._cfg.episode_task(self.np_random, options)
+        """Start an episode at ``task.x_start`` (see the class docstring for ``options``).
+
+        A reset that raises (a bad seed or option) leaves the environment needing a reset:
+        ``step`` raises ``RuntimeError`` until a reset succeeds, and the old episode cannot
+        be continued."""
+        self._done = True  # until this reset has succeeded
+        try:
+            super().reset(seed=seed)
+            task = self._cfg.episode_task(self.np_random, options)
+        except BaseException:
+            _rearm_passive_checker(self)
+            raise
+        self.task = task
         self._x[:] = self.task.x_start
         self._goal = self.task.goal()
         self._k = 0

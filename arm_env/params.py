@@ -2,26 +2,41 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
+from arm_env.validation import ArgumentTypeError, check_real, real_array
+
 INERTIA_CONVENTIONS = {"physical": 1.0, "thesis": 4.0}
+
+# Accepted ranges (ArmParams docstring). Together with the ranges of the tasks and the
+# environment they keep every cost and reward finite (see arm_env.tasks).
+LENGTH_RANGE = (1e-3, 100.0)  # m
+MASS_RANGE = (1e-3, 1e3)  # kg
+G_RANGE = (0.0, 100.0)  # m/s^2
+DT_RANGE = (1e-6, 1.0)  # s
+HORIZON_MAX = 1e4  # s
+MAX_STEPS = 1_000_000  # N = horizon / dt
 
 
 @dataclass(frozen=True)
 class ArmParams:
     """Parameters of the three-segment arm (upper arm, forearm, held rod).
 
+    Every field is checked for type, finiteness and range (``ValueError`` naming the field and
+    the accepted range; a ``bool`` or ``str`` is not a number):
+
     Attributes:
-        lengths: segment lengths ``l_i`` [m].
-        masses: segment masses ``m_i`` [kg].
-        g: gravitational acceleration [m/s^2], acting along ``-y``.
+        lengths: segment lengths ``l_i`` [m], three real numbers in ``[1e-3, 100]``.
+        masses: segment masses ``m_i`` [kg], three real numbers in ``[1e-3, 1e3]``.
+        g: gravitational acceleration [m/s^2], acting along ``-y``, in ``[0, 100]``.
         inertia: ``"physical"`` (rotational energy ``I_i dth_i^2 / 2``) or ``"thesis"``
             (the thesis's ``w_i = 2 dth_i``, four times the rotational inertia; SPEC §1).
-        dt: time step of the explicit Euler discretization (3.4) [s].
-        horizon: duration ``t_final - t_start`` of a movement [s].
+        dt: time step of the explicit Euler discretization (3.4) [s], in ``[1e-6, 1]``.
+        horizon: duration ``t_final - t_start`` of a movement [s], in ``(0, 1e4]``, an
+            integer multiple ``N`` of ``dt`` with ``1 <= N <= 1e6``.
     """
 
     lengths: tuple[float, float, float] = (0.7, 0.7, 1.6)
@@ -33,34 +48,35 @@ class ArmParams:
     constants: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        lengths = tuple(float(v) for v in self.lengths)
-        masses = tuple(float(v) for v in self.masses)
+        lengths = _three(self.lengths, "lengths", LENGTH_RANGE, "m")
+        masses = _three(self.masses, "masses", MASS_RANGE, "kg")
         object.__setattr__(self, "lengths", lengths)
         object.__setattr__(self, "masses", masses)
-        if len(lengths) != 3 or len(masses) != 3:
-            raise ValueError(
-                f"lengths and masses need 3 values each, got {len(lengths)} and {len(masses)}"
-            )
-        for name, vals in (("lengths", lengths), ("masses", masses)):
-            if not all(math.isfinite(v) and v > 0 for v in vals):
-                raise ValueError(f"{name} must be finite and positive, got {vals}")
-        if not (math.isfinite(self.g) and self.g >= 0):
-            raise ValueError(f"g must be finite and >= 0, got {self.g}")
-        if self.inertia not in INERTIA_CONVENTIONS:
+        g = check_real(self.g, "g", *G_RANGE, desc=f"in [0, {G_RANGE[1]:g}] m/s^2")
+        object.__setattr__(self, "g", g)
+        if not isinstance(self.inertia, str) or self.inertia not in INERTIA_CONVENTIONS:
             raise ValueError(
                 f"unknown inertia convention {self.inertia!r}; "
                 f"choose one of {sorted(INERTIA_CONVENTIONS)}"
             )
-        if not (math.isfinite(self.dt) and self.dt > 0):
-            raise ValueError(f"dt must be finite and positive, got {self.dt}")
-        if not (math.isfinite(self.horizon) and self.horizon > 0):
-            raise ValueError(f"horizon must be finite and positive, got {self.horizon}")
-        n = self.horizon / self.dt
+        dt = check_real(self.dt, "dt", 0.0, lo_open=True,
+                        desc=f"positive, in [{DT_RANGE[0]:g}, {DT_RANGE[1]:g}] s")
+        horizon = check_real(self.horizon, "horizon", 0.0, HORIZON_MAX, lo_open=True,
+                             desc=f"positive, at most {HORIZON_MAX:g} s")
+        n = horizon / dt
         if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
             raise ValueError(
-                f"horizon / dt must be a positive integer, got {self.horizon} / {self.dt} = {n}"
+                f"horizon / dt must be a positive integer, got {horizon} / {dt} = {n}"
             )
-        object.__setattr__(self, "constants", _constants(lengths, masses, self.g,
+        if not DT_RANGE[0] <= dt <= DT_RANGE[1]:
+            raise ValueError(f"dt must be finite and positive, in [{DT_RANGE[0]:g}, "
+                             f"{DT_RANGE[1]:g}] s, got {self.dt!r}")
+        if round(n) > MAX_STEPS:
+            raise ValueError(f"horizon / dt = {round(n)} steps is too many: at most "
+                             f"{MAX_STEPS} steps per movement (raise dt or shorten horizon)")
+        object.__setattr__(self, "dt", dt)
+        object.__setattr__(self, "horizon", horizon)
+        object.__setattr__(self, "constants", _constants(lengths, masses, g,
                                                          INERTIA_CONVENTIONS[self.inertia]))
 
     @property
@@ -78,6 +94,22 @@ class ArmParams:
         import dataclasses
 
         return dataclasses.replace(self, **changes)
+
+
+def _three(value: Any, name: str, bounds: tuple[float, float],
+           unit: str) -> tuple[float, float, float]:
+    """Three real numbers in ``bounds`` (lengths, masses), as floats."""
+    lo, hi = bounds
+    if isinstance(value, (str, bytes)):
+        raise ArgumentTypeError(f"{name} must be 3 real numbers, got {value!r}")
+    arr = real_array(value, name)
+    if arr.ndim != 1 or arr.shape[0] != 3:
+        raise ValueError(f"lengths and masses need 3 values each, got {name} of shape "
+                         f"{arr.shape}")
+    if not all(np.isfinite(v) and lo <= v <= hi for v in arr):
+        raise ValueError(f"{name} must be finite and positive, each in [{lo:g}, {hi:g}] "
+                         f"{unit}, got {tuple(float(v) for v in arr)}")
+    return (float(arr[0]), float(arr[1]), float(arr[2]))
 
 
 def _constants(lengths, masses, g, beta) -> np.ndarray:

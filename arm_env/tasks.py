@@ -21,6 +21,12 @@ from typing import Any
 import numpy as np
 
 from arm_env.costs import (
+    CENTER,
+    DELTA,
+    POINT,
+    RADIUS,
+    STATE,
+    VELOCITY,
     CostTerm,
     GripperPointError,
     GripperVelocityError,
@@ -33,6 +39,13 @@ from arm_env.costs import (
 )
 from arm_env.dynamics import gripper_position, gripper_velocity
 from arm_env.params import ArmParams
+from arm_env.validation import (
+    ArgumentTypeError,
+    check_choice,
+    check_real,
+    check_vector,
+    range_text,
+)
 
 THETA_START = (-1.4, -1.4, -1.4)
 FIG3_THETA_FINAL = (-0.5, 1.1, 1.4)
@@ -40,6 +53,21 @@ FIG3_DTHETA_FINAL = (-5.0, -5.0, -5.0)
 TWIST_WEIGHT = 1e-5  # Remark 6
 TASK_NAMES = ("reach_state", "reach_point", "reach_speed", "obstacle", "obstacle_less")
 PRESETS = ("default", "thesis")
+
+# ---------------------------------------------------------------------- accepted ranges
+# Chosen so that no accepted combination can overflow float64 anywhere in the cost (3.5)
+# (tests/test_validation_props.py draws them): with every state entry |x_i| <= STATE_BOUND
+# (the environment's largest divergence_limit) and lengths <= 100 m,
+# w_final |x - x_final|^2 <= 1e12 * 9 * (2e8)^2 ~ 4e29, the gripper speed is <= 3e10 m/s,
+# w_final |de/dt - v|^2 <= 2e33, the barrier w1 beta(s) <= 1e12 * 6 delta^-4 (r^2 + delta)^2
+# <= 1e53 and w2 |u|^2 <= 1e12 * 3 * 1e12 (action_bound <= 1e6): all far below 1.8e308.
+STATE_BOUND = 1e8  # |x_i| of a start or target state [rad, rad/s, N m]
+POINT_BOUND = 1e3  # |e_i| of a gripper target [m] (the workspace is within 300 m)
+VELOCITY_BOUND = 1e3  # |v_i| of a gripper velocity target [m/s]
+OBSTACLE_BOUND = 1e4  # |c_i| of an obstacle's centre and its radius r [m]
+WEIGHT_MAX = 1e12  # w1, w2, w_final, w_twist
+DELTA_RANGE = (1e-6, 1e2)  # obstacle_delta [m^2]
+SUCCESS_RADIUS_MAX = 1e3  # m
 
 
 @dataclass(frozen=True)
@@ -58,6 +86,18 @@ class Task:
         target_state: ``x_final`` for ``reach_state`` (else ``None``).
         obstacle: ``(cx, cy, r)`` or ``None``.
         success_radius: ``is_success`` when the final gripper is this close to the target [m].
+
+    Every field is checked when a task is made, and again by :meth:`replace` (``ValueError``
+    naming the field, the value and the accepted range; a ``bool`` or ``str`` is not a
+    number). Accepted: ``w1, w_final, w_twist`` in ``[0, 1e12]``, ``w2`` in ``(0, 1e12]``;
+    every entry of ``x_start`` and ``target_state`` within ``+-1e8`` (:data:`STATE_BOUND`);
+    ``target_point`` within ``+-1e3`` m; ``target_velocity`` within ``+-1e3`` m/s; an
+    ``obstacle``'s centre within ``+-1e4`` m and its radius in ``(0, 1e4]`` m;
+    ``success_radius`` in ``(0, 1e3]`` m; the parameters of the built-in cost terms in the
+    same ranges (their barrier's ``delta`` in ``[1e-6, 1e2]`` m^2). In these ranges every
+    cost (3.5) of a state with entries within ``+-1e8`` is finite.
+    Whether the target is reachable and the start and target lie outside the obstacle
+    depends on the arm: :func:`check_task`.
     """
 
     name: str
@@ -75,6 +115,36 @@ class Task:
     success_radius: float = 0.05
     preset: str = "default"
     _twist: TwistPenalty = field(default_factory=TwistPenalty, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str):
+            raise ArgumentTypeError(f"Task name must be a str, got {self.name!r}")
+        check_choice(self.preset, "preset", PRESETS)
+        for attr, optional in (("terminal", False), ("running", True)):
+            term = getattr(self, attr)
+            if not (isinstance(term, CostTerm) or (optional and term is None)):
+                raise ArgumentTypeError(f"Task.{attr} must be a CostTerm"
+                                        f"{' or None' if optional else ''}, got {term!r}")
+        if not isinstance(self._twist, TwistPenalty):
+            raise ArgumentTypeError(f"Task._twist must be a TwistPenalty, got {self._twist!r}")
+        setattr_ = object.__setattr__
+        for name in ("w1", "w2", "w_final", "w_twist"):
+            setattr_(self, name, _check_weight(getattr(self, name), name, positive=name == "w2"))
+        setattr_(self, "success_radius", check_real(
+            self.success_radius, "success_radius", 0.0, SUCCESS_RADIUS_MAX, lo_open=True))
+        setattr_(self, "x_start", check_vector(self.x_start, "x_start", 9, STATE_BOUND))
+        setattr_(self, "target_point", check_vector(self.target_point, "target_point", 2,
+                                                    POINT_BOUND, "m"))
+        if self.target_velocity is not None:
+            setattr_(self, "target_velocity", check_vector(
+                self.target_velocity, "target_velocity", 2, VELOCITY_BOUND, "m/s"))
+        if self.target_state is not None:
+            setattr_(self, "target_state", check_vector(self.target_state, "target_state", 9,
+                                                        STATE_BOUND))
+        if self.obstacle is not None:
+            setattr_(self, "obstacle", _check_obstacle(self.obstacle))
+        for attr in ("terminal", "running"):
+            _check_term(getattr(self, attr), f"Task.{attr}")
 
     # ------------------------------------------------------------------ cost (3.5)
     @functools.cached_property
@@ -197,6 +267,9 @@ class Task:
         return np.array([*self.target_point, *v, *o], dtype=np.float64)
 
     def replace(self, **changes: Any) -> Task:
+        """A copy with some fields changed (``dataclasses.replace``): every field is checked
+        again and the cost vectors are those of the new fields. Whether the new task fits an
+        arm (reachable target, start outside the obstacle) is :func:`check_task`'s."""
         return dataclasses.replace(self, **changes)
 
 
@@ -215,13 +288,48 @@ def _packed(terms: list) -> np.ndarray | None:
 
 
 # ---------------------------------------------------------------------- validation
-def _check_vector(value: Any, size: int, name: str) -> tuple[float, ...]:
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.shape != (size,):
-        raise ValueError(f"{name} must have {size} values, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
-    return tuple(float(v) for v in arr)
+# parameters of the built-in cost terms (their cost-vector slots) and their accepted ranges
+_TERM_PARAMETERS = (
+    (STATE, "state target x_final", -STATE_BOUND, STATE_BOUND, False),
+    (POINT, "gripper target", -POINT_BOUND, POINT_BOUND, False),
+    (VELOCITY, "gripper velocity target", -VELOCITY_BOUND, VELOCITY_BOUND, False),
+    (CENTER, "obstacle centre", -OBSTACLE_BOUND, OBSTACLE_BOUND, False),
+    (RADIUS, "obstacle radius", 0.0, OBSTACLE_BOUND, True),
+    (DELTA, "obstacle delta", DELTA_RANGE[0], DELTA_RANGE[1], False),
+)
+
+
+def _check_term(term: CostTerm | None, where: str) -> None:
+    """Check the parameters of a built-in cost term (also stacked ones, as the vector env
+    builds) against :data:`_TERM_PARAMETERS`; a user-defined term without a cost-vector form
+    is left to its author."""
+    if term is None:
+        return
+    try:
+        slots = term._slots(1.0)
+    except NotImplementedError:
+        return
+    for slot, value in slots:
+        for known, what, lo, hi, lo_open in _TERM_PARAMETERS:
+            if slot != known:
+                continue
+            try:
+                arr = np.asarray(value, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise ArgumentTypeError(f"{where}: the {what} must be real numbers, got "
+                                        f"{value!r}") from exc
+            ok = np.isfinite(arr) & (arr <= hi) & ((arr > lo) if lo_open else (arr >= lo))
+            if not np.all(ok):
+                raise ValueError(f"{where}: the {what} must be finite and "
+                                 f"{range_text(lo, hi, lo_open=lo_open)}, got {value!r}")
+
+
+def _check_obstacle(value: Any) -> tuple[float, float, float]:
+    """``(cx, cy, r)``: finite, centre within ``+-1e4`` m, radius in ``(0, 1e4]`` m."""
+    obs = check_vector(value, "obstacle", 3, OBSTACLE_BOUND, "m")
+    if obs[2] <= 0:
+        raise ValueError(f"obstacle radius must be > 0, got {obs[2]}")
+    return obs
 
 
 def workspace_radii(params: ArmParams) -> tuple[float, float]:
@@ -242,11 +350,38 @@ def check_reachable(params: ArmParams, point: tuple[float, float], name: str = "
         )
 
 
+def check_task(task: Task, params: ArmParams) -> None:
+    """The checks of a task against an arm, the same wherever a task enters (``make_task``,
+    the environment's ``task=`` and ``reset(options=...)``, including ``x_start``):
+
+    * the gripper target lies in the arm's workspace (except ``reach_state``, whose target is
+      a state);
+    * with an obstacle: neither the target nor the start gripper ``e^3(x_start)`` (2.1) lies
+      inside it (the barrier of §6.2 assumes a start outside).
+
+    Raises ``ValueError``; the fields themselves are checked by :class:`Task`.
+    """
+    if not isinstance(task, Task):
+        raise ArgumentTypeError(f"task must be an arm_env.tasks.Task, got {task!r}")
+    if not isinstance(params, ArmParams):
+        raise ArgumentTypeError(f"params must be an arm_env.params.ArmParams, got {params!r}")
+    point = task.target_point
+    if task.name != "reach_state":
+        check_reachable(params, point)
+    obs = task.obstacle
+    if obs is None:
+        return
+    if math.hypot(point[0] - obs[0], point[1] - obs[1]) <= obs[2]:
+        raise ValueError(f"target {point} lies inside the obstacle {obs}")
+    start = gripper_position(params, np.asarray(task.x_start))
+    if math.hypot(start[0] - obs[0], start[1] - obs[1]) <= obs[2]:
+        raise ValueError(f"the start gripper {tuple(round(float(v), 3) for v in start)} lies "
+                         f"inside the obstacle {obs}")
+
+
 def _check_weight(value: Any, name: str, positive: bool = False) -> float:
-    v = float(value)
-    if not math.isfinite(v) or v < 0 or (positive and v == 0):
-        raise ValueError(f"{name} must be finite and {'> 0' if positive else '>= 0'}, got {value}")
-    return v
+    """A weight of (3.5): a real number in ``[0, 1e12]`` (``(0, 1e12]`` if ``positive``)."""
+    return check_real(value, name, 0.0, WEIGHT_MAX, lo_open=positive)
 
 
 # ---------------------------------------------------------------------- defaults
@@ -299,11 +434,9 @@ def make_task(
         obstacle: ``(cx, cy, r)`` [m] (obstacle tasks).
         w1, w2, w_final, w_twist: override the preset's weights.
     """
-    if name not in TASK_NAMES:
-        raise ValueError(f"unknown task {name!r}; choose one of {list(TASK_NAMES)}")
-    if preset not in PRESETS:
-        raise ValueError(f"unknown preset {preset!r}; choose one of {list(PRESETS)}")
-    params = params or ArmParams()
+    check_choice(name, "task", TASK_NAMES)
+    check_choice(preset, "preset", PRESETS)
+    params = _check_params(params)
     weights = dict((THESIS_WEIGHTS if preset == "thesis" else DEFAULT_WEIGHTS)[name])
     for key, val in (("w1", w1), ("w2", w2), ("w_final", w_final)):
         if val is not None:
@@ -313,52 +446,59 @@ def make_task(
     w1_ = _check_weight(weights["w1"], "w1")
     default_twist = 0.0 if name == "reach_state" else TWIST_WEIGHT
     wt = _check_weight(default_twist if w_twist is None else w_twist, "w_twist")
-    xs = _check_vector(x_start if x_start is not None else THETA_START + (0.0,) * 6, 9, "x_start")
-    succ = _check_weight(success_radius, "success_radius", positive=True)
+    xs = check_vector(x_start if x_start is not None else THETA_START + (0.0,) * 6, "x_start",
+                      9, STATE_BOUND)
+    succ = check_real(success_radius, "success_radius", 0.0, SUCCESS_RADIUS_MAX, lo_open=True)
 
     if name == "reach_state":
         if target is not None or target_velocity is not None or obstacle is not None:
             raise ValueError("reach_state takes target_state=, not target/target_velocity/obstacle")
-        xf = _check_vector(
+        xf = check_vector(
             target_state if target_state is not None
-            else FIG3_THETA_FINAL + FIG3_DTHETA_FINAL + (0.0,) * 3, 9, "target_state")
+            else FIG3_THETA_FINAL + FIG3_DTHETA_FINAL + (0.0,) * 3, "target_state", 9,
+            STATE_BOUND)
         point = tuple(float(v) for v in gripper_position(params, np.asarray(xf)))
-        return Task(name, xs, StateError(xf), None, 0.0, w2_, wf, wt, point,
+        task = Task(name, xs, StateError(xf), None, 0.0, w2_, wf, wt, point,
                     target_state=xf, success_radius=succ, preset=preset)
+        check_task(task, params)
+        return task
 
     if target_state is not None:
         raise ValueError(f"{name} takes target=(x, y), not target_state=")
-    point = _check_vector(DEFAULT_TARGET_POINT if target is None else target, 2, "target")
+    point = check_vector(DEFAULT_TARGET_POINT if target is None else target, "target", 2)
     check_reachable(params, point)
     velocity = None
     terminal: CostTerm = GripperPointError(point)
     if name == "reach_speed":
-        velocity = _check_vector(
-            DEFAULT_TARGET_VELOCITY if target_velocity is None else target_velocity, 2,
-            "target_velocity")
+        velocity = check_vector(
+            DEFAULT_TARGET_VELOCITY if target_velocity is None else target_velocity,
+            "target_velocity", 2, VELOCITY_BOUND, "m/s")
         terminal = SumOfTerms((terminal, GripperVelocityError(velocity)))
     elif target_velocity is not None:
         raise ValueError(f"{name} takes no target_velocity (use task='reach_speed')")
     running = None
     obs = None
     if name in ("obstacle", "obstacle_less"):
-        obs = _check_vector(DEFAULT_OBSTACLE if obstacle is None else obstacle, 3, "obstacle")
-        if obs[2] <= 0:
-            raise ValueError(f"obstacle radius must be > 0, got {obs[2]}")
-        if math.hypot(point[0] - obs[0], point[1] - obs[1]) <= obs[2]:
-            raise ValueError(f"target {point} lies inside the obstacle {obs}")
-        start = gripper_position(params, np.asarray(xs))
-        if math.hypot(start[0] - obs[0], start[1] - obs[1]) <= obs[2]:
-            raise ValueError(f"the start gripper {tuple(round(float(v), 3) for v in start)} lies "
-                             f"inside the obstacle {obs}")
-        running = ObstacleBarrier((obs[0], obs[1]), obs[2], _check_weight(
-            obstacle_delta, "obstacle_delta", positive=True))
+        obs = _check_obstacle(DEFAULT_OBSTACLE if obstacle is None else obstacle)
+        delta = check_real(obstacle_delta, "obstacle_delta", *DELTA_RANGE)
+        running = ObstacleBarrier((obs[0], obs[1]), obs[2], delta)
     elif obstacle is not None:
         raise ValueError(f"{name} takes no obstacle (use task='obstacle')")
     else:
         w1_ = 0.0
-    return Task(name, xs, terminal, running, w1_, w2_, wf, wt, point,
+    task = Task(name, xs, terminal, running, w1_, w2_, wf, wt, point,
                 target_velocity=velocity, obstacle=obs, success_radius=succ, preset=preset)
+    check_task(task, params)
+    return task
+
+
+def _check_params(params: Any) -> ArmParams:
+    if params is None:
+        return ArmParams()
+    if not isinstance(params, ArmParams):
+        raise ArgumentTypeError(f"params must be an arm_env.params.ArmParams or None, got "
+                                f"{params!r}")
+    return params
 
 
 # ---------------------------------------------------------------------- random tasks
@@ -380,9 +520,10 @@ def sample_task(name: str, rng: np.random.Generator, params: ArmParams | None = 
 
     Keyword ``overrides`` (e.g. ``w_final``) are passed to :func:`make_task`.
     """
-    if name not in TASK_NAMES:
-        raise ValueError(f"unknown task {name!r}; choose one of {list(TASK_NAMES)}")
-    params = params or ArmParams()
+    check_choice(name, "task", TASK_NAMES)
+    if not isinstance(rng, np.random.Generator):
+        raise ArgumentTypeError(f"rng must be a numpy.random.Generator, got {rng!r}")
+    params = _check_params(params)
     theta0 = np.asarray(THETA_START) + rng.uniform(-0.2, 0.2, 3)
     xs = np.concatenate([theta0, np.zeros(6)])
     if name == "reach_state":

@@ -33,6 +33,9 @@ from arm_env.env import (
     gripper_xy,
 )
 from arm_env.tasks import Task
+from arm_env.validation import check_bool, check_real, real_array
+
+MAX_NUM_ENVS = 1_000_000
 
 _KERNELS: dict[str, Any] = {}
 
@@ -223,9 +226,8 @@ class ArmHoldingRodVectorEnv(VectorEnv):
     def __init__(self, num_envs: int = 1, *, render_mode: str | None = None,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
                  parallel: bool = False, **kwargs: Any) -> None:
-        if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        self.num_envs = int(num_envs)
+        self.num_envs = check_real(num_envs, "num_envs", 1, MAX_NUM_ENVS, integer=True)
+        parallel = check_bool(parallel, "parallel")
         self._cfg = EnvConfig.from_kwargs(**kwargs)
         cfg = self._cfg
         self.params = cfg.params
@@ -233,7 +235,11 @@ class ArmHoldingRodVectorEnv(VectorEnv):
         self.action_bound = cfg.action_bound
         self.divergence_limit = cfg.divergence_limit
         self.divergence_penalty = cfg.divergence_penalty
-        self.autoreset_mode = AutoresetMode(autoreset_mode)
+        try:
+            self.autoreset_mode = AutoresetMode(autoreset_mode)
+        except ValueError as exc:
+            raise ValueError(f"unknown autoreset_mode {autoreset_mode!r}; choose one of "
+                             f"{[m.value for m in AutoresetMode]}") from exc
         self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode,
                          "render_fps": int(round(1.0 / self.params.dt))}
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -251,6 +257,7 @@ class ArmHoldingRodVectorEnv(VectorEnv):
         self._diverged = np.zeros(n, dtype=np.bool_)
         self._k = np.zeros(n, dtype=np.int64)
         self._done = np.ones(n, dtype=np.bool_)  # needs reset
+        self._needs_reset = True  # before the first reset, and after a reset that raised
         self._rngs: list[np.random.Generator] = []
         self.tasks: list[Task] = []
         self._goals = np.zeros((n, 7))
@@ -278,17 +285,20 @@ class ArmHoldingRodVectorEnv(VectorEnv):
         if per_task and len(tasks) != self.num_envs:
             raise ValueError(f"options['task'] must be one task or {self.num_envs}, "
                              f"got {len(tasks)}")
-        xs = None if x_start is None else np.asarray(x_start, dtype=np.float64)
+        xs = None if x_start is None else real_array(x_start, "options['x_start']")
         if xs is not None and xs.shape not in ((STATE_DIM,), (self.num_envs, STATE_DIM)):
             raise ValueError(f"options['x_start'] must have shape (9,) or "
                              f"({self.num_envs}, 9), got {xs.shape}")
+        new = []  # all tasks first: a bad option changes no sub-environment
         for i in idx:
             o = dict(opts)
             if tasks is not None:
                 o["task"] = tasks[i] if per_task else tasks
             if xs is not None:
                 o["x_start"] = xs if xs.ndim == 1 else xs[i]
-            self._set_task(i, self._cfg.episode_task(self._rngs[i], o or None))
+            new.append(self._cfg.episode_task(self._rngs[i], o or None))
+        for i, task in zip(idx, new):
+            self._set_task(i, task)
         self._done[idx] = False
         self._groups = _CostGroups(self.tasks)
 
@@ -325,7 +335,12 @@ class ArmHoldingRodVectorEnv(VectorEnv):
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | Sequence[int] | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset all sub-environments (or those of ``options["reset_mask"]``)."""
+        """Reset all sub-environments (or those of ``options["reset_mask"]``).
+
+        A reset that raises (a bad seed or option) changes no sub-environment's task and
+        leaves the vector env needing a reset: ``step`` raises ``RuntimeError`` until a reset
+        succeeds."""
+        self._needs_reset = True
         n = self.num_envs
         # the base class seeds self.np_random with an int only; per-env seeds are handled here
         super().reset(seed=seed if seed is None or isinstance(seed, (int, np.integer))
@@ -366,14 +381,16 @@ class ArmHoldingRodVectorEnv(VectorEnv):
         false = np.zeros(n, dtype=np.bool_)
         info = self._infos(zeros, zeros.copy(), zeros.copy(), false, false.copy(),
                            None if mask.all() else mask)
+        self._needs_reset = False
         self._record_trails()
         return self._observations(), info
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                   np.ndarray, dict[str, Any]]:
         """Step every sub-environment (autoreset the finished ones, as ``autoreset_mode`` says)."""
-        if not self._rngs:
-            raise RuntimeError("call reset() before step()")
+        if not self._rngs or self._needs_reset:
+            raise RuntimeError("call reset() before step() (the vector env has not been reset, "
+                               "or its last reset raised)")
         n, params, dt = self.num_envs, self.params, self.params.dt
         U = actions if (type(actions) is np.ndarray and actions.dtype == np.float64) else \
             self._as_actions(actions)

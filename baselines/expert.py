@@ -28,6 +28,7 @@ from arm_env.baselines.ilqr import ILQRConfig, ILQRSolution, solve_batch
 from arm_env.baselines.warm_start import warm_starts
 from arm_env.params import ArmParams
 from arm_env.tasks import Task
+from arm_env.validation import ArgumentTypeError, check_bool, check_real
 
 START_KINDS = ("zeros", "thesis", "tuned")
 METHODS: dict[str, dict[str, object]] = {
@@ -36,13 +37,41 @@ METHODS: dict[str, dict[str, object]] = {
     "gauss_newton": {"hessian": "gauss_newton", "second_order": False},  # iLQR, PSD Hessians
 }
 DEFAULT_METHODS = ("ddp", "gauss_newton")
+MAX_SEARCH_ITER = 1_000_000
+
+
+def _names(value: object, what: str, known: Sequence[str]) -> tuple[str, ...]:
+    """A non-empty sequence of names from ``known`` (a single ``str`` is not a sequence of
+    names: ``starts="zeros"`` would iterate its letters)."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+        raise ArgumentTypeError(f"{what}s must be a sequence of names from {list(known)}, "
+                                f"got {value!r}")
+    names = tuple(value)
+    if not names:
+        raise ValueError(f"{what}s must name at least one of {list(known)}, got {value!r}")
+    for n in names:
+        if not isinstance(n, str) or n not in known:
+            raise ValueError(f"unknown {what} {n!r}; choose from {list(known)}")
+    return names
+
+
+def _check_common(params: ArmParams | None,
+                  config: ILQRConfig | None) -> tuple[ArmParams, ILQRConfig]:
+    params = ArmParams() if params is None else params
+    config = ILQRConfig() if config is None else config
+    if not isinstance(params, ArmParams):
+        raise ArgumentTypeError(f"params must be an arm_env.params.ArmParams or None, got "
+                                f"{params!r}")
+    if not isinstance(config, ILQRConfig):
+        raise ArgumentTypeError(f"config must be an ILQRConfig or None, got {config!r}")
+    return params, config
 
 
 def initial_guesses(task: Task, params: ArmParams,
                     starts: Sequence[str] = START_KINDS) -> dict[str, np.ndarray | None]:
     """Named initial controls: ``zeros`` and ``<recipe>:<branch>`` for each warm recipe."""
     out: dict[str, np.ndarray | None] = {}
-    for kind in starts:
+    for kind in _names(starts, "start", START_KINDS):
         if kind == "zeros":
             out["zeros"] = None
         elif kind in ("thesis", "tuned"):
@@ -65,13 +94,24 @@ def solve_experts(tasks: Sequence[Task], params: ArmParams | None = None,
 
     The returned solutions carry ``start`` = ``"<start>/<method>"`` of the winner and
     ``time_s`` = the wall time of the whole search divided by the number of tasks.
+
+    Checked: ``params`` / ``config`` of their types; ``starts`` a non-empty sequence of
+    :data:`START_KINDS`, ``methods`` of :data:`METHODS`; ``polish`` a bool;
+    ``search_max_iter`` an integer in ``[1, 1e6]``.
     """
-    params = params or ArmParams()
-    config = config or ILQRConfig()
+    params, config = _check_common(params, config)
+    starts = _names(starts, "start", START_KINDS)
+    methods = _names(methods, "method", tuple(METHODS))
+    polish = check_bool(polish, "polish")
+    search_max_iter = check_real(search_max_iter, "search_max_iter", 1, MAX_SEARCH_ITER,
+                                 integer=True)
+    if isinstance(tasks, Task):
+        raise ArgumentTypeError("tasks must be a sequence of Task instances; for one task "
+                                "use solve_expert()")
     tasks = list(tasks)
-    for m in methods:
-        if m not in METHODS:
-            raise ValueError(f"unknown method {m!r}; choose from {list(METHODS)}")
+    for t in tasks:
+        if not isinstance(t, Task):
+            raise TypeError(f"tasks must be arm_env.tasks.Task instances, got {type(t).__name__}")
     t0 = time.perf_counter()
     owners: list[int] = []
     inits: list[np.ndarray | None] = []
@@ -114,10 +154,17 @@ def solve_expert(task: Task, params: ArmParams | None = None, config: ILQRConfig
 
     With ``cache`` the solution of an identical problem (task, parameters and search
     settings are frozen dataclasses) is reused within the process: the leaderboard's
-    reference and its three iLQR rows plan each task once.
+    reference and its three iLQR rows plan each task once. Arguments are checked as by
+    :func:`solve_experts`; ``cache`` is a bool.
     """
-    params = params or ArmParams()
-    config = config or ILQRConfig()
+    if not isinstance(task, Task):
+        raise TypeError(f"task must be an arm_env.tasks.Task instance, got "
+                        f"{type(task).__name__}")
+    params, config = _check_common(params, config)
+    starts = _names(starts, "start", START_KINDS)
+    methods = _names(methods, "method", tuple(METHODS))
+    polish = check_bool(polish, "polish")
+    cache = check_bool(cache, "cache")
     key = (task, params, config, tuple(starts), tuple(methods), polish)
     if cache and key in _CACHE:
         return copy.deepcopy(_CACHE[key])

@@ -27,6 +27,7 @@ iteration with batched numpy kernels and a per-step numpy Riccati recursion.
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Sequence
@@ -41,8 +42,24 @@ from arm_env.baselines.riccati import backward_pass_arm, backward_pass_numpy
 from arm_env.dynamics import acceleration_hessian, step_jacobians
 from arm_env.params import ArmParams
 from arm_env.tasks import Task
+from arm_env.validation import (
+    ArgumentTypeError,
+    check_bool,
+    check_choice,
+    check_real,
+    real_array,
+)
 
 STOP_RULES = ("thesis", "expected")
+BACKENDS = ("auto", "numba", "numpy")
+HESSIANS = ("exact", "gauss_newton")
+REGULARIZATIONS = ("control", "state")
+MAX_ITER_LIMIT = 1_000_000
+MAX_THREADS = 4096
+# hard caps of the inner loops, above what any accepted configuration needs (9261 and 4584):
+# they bound the loops even for a configuration whose fields were altered after the check
+MAX_BACKWARD_PASSES = 10_000
+MAX_LINE_SEARCH_STEPS = 10_000
 
 
 @dataclass(frozen=True)
@@ -82,6 +99,18 @@ class ILQRConfig:
         regularization: ``"control"`` (``Q_uu + mu I``, (4.12)) or ``"state"`` (``S + mu I``
             in the backward pass, Tassa et al. 2012).
         keep_history: keep the state trajectory of every iteration (for plots).
+
+    Every field is checked for type and range (``ValueError`` naming the field, the value and
+    the range; bools and strings are not numbers, floats are not integers, flags are
+    bools): ``eps`` in ``(0, 1e12]``; ``expected_tol`` in ``(0, 1]``; ``mu`` in
+    ``[1e-20, 1e10]``; ``mu_growth`` in ``[1.01, 1e6]``; ``mu_max`` in ``(mu, 1e20]``;
+    ``xi1`` in ``(0, 1)``, ``xi2`` in ``[1, 1e12]``; ``gamma`` in ``(0, 0.99]``;
+    ``eta_min`` in ``[1e-20, 1]``; ``max_iter`` an integer in ``[0, 1e6]``; ``threads`` an
+    integer in ``[0, 4096]``. These bound every loop of the solver: an iteration makes at
+    most :attr:`max_backward_passes` backward passes (``log(mu_max / mu) / log(mu_growth)``
+    increases of ``mu``, each at least by ``mu_growth``; at most 9259) and
+    :attr:`max_line_search_steps` forward passes (``log(eta_min) / log(gamma)``; at most
+    4583), and a solve at most ``max_iter`` iterations.
     """
 
     eps: float = 1e-2
@@ -104,28 +133,53 @@ class ILQRConfig:
     keep_history: bool = False
 
     def __post_init__(self) -> None:
-        if self.stop not in STOP_RULES:
-            raise ValueError(f"unknown stop rule {self.stop!r}; choose one of {STOP_RULES}")
-        if not 0.0 < self.gamma < 1.0:
-            raise ValueError(f"gamma must lie in (0, 1), got {self.gamma}")
-        if not 0.0 < self.xi1 < 1.0 <= self.xi2:
+        set_ = object.__setattr__
+        check_choice(self.stop, "stop rule", STOP_RULES)
+        check_choice(self.backend, "backend", BACKENDS)
+        check_choice(self.hessian, "hessian", HESSIANS)
+        check_choice(self.regularization, "regularization", REGULARIZATIONS)
+        for name in ("second_order", "parallel", "keep_history"):
+            set_(self, name, check_bool(getattr(self, name), name))
+        set_(self, "gamma", check_real(self.gamma, "gamma", 0.0, 0.99, lo_open=True))
+        set_(self, "xi1", check_real(self.xi1, "xi1", 0.0, 1.0, lo_open=True, hi_open=True))
+        xi2 = check_real(self.xi2, "xi2", 0.0, 1e12, lo_open=True)
+        if not self.xi1 < 1.0 <= xi2:
             raise ValueError(f"need 0 < xi1 < 1 <= xi2, got xi1={self.xi1}, xi2={self.xi2}")
-        for name in ("eps", "expected_tol", "mu", "eta_min", "mu_max"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        if self.mu_growth <= 1:
-            raise ValueError(f"mu_growth must be > 1, got {self.mu_growth}")
-        if int(self.threads) < 0:
-            raise ValueError(f"threads must be >= 0, got {self.threads}")
-        if int(self.max_iter) < 0:
-            raise ValueError(f"max_iter must be >= 0, got {self.max_iter}")
-        if self.regularization not in ("control", "state"):
-            raise ValueError(f"unknown regularization {self.regularization!r}; "
-                             "choose control or state")
-        if self.hessian not in ("exact", "gauss_newton"):
-            raise ValueError(f"unknown hessian {self.hessian!r}; choose exact or gauss_newton")
-        if self.backend not in ("auto", "numba", "numpy"):
-            raise ValueError(f"unknown backend {self.backend!r}; choose auto, numba or numpy")
+        set_(self, "xi2", xi2)
+        set_(self, "eps", check_real(self.eps, "eps", 0.0, 1e12, lo_open=True))
+        set_(self, "expected_tol", check_real(self.expected_tol, "expected_tol", 0.0, 1.0,
+                                              lo_open=True))
+        set_(self, "eta_min", check_real(self.eta_min, "eta_min", 1e-20, 1.0))
+        set_(self, "mu", check_real(self.mu, "mu", 1e-20, 1e10))
+        set_(self, "mu_growth", check_real(self.mu_growth, "mu_growth", 1.01, 1e6))
+        set_(self, "mu_max", check_real(self.mu_max, "mu_max", 0.0, 1e20, lo_open=True))
+        if not self.mu < self.mu_max:
+            raise ValueError(f"mu_max must be > mu, got mu={self.mu}, mu_max={self.mu_max}")
+        set_(self, "max_iter", check_real(self.max_iter, "max_iter", 0, MAX_ITER_LIMIT,
+                                          integer=True))
+        set_(self, "threads", check_real(self.threads, "threads", 0, MAX_THREADS,
+                                         integer=True))
+
+    @property
+    def max_backward_passes(self) -> int:
+        """Cap on the backward passes of one regularization loop: the DDP pass, its iLQR
+        fallback, then one pass per increase of ``mu`` from ``mu`` to ``mu_max`` (each
+        increase multiplies ``mu`` by at least ``mu_growth``), and slack."""
+        try:
+            n = math.log(self.mu_max / self.mu) / math.log(self.mu_growth)
+            return min(MAX_BACKWARD_PASSES, max(1, math.ceil(n) + 4))
+        except (ValueError, OverflowError, ZeroDivisionError):  # fields altered after checks
+            return MAX_BACKWARD_PASSES
+
+    @property
+    def max_line_search_steps(self) -> int:
+        """Cap on the forward passes of one line search (4.13): ``eta = 1, gamma, gamma^2,
+        ...`` down to ``eta_min``, and slack."""
+        try:
+            n = math.log(self.eta_min) / math.log(self.gamma)
+            return min(MAX_LINE_SEARCH_STEPS, max(1, math.floor(n) + 2))
+        except (ValueError, OverflowError, ZeroDivisionError):  # fields altered after checks
+            return MAX_LINE_SEARCH_STEPS
 
 
 @dataclass
@@ -204,7 +258,7 @@ def evaluate(task: Task, params: ArmParams, states: np.ndarray, controls: np.nda
 
 
 def _check_controls(controls: np.ndarray, n_steps: int, name: str) -> np.ndarray:
-    u = np.asarray(controls, dtype=np.float64)
+    u = real_array(controls, name)
     if u.shape != (n_steps, 3):
         raise ValueError(f"{name} must have shape ({n_steps}, 3), got {u.shape}")
     if not np.all(np.isfinite(u)):
@@ -217,6 +271,11 @@ def solve(task: Task, params: ArmParams | None = None, initial_controls: np.ndar
           config: ILQRConfig | None = None, start: str | None = None) -> ILQRSolution:
     """Solve one problem from ``initial_controls`` (default: zeros, (4.15)) with iLQR (§4),
     by default with DDP's second-order term (``ILQRConfig.second_order``)."""
+    if not isinstance(task, Task):
+        raise TypeError(f"task must be an arm_env.tasks.Task instance, got "
+                        f"{type(task).__name__}")
+    if start is not None and not isinstance(start, str):
+        raise ArgumentTypeError(f"start must be a name (str) or None, got {start!r}")
     init = None if initial_controls is None else [initial_controls]
     return solve_batch([task], params, init, config, [start] if start else None)[0]
 
@@ -230,8 +289,16 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
     Each problem runs its own iterations (no lock-step), so a slow problem holds up no other;
     the results are those of :func:`solve` on each problem alone.
     """
-    params = params or ArmParams()
-    config = config or ILQRConfig()
+    params = ArmParams() if params is None else params
+    config = ILQRConfig() if config is None else config
+    if not isinstance(params, ArmParams):
+        raise ArgumentTypeError(f"params must be an arm_env.params.ArmParams or None, got "
+                                f"{params!r}")
+    if not isinstance(config, ILQRConfig):
+        raise ArgumentTypeError(f"config must be an ILQRConfig or None, got {config!r}")
+    if isinstance(tasks, Task):
+        raise ArgumentTypeError("tasks must be a sequence of Task instances; for one task "
+                                "use solve()")
     tasks = list(tasks)
     if not tasks:
         return []
@@ -248,6 +315,8 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
              for u in initial_controls]
     names = list(starts) if starts is not None else [
         "zeros" if u is None else "given" for u in initial_controls]
+    if len(names) != B or not all(isinstance(n, str) for n in names):
+        raise ValueError(f"starts must be {B} names (str), got {starts!r}")
     if config.backend == "numba" and not HAVE_NUMBA:
         raise ValueError("backend='numba' needs numba: pip install arm-holding-rod[fast]")
     compiled = HAVE_NUMBA and config.backend != "numpy"
@@ -334,7 +403,7 @@ def _regularized_backward(passes: _Passes, X: np.ndarray, U: np.ndarray, mu: flo
     once ``mu`` exceeds ``mu_max``; ``second_order`` tells whether DDP's term was used."""
     second_order = config.second_order
     mu_jump = _mu_jump(passes.task, passes.params, config)
-    while True:
+    for _ in range(config.max_backward_passes):  # bounded even if mu stalled (never does)
         res = passes.backward(X, U, mu, second_order)
         if res[2] < 0:
             return res, mu, delta, second_order
@@ -342,8 +411,9 @@ def _regularized_backward(passes: _Passes, X: np.ndarray, U: np.ndarray, mu: flo
             second_order = False
             continue
         mu, delta = _raise_mu(mu, delta, mu_jump, config)
-        if mu > config.mu_max:
+        if not mu <= config.mu_max:  # also a non-finite mu
             return None, mu, delta, False
+    return None, mu, delta, False
 
 
 def _raise_mu(mu: float, delta: float, mu_jump: float, config: ILQRConfig) -> tuple[float, float]:
@@ -383,12 +453,15 @@ def _solve_one(task: Task, params: ArmParams, U: np.ndarray, config: ILQRConfig,
             break
         Kb, db, _, dv1, dv2 = res
         expected = -(dv1 + dv2)
+        if not (np.isfinite(dv1) and np.isfinite(dv2)):
+            reason = "non_finite"  # a non-finite expected decrease: no step can be judged
+            break
         if config.stop == "expected" and expected <= config.expected_tol * max(1.0, abs(J)):
             K, reason = Kb, "expected_decrease"
             break
         # line search (4.13)
         eta, accepted = 1.0, False
-        while True:
+        for _ls in range(config.max_line_search_steps):
             Xn, Un, Jn = passes.forward(X, U, Kb, db, eta)
             exp_dec = -(eta * dv1 + eta**2 * dv2)
             actual = J - Jn
@@ -401,7 +474,7 @@ def _solve_one(task: Task, params: ArmParams, U: np.ndarray, config: ILQRConfig,
             eta *= config.gamma
         if not accepted:  # line search failed: regularize and retry
             mu, delta = _raise_mu(mu, delta, mu_jump, config)
-            if mu > config.mu_max:
+            if not mu <= config.mu_max:
                 reason = "line_search"
                 break
             continue

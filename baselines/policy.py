@@ -33,6 +33,9 @@ from arm_env.baselines.forward import forward_pass
 from arm_env.baselines.ilqr import ILQRConfig, ILQRSolution, solve, solve_batch
 from arm_env.params import ArmParams
 from arm_env.tasks import Task
+from arm_env.validation import ArgumentTypeError, check_choice, check_real
+
+MAX_REPLAN_EVERY = 1_000_000
 
 MODES = ("open_loop", "closed_loop", "receding")
 
@@ -57,23 +60,32 @@ class ILQRPolicy:
             each episode.
         config: iLQR parameters.
         starts: start kinds for ``search="expert"``.
+
+    Checked: ``mode`` and ``search`` from their lists, ``replan_every`` an integer in
+    ``[1, 1e6]`` (a float or bool is refused), ``config`` an :class:`ILQRConfig` or ``None``,
+    ``starts`` a non-empty sequence of :data:`~arm_env.baselines.expert.START_KINDS`.
     """
 
     def __init__(self, env: Any, mode: str = "closed_loop", *, replan_every: int = 100,
                  search: str = "expert", config: ILQRConfig | None = None,
                  starts: tuple[str, ...] = START_KINDS) -> None:
-        if mode not in MODES:
-            raise ValueError(f"unknown mode {mode!r}; choose one of {MODES}")
-        if search not in ("expert", "single"):
-            raise ValueError(f"unknown search {search!r}; choose 'expert' or 'single'")
-        if int(replan_every) < 1:
-            raise ValueError(f"replan_every must be >= 1, got {replan_every}")
+        check_choice(mode, "mode", MODES)
+        check_choice(search, "search", ("expert", "single"))
+        replan_every = check_real(replan_every, "replan_every", 1, MAX_REPLAN_EVERY,
+                                  integer=True)
+        if config is not None and not isinstance(config, ILQRConfig):
+            raise ArgumentTypeError(f"config must be an ILQRConfig or None, got {config!r}")
+        if isinstance(starts, (str, bytes)) or not isinstance(starts, (tuple, list)) \
+                or not starts or not all(isinstance(k, str) and k in START_KINDS
+                                         for k in starts):
+            raise ValueError(f"starts must be a non-empty sequence of {list(START_KINDS)}, "
+                             f"got {starts!r}")
         self.env = env
         self.mode = mode
-        self.replan_every = int(replan_every)
+        self.replan_every = replan_every
         self.search = search
         self.config = config or ILQRConfig()
-        self.starts = starts
+        self.starts = tuple(starts)
         base = getattr(env, "unwrapped", env)
         if not hasattr(base, "params") or not (hasattr(base, "task") or hasattr(base, "tasks")):
             raise TypeError(
@@ -169,15 +181,11 @@ class ILQRPolicy:
         The first 9 entries of each observation must be the state ``[theta, dtheta, tau]``
         (true for both observation modes of the environment).
         """
-        obs = np.asarray(observation, dtype=np.float64)
+        obs = self._check_observation(observation)
         single = obs.ndim == 1
         obs2 = obs[None] if single else obs
-        if obs2.shape[0] != self.num_envs or obs2.shape[-1] < 9:
-            raise ValueError(f"observation must have shape ({'' if single else 'num_envs, '}"
-                             f"9+) for {self.num_envs} env(s), got {obs.shape}")
         tasks, steps = self._tasks_and_steps()
-        starts = (np.zeros(self.num_envs, bool) if episode_start is None
-                  else np.asarray(episode_start, bool).reshape(self.num_envs))
+        starts = self._check_episode_start(episode_start)
         need = [i for i in range(self.num_envs)
                 if starts[i] or self._plans[i] is None or self._plans[i].task is not tasks[i]
                 or (steps[i] == 0 and self._plans[i].offset != 0)]
@@ -206,6 +214,46 @@ class ILQRPolicy:
         if bound is not None:
             np.clip(actions, -bound, bound, out=actions)
         return (actions[0] if single else actions), state
+
+    def _expected_shape(self) -> str:
+        return "(9+,)" if not self.vectorized else f"({self.num_envs}, 9+)"
+
+    def _check_observation(self, observation: Any) -> np.ndarray:
+        """The observation as a finite float64 array of shape ``(d,)`` (one env) or
+        ``(num_envs, d)``, ``d >= 9``; else ``ValueError`` naming the expected shape."""
+        expected = self._expected_shape()
+        if self.num_envs == 1 and not self.vectorized:
+            expected += " or (1, 9+)"
+        if observation is None:
+            raise ValueError(f"observation must have shape {expected} for {self.num_envs} "
+                             f"env(s), got None")
+        try:
+            obs = np.asarray(observation)
+        except (TypeError, ValueError) as exc:  # ragged sequences
+            raise ValueError(f"observation must have shape {expected} for {self.num_envs} "
+                             f"env(s), got a ragged {type(observation).__name__}") from exc
+        if obs.dtype.kind not in "iuf":
+            raise ValueError(f"observation must be a real-valued array of shape {expected}, "
+                             f"got dtype {obs.dtype}")
+        obs = obs.astype(np.float64, copy=False)
+        ok_ndim = obs.ndim == 2 or (obs.ndim == 1 and self.num_envs == 1)
+        if not ok_ndim or (obs.ndim == 2 and obs.shape[0] != self.num_envs) \
+                or obs.shape[-1] < 9:
+            raise ValueError(f"observation must have shape {expected} for {self.num_envs} "
+                             f"env(s), got {obs.shape}")
+        if not np.all(np.isfinite(obs)):
+            raise ValueError(f"observation must be finite (shape {expected}), got "
+                             f"{obs.tolist() if obs.size <= 40 else 'non-finite entries'}")
+        return obs
+
+    def _check_episode_start(self, episode_start: Any) -> np.ndarray:
+        if episode_start is None:
+            return np.zeros(self.num_envs, bool)
+        arr = np.asarray(episode_start)
+        if arr.dtype.kind not in "biu" or arr.size != self.num_envs:
+            raise ValueError(f"episode_start must be {self.num_envs} bool(s), got "
+                             f"{episode_start!r}")
+        return arr.astype(bool).reshape(self.num_envs)
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
         return self.predict(observation)[0]
