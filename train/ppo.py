@@ -197,6 +197,7 @@ def train(task: str = "reach_point", out: str | Path = "results/ppo/reach_point"
         EvalCallback,
     )
     from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     from arm_env.tasks import TASK_NAMES
@@ -250,6 +251,8 @@ def train(task: str = "reach_point", out: str | Path = "results/ppo/reach_point"
                     curve["train_return"].append(float(info["episode"]["r"]))
             return True
 
+    # SB3's default logger makes an empty SB3-<date> folder in the temp dir on every learn()
+    model.set_logger(Logger(folder=None, output_formats=[]))
     per_env = lambda freq: max(1, int(freq) // n_envs)  # noqa: E731
     with atomic_dir(out) as run:
         eval_cb = EvalCallback(eval_env, n_eval_episodes=int(hp["n_eval_episodes"]),
