@@ -334,7 +334,7 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
     return of an episode is minus the cost (3.5) of the task, so the optimal controller (the
     package's iLQR expert) maximises the return.
 
-    Task variants (``task=``, SPEC §3): ``"reach_state"`` (4.14, Fig. 3), ``"reach_point"``
+    Task variants (``task=``, docs/tasks.md#the-five-tasks): ``"reach_state"`` (4.14, Fig. 3), ``"reach_point"``
     (6.1, Fig. 6), ``"reach_speed"`` (Fig. 7), ``"obstacle"`` (§6.2, Fig. 8) and
     ``"obstacle_less"`` (Fig. 9). See :func:`arm_env.tasks.make_task`.
 

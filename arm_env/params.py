@@ -33,7 +33,7 @@ class ArmParams:
         masses: segment masses ``m_i`` [kg], three real numbers in ``[1e-3, 1e3]``.
         g: gravitational acceleration [m/s^2], acting along ``-y``, in ``[0, 100]``.
         inertia: ``"physical"`` (rotational energy ``I_i dth_i^2 / 2``) or ``"thesis"``
-            (the thesis's ``w_i = 2 dth_i``, four times the rotational inertia; SPEC §1).
+            (the thesis's ``w_i = 2 dth_i``, four times the rotational inertia; docs/model.md#inertia-convention).
         dt: time step of the explicit Euler discretization (3.4) [s], in ``[1e-6, 1]``.
         horizon: duration ``t_final - t_start`` of a movement [s], in ``(0, 1e4]``, an
             integer multiple ``N`` of ``dt`` with ``1 <= N <= 1e6``.
@@ -113,7 +113,7 @@ def _three(value: Any, name: str, bounds: tuple[float, float],
 
 
 def _constants(lengths, masses, g, beta) -> np.ndarray:
-    """Constants of ``M`` and ``L`` (SPEC §1) packed for the kernels.
+    """Constants of ``M`` and ``L`` (docs/model.md#inertia-matrix-and-bias) packed for the kernels.
 
     With ``a_ki = 1 (i<k), 1/2 (i=k), 0 (i>k)`` and ``mu_ij = sum_k m_k a_ki a_kj``:
     ``A_ij = mu_ij l_i l_j``, ``D_i = A_ii + beta m_i l_i^2 / 12``, ``G_i = g l_i sum_k m_k a_ki``.

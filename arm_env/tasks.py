@@ -4,7 +4,7 @@ r"""Task variants: one cost (3.5) per task, shared by the environment and the ex
 + sum_{k=1..N} w2 |u^k|^2 dt``.
 
 A :class:`Task` holds the start state, the terminal term ``q_final``, the running term ``q``
-and the weights. Named instances (SPEC §3): ``reach_state`` (4.14, Fig. 3-5), ``reach_point``
+and the weights. Named instances (docs/tasks.md#the-five-tasks): ``reach_state`` (4.14, Fig. 3-5), ``reach_point``
 (6.1, Fig. 6), ``reach_speed`` (Fig. 7), ``obstacle`` (§6.2, Fig. 8), ``obstacle_less``
 (Fig. 9). ``make_task(name, preset=...)`` builds one, :func:`sample_task` draws one from the
 documented random distribution.

@@ -12,7 +12,7 @@ over ``u^1..u^N`` subject to the Euler dynamics (3.4) from ``x^1``. Each iterati
    ratio of actual to expected decrease lies in ``[xi1, xi2]`` (4.13);
 4. stop by (4.1) ``|J(ubar) - J(ubar + du)| < eps`` (``stop="thesis"``), or when the expected
    decrease of a full step falls below ``expected_tol * max(1, J)`` (``stop="expected"``, the
-   default: (4.1) can fire on a plateau, SPEC §6).
+   default: (4.1) can fire on a plateau, docs/decisions.md#e8-the-stop-rule-fires-on-plateaus).
 
 Where ``Q_uu + mu I`` is not positive definite (the obstacle barrier's Hessian and DDP's term
 are indefinite) or the line search fails, ``mu`` grows (``ILQRConfig.mu_growth``) and the pass

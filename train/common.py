@@ -56,7 +56,7 @@ def limit_threads(n: int = 1) -> None:
     """Use ``n`` threads in torch (if imported) and in children started after this call.
 
     torch's default of one thread per core collapses when anything else uses the CPU
-    (NOTES.md: an Adam step went from 0.65 ms to 41.6 ms), so every script uses 1.
+    (docs/dependencies.md#torch: an Adam step went from 0.65 ms to 41.6 ms), so every script uses 1.
     """
     for var in THREAD_VARS:
         os.environ[var] = str(n)
