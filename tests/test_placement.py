@@ -1,0 +1,128 @@
+"""Random obstacle placement (arm_env/placement.py) and its check, scripts/obstacle_relevance.py."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from arm_env import placement
+from arm_env.dynamics import gripper_position
+from arm_env.params import ArmParams
+from arm_env.tasks import make_task
+
+PARAMS = ArmParams()
+REACH = sum(PARAMS.lengths)
+SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "obstacle_relevance.py"
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("obstacle_relevance", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclass looks its module up there
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def script():
+    return _script()
+
+
+def _instances(script, count: int, seed: int = 123):
+    return [script.draw_instance(PARAMS, np.random.default_rng([seed, i])) for i in range(count)]
+
+
+def test_deterministic_given_the_rng(script):
+    for xs, target in _instances(script, 20):
+        a = placement.place_obstacle(PARAMS, xs, target, np.random.default_rng(7))
+        b = placement.place_obstacle(PARAMS, xs, target, np.random.default_rng(7))
+        c = placement.place_obstacle(PARAMS, xs, target, np.random.default_rng(8))
+        assert a == b and a != c
+        assert all(isinstance(v, float) for v in a)
+
+
+def test_fast(script):
+    inst = _instances(script, 50)
+    rng = np.random.default_rng(0)
+    placement.place_obstacle(PARAMS, *inst[0], rng)  # warm
+    t0 = time.perf_counter()
+    for xs, target in inst * 4:
+        placement.place_obstacle(PARAMS, xs, target, rng)
+    per_call = (time.perf_counter() - t0) / (4 * len(inst))
+    assert per_call < 1e-3, f"{per_call * 1e6:.0f} us per placement"
+
+
+def test_start_and_target_clear_and_radius_in_range(script):
+    rng = np.random.default_rng(1)
+    margin = placement.CLEARANCE * REACH
+    for xs, target in _instances(script, 300):
+        cx, cy, r = placement.place_obstacle(PARAMS, xs, target, rng)
+        assert placement.RADIUS[0] * REACH <= r <= placement.RADIUS[1] * REACH
+        start = gripper_position(PARAMS, xs)
+        assert math.hypot(start[0] - cx, start[1] - cy) > r + margin
+        assert math.hypot(target[0] - cx, target[1] - cy) > r + margin
+        task = make_task("obstacle", PARAMS, x_start=xs, target=target, obstacle=(cx, cy, r))
+        assert task.obstacle == (cx, cy, r)
+
+
+def test_centre_on_the_approximate_path(script):
+    rng = np.random.default_rng(2)
+    u = np.linspace(*placement.FRACTION, 2001)
+    for xs, target in _instances(script, 50):
+        cx, cy, _ = placement.place_obstacle(PARAMS, xs, target, rng)
+        path = placement.approximate_path(PARAMS, xs, target, u)
+        assert np.min(np.hypot(path[:, 0] - cx, path[:, 1] - cy)) < 1e-3
+        # the path runs from the start gripper to the target and bulges by c L at u = 1/2
+        ends = placement.approximate_path(PARAMS, xs, target, [0.0, 1.0])
+        np.testing.assert_allclose(ends, [gripper_position(PARAMS, xs), target], atol=1e-12)
+        start = placement.start_gripper(PARAMS, xs)
+        e, n, length = script.segment_frame(start, target)
+        mid = placement.approximate_path(PARAMS, xs, target, 0.5)
+        assert (mid - start) @ n == pytest.approx(placement.bulge(PARAMS, xs, target) * length)
+
+
+def test_bulge_bends_right_for_a_target_above_the_start():
+    """The calibrated bulge puts the centre right of the segment (away from the shoulder)."""
+    xs = np.array([-1.4] * 3 + [0.0] * 6)
+    assert placement.bulge(PARAMS, xs, (1.6, 1.2)) < -0.1
+    # outside the calibration domain the features are clipped: phi = 170 deg acts as 90 deg
+    rho = 1.5
+    far = placement.bulge(PARAMS, xs, (rho * math.cos(math.radians(170)),
+                                       rho * math.sin(math.radians(170))))
+    assert far == pytest.approx(placement.bulge(PARAMS, xs, (0.0, rho)), abs=1e-12)
+
+
+def test_impossible_placement_raises():
+    xs = np.array([-1.4] * 3 + [0.0] * 6)
+    start = gripper_position(PARAMS, xs)
+    with pytest.raises(ValueError, match="could not place"):
+        placement.place_obstacle(PARAMS, xs, tuple(start + [0.05, 0.0]),
+                                 np.random.default_rng(0), max_draws=50)
+
+
+def test_fit_recovers_known_coefficients(script):
+    """`--fit`'s least squares gives back the coefficients of paths made by the model."""
+    rng = np.random.default_rng(3)
+    true = placement.BULGE_COEF * (1 + 0.2 * rng.standard_normal(placement.BULGE_COEF.size))
+    inst = _instances(script, 60, seed=5)
+    u = np.linspace(0.0, 1.0, 1001)
+    paths = [placement.approximate_path(PARAMS, xs, t, u, true) for xs, t in inst]
+    coef = script.fit_bulge(PARAMS, [xs for xs, _ in inst], [t for _, t in inst], paths)
+    for xs, t in inst:
+        assert placement.bulge(PARAMS, xs, t, coef) == pytest.approx(
+            placement.bulge(PARAMS, xs, t, true), abs=1e-6)
+
+
+def test_quick_run_writes_its_report(script, tmp_path):
+    out = tmp_path / "relevance.md"
+    assert script.main(["--quick", "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "barrier-free optimum enters the obstacle" in text
+    assert "--quick" in text and "| 3 |" in text  # the command and the 4th instance's row
+    assert out.with_suffix(".png").stat().st_size > 10_000
