@@ -7,11 +7,15 @@ derivatives of the gripper position and velocity.
 
 One implementation: every term is a kernel written with ``x[..., i]`` indexing (like
 :mod:`arm_env.dynamics`), reading its parameters from a *cost vector* (:data:`SPEC_SIZE`
-floats, layout below) that holds the weight and parameters of each kind of term. On numpy
-arrays the kernels are the batched model; compiled by numba they run inside the solver's
-loops. The :class:`CostTerm` classes describe a cost declaratively and evaluate it through
-these kernels; a :class:`arm_env.tasks.Task` packs its running and terminal cost into two cost
-vectors, used by the environment's reward and the expert's objective alike.
+floats, layout below) that holds the weight and parameters of each kind of term, and the
+effort weight ``w2`` of ``|u|^2`` (slot :data:`W_EFFORT`, the control part). On numpy arrays
+the kernels are the batched model; compiled by numba they run inside the solver's loops. The
+:class:`CostTerm` classes describe a cost declaratively; a :class:`arm_env.tasks.Task` packs
+its cost (3.5) into two cost vectors, the running one (state terms and effort, each step) and
+the terminal one: the environment's reward, the vector environment (stacked vectors), the
+expert's passes and the adjoint gradient all evaluate these two vectors through the kernels
+:func:`_cost_kernel` (state part), :func:`_effort_kernel` (control part) and
+:func:`_trajectory_cost_kernel` (``J`` of a trajectory), public in :mod:`arm_env.kernels`.
 """
 
 from __future__ import annotations
@@ -31,8 +35,11 @@ W_POINT, POINT = 10, slice(11, 13)  # w |e^3 - e_final|^2 (6.1)
 W_VELOCITY, VELOCITY = 13, slice(14, 16)  # w |de^3/dt - v_final|^2 (§6.1)
 W_TWIST = 16  # w <x, Qhat x> (Remark 6)
 W_BARRIER, CENTER, RADIUS, DELTA = 17, slice(18, 20), 20, 21  # w beta(|e^3 - c|^2 - r^2)
-SPEC_SIZE = 22
-WEIGHT_SLOTS = (W_STATE, W_POINT, W_VELOCITY, W_TWIST, W_BARRIER)
+W_EFFORT = 22  # w2 |u|^2, the torque-change effort (2.5) (running vectors; 0 in terminal ones)
+SPEC_SIZE = 23
+STATE_WEIGHT_SLOTS = (W_STATE, W_POINT, W_VELOCITY, W_TWIST, W_BARRIER)
+WEIGHT_SLOTS = STATE_WEIGHT_SLOTS + (W_EFFORT,)
+RUNNING, TERMINAL = 0, 1  # rows of Task.cost_spec
 
 
 # ------------------------------------------------------------------ kernels
@@ -180,10 +187,11 @@ def _barrier_kernel(x, spec, w, k, order, gn, g, H):
 
 @jitable
 def _cost_kernel(x, spec, scale, k, order, gn, g, H):
-    """The cost of a cost vector ``spec`` at ``x`` (times ``scale``), its gradient and Hessian
-    added into ``g`` and ``H`` (``order`` >= 1, 2); ``gn``: Gauss-Newton Hessians.
+    """The state part of a cost vector ``spec`` at ``x`` (times ``scale``), its gradient and
+    Hessian added into ``g`` and ``H`` (``order`` >= 1, 2); ``gn``: Gauss-Newton Hessians.
 
-    Terms whose weight is zero are skipped. Returns the value.
+    Terms whose weight is zero are skipped; the effort slot is :func:`_effort_kernel`'s.
+    Returns the value.
     """
     value = 0.0
     w = spec[..., W_STATE] * scale
@@ -204,17 +212,62 @@ def _cost_kernel(x, spec, scale, k, order, gn, g, H):
     return value
 
 
+@jitable
+def _effort_kernel(u, spec, scale, order, g):
+    """The control part ``w2 |u|^2`` of a cost vector (times ``scale``) at ``u`` (..., 3), its
+    gradient ``l_u = 2 w2 scale u`` added into ``g`` (``order >= 1``). Returns the value; the
+    Hessian is ``l_uu = 2 w2 scale I`` (:func:`_effort_hessian`) and ``l_ux = 0``."""
+    w = spec[..., W_EFFORT] * scale
+    if order >= 1:
+        c = 2.0 * w
+        for i in range(3):
+            g[..., i] += c * u[..., i]
+    return w * (u[..., 0] * u[..., 0] + u[..., 1] * u[..., 1] + u[..., 2] * u[..., 2])
+
+
+@jitable
+def _effort_hessian(spec, scale):
+    """``r_uu / I = 2 w2 scale``: the effort's Hessian in ``u`` is this times the identity."""
+    return 2.0 * (spec[..., W_EFFORT] * scale)
+
+
+@jitable
+def _trajectory_cost_kernel(X, U, run_spec, term_spec, k, dt):
+    """``J`` (3.5) of one trajectory ``X (N+1, 9)``, ``U (N, 3)`` from the running and terminal
+    cost vectors: ``q_final(x^{N+1}) + dt sum_k l(x^k) + w2 dt sum_k |u^k|^2``."""
+    g = np.empty(9)
+    H = np.empty((9, 9))
+    n_steps = U.shape[0]
+    running = 0.0
+    effort = 0.0
+    for t in range(n_steps):
+        running += _cost_kernel(X[t], run_spec, 1.0, k, 0, False, g, H)
+        effort += U[t, 0] * U[t, 0] + U[t, 1] * U[t, 1] + U[t, 2] * U[t, 2]
+    terminal = _cost_kernel(X[n_steps], term_spec, 1.0, k, 0, False, g, H)
+    return terminal + running * dt + run_spec[W_EFFORT] * effort * dt
+
+
 @njit
 def _cost_value_nb(x, spec, k):
-    """Compiled value of a cost vector at one state (the environment's per-step reward)."""
+    """Compiled value of a cost vector's state part at one state."""
     g = np.empty(9)
     H = np.empty((9, 9))
     return _cost_kernel(x, spec, 1.0, k, 0, False, g, H)
 
 
+@njit
+def _stage_cost_nb(x, u, spec, k):
+    """Compiled state and control parts of a cost vector at one step (the environment's
+    per-step reward, before ``dt``): ``(w1 q(x) + w_twist <x, Qhat x>, w2 |u|^2)``."""
+    g = np.empty(9)
+    H = np.empty((9, 9))
+    return _cost_kernel(x, spec, 1.0, k, 0, False, g, H), _effort_kernel(u, spec, 1.0, 0, g)
+
+
 def cost_derivatives(params: ArmParams, spec: np.ndarray, x: np.ndarray, order: int = 2,
                      gauss_newton: bool = False, scale: float = 1.0):
-    """``(value, gradient, Hessian)`` of the cost vector ``spec`` at states ``x`` (..., 9).
+    """``(value, gradient, Hessian)`` of the state part of the cost vector ``spec`` at states
+    ``x`` (..., 9) (the control part: :func:`effort_derivatives`).
 
     ``spec`` is ``(SPEC_SIZE,)`` or stacked ``(..., SPEC_SIZE)`` (one row per state);
     entries above ``order`` are ``None``; all three are multiplied by ``scale``.
@@ -222,10 +275,7 @@ def cost_derivatives(params: ArmParams, spec: np.ndarray, x: np.ndarray, order: 
     x = np.asarray(x, dtype=np.float64)
     if x.shape[-1:] != (9,):
         raise ValueError(f"x must have shape (..., 9), got {x.shape}")
-    if not (isinstance(spec, np.ndarray) and spec.dtype == np.float64
-            and spec.shape[-1:] == (SPEC_SIZE,)):
-        raise ValueError(f"spec must be a float64 cost vector of shape (..., {SPEC_SIZE}) "
-                         f"(arm_env.costs.pack), got {getattr(spec, 'shape', type(spec))}")
+    _check_spec(spec)
     k = params.constants
     if order == 0 and x.ndim == 1 and spec.ndim == 1 and HAVE_NUMBA and scale == 1.0:
         return np.float64(_cost_value_nb(x, spec, k)), None, None
@@ -238,12 +288,38 @@ def cost_derivatives(params: ArmParams, spec: np.ndarray, x: np.ndarray, order: 
     return (value.copy() if value.ndim else value[()]), g, H
 
 
-# ------------------------------------------------------------------ declarative terms
-def pack(weighted_terms, batch_shape: tuple[int, ...] = ()) -> np.ndarray:
-    """One cost vector for ``sum_i w_i term_i`` from ``[(term, weight), ...]``.
+def effort_derivatives(spec: np.ndarray, u: np.ndarray, order: int = 2, scale: float = 1.0):
+    """``(value, gradient, Hessian)`` of the control part ``w2 |u|^2`` of the cost vector
+    ``spec`` at controls ``u`` (..., 3): ``w2 |u|^2``, ``2 w2 u`` and ``2 w2 I`` (..., 3, 3),
+    all times ``scale``; entries above ``order`` are ``None``. ``spec`` may be stacked."""
+    u = np.asarray(u, dtype=np.float64)
+    if u.shape[-1:] != (3,):
+        raise ValueError(f"u must have shape (..., 3), got {u.shape}")
+    _check_spec(spec)
+    shape = np.broadcast_shapes(u.shape[:-1], spec.shape[:-1])
+    g = np.zeros(shape + (3,)) if order >= 1 else None
+    value = np.broadcast_to(_effort_kernel(u, spec, scale, int(order), g), shape)
+    H = None
+    if order >= 2:
+        H = np.asarray(_effort_hessian(spec, scale))[..., None, None] * np.eye(3)
+        H = np.broadcast_to(H, shape + (3, 3)).copy()
+    return (value.copy() if value.ndim else value[()]), g, H
 
-    Terms with array parameters (the vector env stacks tasks) give a stacked ``(..., SPEC_SIZE)``
-    array. Raises ``ValueError`` where two terms of the same kind are combined and
+
+def _check_spec(spec: np.ndarray) -> None:
+    if not (isinstance(spec, np.ndarray) and spec.dtype == np.float64
+            and spec.shape[-1:] == (SPEC_SIZE,)):
+        raise ValueError(f"spec must be a float64 cost vector of shape (..., {SPEC_SIZE}) "
+                         f"(arm_env.costs.pack), got {getattr(spec, 'shape', type(spec))}")
+
+
+# ------------------------------------------------------------------ declarative terms
+def pack(weighted_terms, batch_shape: tuple[int, ...] = (), effort: float = 0.0) -> np.ndarray:
+    """One cost vector for ``sum_i w_i term_i(x) + effort |u|^2`` from ``[(term, weight), ...]``.
+
+    Terms with array parameters give a stacked ``(..., SPEC_SIZE)`` array. Where a vector has
+    no barrier, its ``delta`` is 1 (unused), so that stacked vectors evaluate finitely.
+    Raises ``ValueError`` where two terms of the same kind are combined and
     ``NotImplementedError`` for a term with no cost-vector form (a user-defined
     :class:`CostTerm` without ``_slots``).
     """
@@ -264,8 +340,9 @@ def pack(weighted_terms, batch_shape: tuple[int, ...] = ()) -> np.ndarray:
     spec = np.zeros(shape + (SPEC_SIZE,))
     for slot, value in slots:
         spec[..., slot] = value
-    if spec.ndim > 1:  # stacked rows without a barrier still evaluate it: keep it finite there
-        spec[..., DELTA] = np.where(spec[..., W_BARRIER] == 0.0, 1.0, spec[..., DELTA])
+    spec[..., W_EFFORT] = effort
+    # stacked rows without a barrier still evaluate it (numpy path): keep it finite there
+    spec[..., DELTA] = np.where(spec[..., W_BARRIER] == 0.0, 1.0, spec[..., DELTA])
     return spec
 
 
@@ -365,13 +442,3 @@ class SumOfTerms(CostTerm):
     def _slots(self, weight):
         return [slot for t in self.terms for slot in t._slots(weight)]
 
-
-def is_packable(term: CostTerm | None) -> bool:
-    """Whether ``term`` has a cost-vector form (all built-in terms do)."""
-    if term is None:
-        return True
-    try:
-        term.spec()
-    except (NotImplementedError, ValueError):
-        return False
-    return True

@@ -24,6 +24,8 @@ from gymnasium import spaces
 from arm_env import dynamics
 from arm_env._jit import HAVE_NUMBA
 from arm_env.arrays import as_float_array
+from arm_env.costs import _cost_value_nb as cost_value
+from arm_env.costs import _stage_cost_nb as stage_cost
 from arm_env.params import ArmParams
 from arm_env.tasks import (
     GOAL_DIM,
@@ -334,8 +336,8 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
     return of an episode is minus the cost (3.5) of the task, so the optimal controller (the
     package's iLQR expert) maximises the return.
 
-    Task variants (``task=``, docs/tasks.md#the-five-tasks): ``"reach_state"`` (4.14, Fig. 3), ``"reach_point"``
-    (6.1, Fig. 6), ``"reach_speed"`` (Fig. 7), ``"obstacle"`` (§6.2, Fig. 8) and
+    Task variants (``task=``, docs/tasks.md#the-five-tasks): ``"reach_state"`` (4.14, Fig. 3),
+    ``"reach_point"`` (6.1, Fig. 6), ``"reach_speed"`` (Fig. 7), ``"obstacle"`` (§6.2, Fig. 8) and
     ``"obstacle_less"`` (Fig. 9). See :func:`arm_env.tasks.make_task`.
 
     ## Action Space
@@ -462,12 +464,12 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
         self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / self.params.dt))}
         self.task: Task = cfg.default_task if cfg.default_task is not None else sample_task(
             cfg.task_name, np.random.default_rng(0), self.params, cfg.preset)
+        self._set_task(self.task)
         self._x = np.array(self.task.x_start, dtype=np.float64)
         self._x_next = np.empty(STATE_DIM)
         self._n = self.params.n_steps
         self._k = 0
         self._done = True
-        self._goal = self.task.goal()
         self._renderer: Any = None
         if render_mode is not None:
             from arm_env.rendering import ArmRenderer  # imports pygame only when drawing
@@ -506,9 +508,8 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
         except BaseException:
             _rearm_passive_checker(self)
             raise
-        self.task = task
+        self._set_task(task)
         self._x[:] = self.task.x_start
-        self._goal = self.task.goal()
         self._k = 0
         self._done = False
         if self._renderer is not None:
@@ -528,7 +529,7 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
         if not (type(action) is np.ndarray and action.dtype == np.float64
                 and action.shape == (CONTROL_DIM,)):
             action = self._as_action(action)
-        params, task, x, nxt = self.params, self.task, self._x, self._x_next
+        params, x, nxt = self.params, self._x, self._x_next
         guarded = guarded_step_kernel()
         if guarded is not None:
             status = guarded(x, action, params.constants, params.dt, self.action_bound,
@@ -539,19 +540,20 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
         if status == _ACTION_NONFINITE or status == _ACTION_BOUND:
             _raise_bad_action(status, action, self.action_bound)
         dt = params.dt
-        running = float(task.running_cost(params, x)) * dt
-        effort = float(task.effort_cost(action)) * dt
+        running, effort = stage_cost(x, action, self._run_spec, params.constants)
+        running, effort = float(running) * dt, float(effort) * dt
         self._k += 1
         diverged = status == _DIVERGED
         terminal = 0.0
         if diverged:
-            terminal = float(task.terminal_cost(params, x)) + self.divergence_penalty
+            terminal = float(cost_value(x, self._term_spec, params.constants)) + \
+                self.divergence_penalty
             terminated = True
         else:
             self._x, self._x_next = nxt, x
             terminated = self._k >= self._n
             if terminated:
-                terminal = float(task.terminal_cost(params, nxt))
+                terminal = float(cost_value(nxt, self._term_spec, params.constants))
         self._done = terminated
         reward = -(running + effort + terminal)
         info = self._info(running, effort, terminal, terminated and not diverged, diverged)
@@ -574,6 +576,13 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
             self._renderer.close()
 
     # ------------------------------------------------------------------ helpers
+    def _set_task(self, task: Task) -> None:
+        """The episode's task, its goal vector and its cost vectors (3.5)."""
+        self.task = task
+        self._goal = task.goal()
+        self._run_spec = np.ascontiguousarray(task.running_spec)
+        self._term_spec = np.ascontiguousarray(task.terminal_spec)
+
     def _as_action(self, action: Any) -> np.ndarray:
         return as_float_array(action, (CONTROL_DIM,), "action (torque rates [N m/s])")
 

@@ -4,10 +4,11 @@ r"""Task variants: one cost (3.5) per task, shared by the environment and the ex
 + sum_{k=1..N} w2 |u^k|^2 dt``.
 
 A :class:`Task` holds the start state, the terminal term ``q_final``, the running term ``q``
-and the weights. Named instances (docs/tasks.md#the-five-tasks): ``reach_state`` (4.14, Fig. 3-5), ``reach_point``
-(6.1, Fig. 6), ``reach_speed`` (Fig. 7), ``obstacle`` (§6.2, Fig. 8), ``obstacle_less``
-(Fig. 9). ``make_task(name, preset=...)`` builds one, :func:`sample_task` draws one from the
-documented random distribution.
+and the weights. Named instances (docs/tasks.md#the-five-tasks): ``reach_state`` (4.14,
+Fig. 3-5), ``reach_point`` (6.1, Fig. 6), ``reach_speed`` (Fig. 7), ``obstacle`` (§6.2,
+Fig. 8), ``obstacle_less`` (Fig. 9). ``make_task(name, preset=...)`` builds one,
+:func:`sample_task` draws one from the documented random distribution; :meth:`Task.to_dict`
+and :meth:`Task.from_dict` write and read one as JSON-able ``make_task`` arguments.
 """
 
 from __future__ import annotations
@@ -25,7 +26,9 @@ from arm_env.costs import (
     DELTA,
     POINT,
     RADIUS,
+    RUNNING,
     STATE,
+    TERMINAL,
     VELOCITY,
     CostTerm,
     GripperPointError,
@@ -35,6 +38,7 @@ from arm_env.costs import (
     SumOfTerms,
     TwistPenalty,
     cost_derivatives,
+    effort_derivatives,
     pack,
 )
 from arm_env.dynamics import gripper_position, gripper_velocity
@@ -145,28 +149,36 @@ class Task:
             setattr_(self, "obstacle", _check_obstacle(self.obstacle))
         for attr in ("terminal", "running"):
             _check_term(getattr(self, attr), f"Task.{attr}")
+        try:
+            self.cost_spec  # noqa: B018 - pack now: a cost without a cost vector fails here
+        except NotImplementedError as exc:
+            raise ArgumentTypeError(f"Task: {exc}; a cost term needs a cost-vector form "
+                                    f"(the built-in terms of arm_env.costs)") from exc
+        except ValueError as exc:
+            raise ValueError(f"Task: {exc}") from exc
 
     # ------------------------------------------------------------------ cost (3.5)
     @functools.cached_property
-    def running_spec(self) -> np.ndarray | None:
-        """Cost vector (:mod:`arm_env.costs`, read-only) of ``w1 q + w_twist <x, Qhat x>``, or
-        ``None`` where the cost has no cost-vector form (:meth:`spec_problem` says why)."""
-        return _packed([(self.running, self.w1), (self._twist, self.w_twist)])
+    def cost_spec(self) -> np.ndarray:
+        """The task's cost (3.5) packed (:mod:`arm_env.costs`, read-only): row ``RUNNING`` is
+        the running cost vector ``w1 q + w_twist <x, Qhat x>`` with the effort ``w2 |u|^2``
+        (slot ``W_EFFORT``), row ``TERMINAL`` the terminal one ``w_final q_final``. Shape
+        ``(2, SPEC_SIZE)``; the vector environment stacks these of its tasks."""
+        running = pack([(self.running, self.w1), (self._twist, self.w_twist)], effort=self.w2)
+        terminal = pack([(self.terminal, self.w_final)])
+        spec = np.stack(np.broadcast_arrays(running, terminal), axis=-2)
+        spec.flags.writeable = False
+        return spec
 
-    @functools.cached_property
-    def terminal_spec(self) -> np.ndarray | None:
-        """Cost vector of ``w_final q_final`` (``None`` as for :attr:`running_spec`)."""
-        return _packed([(self.terminal, self.w_final)])
+    @property
+    def running_spec(self) -> np.ndarray:
+        """Running cost vector, with the effort: ``cost_spec[RUNNING]``."""
+        return self.cost_spec[..., RUNNING, :]
 
-    def spec_problem(self) -> str | None:
-        """Why the running or terminal cost has no cost vector (``None`` if both have one)."""
-        for terms in ([(self.running, self.w1), (self._twist, self.w_twist)],
-                      [(self.terminal, self.w_final)]):
-            try:
-                pack(terms)
-            except (NotImplementedError, ValueError) as exc:
-                return str(exc)
-        return None
+    @property
+    def terminal_spec(self) -> np.ndarray:
+        """Terminal cost vector: ``cost_spec[TERMINAL]``."""
+        return self.cost_spec[..., TERMINAL, :]
 
     def running_cost(self, params: ArmParams, x: np.ndarray) -> np.ndarray:
         """``w1 q(x) + w_twist <x, Qhat x>`` (not yet multiplied by ``dt``)."""
@@ -178,25 +190,7 @@ class Task:
 
         ``gauss_newton``: positive semi-definite Hessians (see :class:`CostTerm`). ``scale``
         multiplies all three (the solver passes ``dt``), saving a pass over the arrays."""
-        spec = self.running_spec
-        if spec is not None:
-            return cost_derivatives(params, spec, x, order, gauss_newton, scale)
-        x = np.asarray(x, dtype=np.float64)
-        parts = [None, None, None]
-        for weight, term in ((self.w1, self.running), (self.w_twist, self._twist)):
-            if term is None or weight == 0.0:
-                continue
-            w = weight * scale
-            for i, arr in enumerate(term.derivatives(params, x, order, gauss_newton)):
-                if arr is None:
-                    continue
-                if parts[i] is None:
-                    parts[i] = np.multiply(arr, w)
-                else:
-                    parts[i] += w * arr
-        shapes = (x.shape[:-1], x.shape, x.shape + (9,))
-        return tuple(np.zeros(shapes[i]) if parts[i] is None and i <= order else parts[i]
-                     for i in range(3))
+        return cost_derivatives(params, self.running_spec, x, order, gauss_newton, scale)
 
     def terminal_cost(self, params: ArmParams, x: np.ndarray) -> np.ndarray:
         """``w_final q_final(x)``."""
@@ -205,18 +199,15 @@ class Task:
     def terminal_derivatives(self, params: ArmParams, x: np.ndarray, order: int = 2,
                              gauss_newton: bool = False):
         """Value, gradient and Hessian of ``w_final q_final``."""
-        spec = self.terminal_spec
-        if spec is not None:
-            return cost_derivatives(params, spec, x, order, gauss_newton)
-        v, g, h = self.terminal.derivatives(params, np.asarray(x, dtype=np.float64), order,
-                                            gauss_newton)
-        w = self.w_final
-        return w * v, (w * g if g is not None else None), (w * h if h is not None else None)
+        return cost_derivatives(params, self.terminal_spec, x, order, gauss_newton)
 
     def effort_cost(self, u: np.ndarray) -> np.ndarray:
         """``w2 |u|^2`` (not yet multiplied by ``dt``), the torque-change effort (2.5)."""
-        u = np.asarray(u, dtype=np.float64)
-        return self.w2 * (u * u).sum(-1)
+        return effort_derivatives(self.running_spec, u, order=0)[0]
+
+    def effort_derivatives(self, u: np.ndarray, order: int = 2, scale: float = 1.0):
+        """Value, gradient ``l_u`` and Hessian ``l_uu`` of ``w2 |u|^2`` (times ``scale``)."""
+        return effort_derivatives(self.running_spec, u, order, scale)
 
     def cost_terms(self, params: ArmParams, states: np.ndarray, controls: np.ndarray):
         """Parts of ``J`` (3.5) for a trajectory: dict of ``terminal``, ``running``, ``effort``.
@@ -266,6 +257,37 @@ class Task:
         o = self.obstacle or (0.0, 0.0, 0.0)
         return np.array([*self.target_point, *v, *o], dtype=np.float64)
 
+    # ------------------------------------------------------------------ (de)serialization
+    def to_dict(self) -> dict[str, Any]:
+        """The task as JSON-able :func:`make_task` arguments (``name`` included): the inverse
+        of :meth:`from_dict` for every task :func:`make_task` builds. The format of
+        ``train/eval_suite_v1.json``; ``obstacle_delta`` only where it is not the default."""
+        d: dict[str, Any] = {"name": self.name, "preset": self.preset,
+                             "x_start": list(self.x_start), "w1": self.w1, "w2": self.w2,
+                             "w_final": self.w_final, "w_twist": self.w_twist,
+                             "success_radius": self.success_radius}
+        if self.name == "reach_state":
+            d["target_state"] = list(self.target_state)
+        else:
+            d["target"] = list(self.target_point)
+        if self.target_velocity is not None:
+            d["target_velocity"] = list(self.target_velocity)
+        if self.obstacle is not None:
+            d["obstacle"] = list(self.obstacle)
+        delta = getattr(self.running, "delta", OBSTACLE_DELTA)
+        if delta != OBSTACLE_DELTA:
+            d["obstacle_delta"] = delta
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Any, params: ArmParams | None = None) -> Task:
+        """The task of :meth:`to_dict`'s ``d``, built and checked by :func:`make_task` (against
+        ``params``, default :class:`ArmParams`); ``ValueError`` for a malformed ``d``."""
+        if not isinstance(d, dict) or not isinstance(d.get("name"), str):
+            raise ArgumentTypeError(f"a task dict needs a 'name' (str), got {d!r}")
+        kwargs = dict(d)
+        return make_task(kwargs.pop("name"), params, **kwargs)
+
     def replace(self, **changes: Any) -> Task:
         """A copy with some fields changed (``dataclasses.replace``): every field is checked
         again and the cost vectors are those of the new fields. Whether the new task fits an
@@ -274,17 +296,6 @@ class Task:
 
 
 GOAL_DIM = 7
-
-
-def _packed(terms: list) -> np.ndarray | None:
-    """:func:`arm_env.costs.pack`, read-only (a frozen task's cost must not change), or
-    ``None`` where the terms have no cost-vector form."""
-    try:
-        spec = pack(terms)
-    except (NotImplementedError, ValueError):
-        return None
-    spec.flags.writeable = False
-    return spec
 
 
 # ---------------------------------------------------------------------- validation
@@ -300,9 +311,9 @@ _TERM_PARAMETERS = (
 
 
 def _check_term(term: CostTerm | None, where: str) -> None:
-    """Check the parameters of a built-in cost term (also stacked ones, as the vector env
-    builds) against :data:`_TERM_PARAMETERS`; a user-defined term without a cost-vector form
-    is left to its author."""
+    """Check the parameters of a cost term (also stacked ones) against
+    :data:`_TERM_PARAMETERS` (a term without a cost-vector form is refused by
+    :attr:`Task.cost_spec`)."""
     if term is None:
         return
     try:

@@ -1,4 +1,4 @@
-r"""The expert: the best iLQR solution found from several starts (docs/expert.md#multi-start-search).
+r"""The expert: the best iLQR solution from several starts (docs/expert.md#multi-start-search).
 
 The problems have several strict local minima, and which one iLQR ends in depends on its
 start. :func:`solve_expert` runs the solver from every start in ``starts`` (zero control

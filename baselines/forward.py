@@ -11,7 +11,7 @@ import numpy as np
 
 from arm_env._jit import HAVE_NUMBA, njit, prange
 from arm_env.arrays import as_float_array
-from arm_env.costs import SPEC_SIZE, _cost_kernel
+from arm_env.costs import SPEC_SIZE, _trajectory_cost_kernel
 from arm_env.dynamics import _step_kernel, _step_nb
 
 PARALLEL_MIN_BATCH = 4
@@ -41,29 +41,14 @@ def _forward_one(x0, xbar, ubar, K, d, eta, k, dt, X, U):
     return True
 
 
-@njit
-def _trajectory_cost(X, U, run_spec, term_spec, kc, dt, w2):
-    """``J`` (3.5) of a trajectory from the task's cost vectors (as ``Task.total_cost``)."""
-    g = np.empty(9)
-    H = np.empty((9, 9))
-    n_steps = U.shape[0]
-    running = 0.0
-    effort = 0.0
-    for t in range(n_steps):
-        running += _cost_kernel(X[t], run_spec, 1.0, kc, 0, False, g, H)
-        effort += U[t, 0] * U[t, 0] + U[t, 1] * U[t, 1] + U[t, 2] * U[t, 2]
-    terminal = _cost_kernel(X[n_steps], term_spec, 1.0, kc, 0, False, g, H)
-    return terminal + running * dt + w2 * effort * dt
-
-
 @njit(nogil=True)
-def _forward_cost(x0, xbar, ubar, K, d, eta, kc, dt, run_spec, term_spec, w2, X, U):
+def _forward_cost(x0, xbar, ubar, K, d, eta, kc, dt, run_spec, term_spec, X, U):
     if not _forward_one(x0, xbar, ubar, K, d, eta, kc, dt, X, U):
         return False, np.inf
-    return True, _trajectory_cost(X, U, run_spec, term_spec, kc, dt, w2)
+    return True, _trajectory_cost_kernel(X, U, run_spec, term_spec, kc, dt)
 
 
-def forward_pass_arm(x0, xbar, ubar, K, d, eta, run_spec, term_spec, params, w2):
+def forward_pass_arm(x0, xbar, ubar, K, d, eta, run_spec, term_spec, params):
     """Compiled forward pass of one problem and the cost ``J`` of its new trajectory.
 
     Shapes as :func:`forward_pass` without the problem axis. Returns ``X``, ``U``, ``ok`` and
@@ -81,7 +66,7 @@ def forward_pass_arm(x0, xbar, ubar, K, d, eta, run_spec, term_spec, params, w2)
     X = np.empty((N + 1, 9))
     U = np.empty((N, 3))
     ok, J = _forward_cost(x0, xbar, ubar, K, d, float(eta), params.constants, float(params.dt),
-                          run_spec, term_spec, float(w2), X, U)
+                          run_spec, term_spec, X, U)
     return X, U, bool(ok), float(J)
 
 

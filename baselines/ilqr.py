@@ -325,9 +325,6 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
             if spec is not None and spec.ndim != 1:
                 raise ValueError(f"task {t.name!r} has stacked (array-valued) cost parameters; "
                                  "solve one task instance per problem")
-        if compiled and (t.running_spec is None or t.terminal_spec is None):
-            raise ValueError(f"task {t.name!r}: {t.spec_problem()}; the compiled solver needs "
-                             "cost vectors (arm_env.costs.pack): use backend='numpy'")
 
     def one(b: int) -> ILQRSolution:
         return _solve_one(tasks[b], params, inits[b], config, names[b], compiled)
@@ -369,7 +366,7 @@ class _Passes:
         """``K, d, fail (-1: success), dv1, dv2`` along ``(X, U)``."""
         t, p = self.task, self.params
         if self.compiled:
-            return backward_pass_arm(X, U, t.running_spec, t.terminal_spec, p, t.w2, self.gn,
+            return backward_pass_arm(X, U, t.running_spec, t.terminal_spec, p, self.gn,
                                      second_order, mu, self.reg_state)
         fx, fu = linearize(p, X)
         q = quadratize(t, p, X, U, self.gn)
@@ -388,7 +385,7 @@ class _Passes:
         t, p = self.task, self.params
         if self.compiled:
             Xn, Un, _, Jn = forward_pass_arm(self.x0, X, U, K, d, eta, t.running_spec,
-                                             t.terminal_spec, p, t.w2)
+                                             t.terminal_spec, p)
             return Xn, Un, Jn
         Xn, Un, ok = forward_pass(self.x0[None], X[None], U[None], K[None], d[None],
                                   np.array([eta]), p.constants, p.dt, backend="numpy")

@@ -29,7 +29,13 @@ import numpy as np
 
 from arm_env._jit import HAVE_NUMBA, njit, prange
 from arm_env.arrays import as_float_array
-from arm_env.costs import SPEC_SIZE, WEIGHT_SLOTS, _cost_kernel
+from arm_env.costs import (
+    SPEC_SIZE,
+    STATE_WEIGHT_SLOTS,
+    _cost_kernel,
+    _effort_hessian,
+    _effort_kernel,
+)
 from arm_env.dynamics import _accel_from_trig, _accel_hessian_from, _accel_jacobian_from, _trig
 
 
@@ -309,8 +315,7 @@ def backward_pass(*args, backend: str = "auto", reg_state: bool = False):
 
 # --------------------------------------------------------------------------- arm structure
 @njit(nogil=True)
-def _backward_arm(X, U, run_spec, term_spec, kc, dt, w2, gn, second_order, mu, reg_state, K,
-                  d):
+def _backward_arm(X, U, run_spec, term_spec, kc, dt, gn, second_order, mu, reg_state, K, d):
     """The solver's backward pass for the arm (3.4), fused with the expansion of §4.
 
     At each step ``k = N .. 1`` it builds, in registers, the exact ``f_x = I + dt E``
@@ -330,7 +335,7 @@ def _backward_arm(X, U, run_spec, term_spec, kc, dt, w2, gn, second_order, mu, r
     lx = np.zeros(nx)
     lxx = np.zeros((nx, nx))
     has_running = False
-    for i in WEIGHT_SLOTS:
+    for i in STATE_WEIGHT_SLOTS:
         if run_spec[i] != 0.0:
             has_running = True
     hess = np.zeros((nx, nx))
@@ -346,7 +351,8 @@ def _backward_arm(X, U, run_spec, term_spec, kc, dt, w2, gn, second_order, mu, r
     sol = np.empty((nu, nx + 1))
     dv1 = 0.0
     dv2 = 0.0
-    ruu = 2.0 * w2 * dt
+    lu = np.empty(nu)
+    ruu = _effort_hessian(run_spec, dt)  # l_uu = ruu I, l_ux = 0
     for k in range(n_steps - 1, -1, -1):
         x = X[k]
         cs = _trig(x)
@@ -383,8 +389,10 @@ def _backward_arm(X, U, run_spec, term_spec, kc, dt, w2, gn, second_order, mu, r
                     val += hess[i, j]
                 Qxx[i, j] = val
                 Qxx[j, i] = val
+        lu[:] = 0.0
+        _effort_kernel(U[k], run_spec, dt, 1, lu)
         for i in range(nu):
-            Qu[i] = ruu * U[k, i] + dt * v[6 + i]
+            Qu[i] = lu[i] + dt * v[6 + i]
             for j in range(nu):
                 Quu[i, j] = dt * dt * S[6 + i, 6 + j]
             Quu[i, i] += ruu
@@ -408,12 +416,12 @@ def _backward_arm(X, U, run_spec, term_spec, kc, dt, w2, gn, second_order, mu, r
     return -1, dv1, dv2
 
 
-def backward_pass_arm(X, U, run_spec, term_spec, params, w2, gauss_newton=False,
+def backward_pass_arm(X, U, run_spec, term_spec, params, gauss_newton=False,
                       second_order=True, mu=1e-8, reg_state=False):
     """The solver's backward pass of one problem along ``X (N+1, 9)``, ``U (N, 3)``.
 
-    The cost is given by its cost vectors (``Task.running_spec``, ``Task.terminal_spec``,
-    shape ``(SPEC_SIZE,)``) and the effort weight ``w2``; ``second_order`` adds DDP's term.
+    The cost is given by its cost vectors (``Task.running_spec`` with the effort weight,
+    ``Task.terminal_spec``, shape ``(SPEC_SIZE,)``); ``second_order`` adds DDP's term.
     Returns ``K (N,3,9)``, ``d (N,3)``, ``fail``, ``dv1``, ``dv2`` as
     :func:`backward_pass_numpy` does for one problem (``K``, ``d`` zero before a failed
     step). Compiled with numba (then it releases the GIL); pure Python without it (slow).
@@ -426,6 +434,6 @@ def backward_pass_arm(X, U, run_spec, term_spec, params, w2, gauss_newton=False,
     K = np.zeros((n, 3, 9))
     d = np.zeros((n, 3))
     fail, dv1, dv2 = _backward_arm(X, U, run_spec, term_spec, params.constants, float(params.dt),
-                                   float(w2), bool(gauss_newton), bool(second_order), float(mu),
+                                   bool(gauss_newton), bool(second_order), float(mu),
                                    bool(reg_state), K, d)
     return K, d, int(fail), float(dv1), float(dv2)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -296,16 +298,22 @@ class _Custom(costs.CostTerm):
         return x[..., 0] ** 2, (g if order >= 1 else None), (H if order >= 2 else None)
 
 
-def test_custom_terms_work_on_the_numpy_path_and_are_refused_by_the_compiled_one():
-    from arm_env.baselines.ilqr import ILQRConfig, solve
-
+def test_custom_terms_without_a_cost_vector_are_refused():
+    """A task's cost is its two cost vectors (docs/tasks.md#derivatives-and-gauss-newton-hessians):
+    a term without a cost-vector form, or two terms of one kind, cannot make a task."""
     params = ArmParams(dt=1e-2, horizon=0.2)
-    task = tasks.make_task("reach_point", params).replace(terminal=_Custom())
-    assert task.terminal_spec is None and not costs.is_packable(task.terminal)
+    task = tasks.make_task("reach_point", params)
+    with pytest.raises(TypeError, match="_Custom has no cost-vector form"):
+        task.replace(terminal=_Custom())
+    with pytest.raises(ValueError, match="one term of each kind"):
+        task.replace(running=costs.TwistPenalty(), w1=1.0)
+    # a user subclass that gives its cost-vector slots is a cost like the built-in ones
+    @dataclasses.dataclass(frozen=True)
+    class Near(costs.CostTerm):
+        def _slots(self, weight):
+            return costs.GripperPointError((1.0, 1.0))._slots(weight)
+
+    near = task.replace(terminal=Near())
     x = np.full(9, 0.5)
-    assert task.terminal_cost(params, x) == pytest.approx(task.w_final * 0.25)
-    sol = solve(task, params, config=ILQRConfig(backend="numpy", max_iter=3))
-    assert sol.iterations >= 1 and sol.cost < sol.cost_history[0]
-    if HAVE_NUMBA:
-        with pytest.raises(ValueError, match="backend='numpy'"):
-            solve(task, params)
+    assert near.terminal_cost(params, x) == pytest.approx(
+        task.w_final * costs.GripperPointError((1.0, 1.0)).value(params, x), rel=1e-15)

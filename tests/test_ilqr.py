@@ -341,20 +341,20 @@ def test_pass_wrappers_check_their_inputs() -> None:
     from arm_env.baselines.riccati import backward_pass_arm
 
     task, X, U = _expansion_point("reach_point", SHORT)
-    rs, ts, w2 = task.running_spec, task.terminal_spec, task.w2
+    rs, ts = task.running_spec, task.terminal_spec
     with pytest.raises(ValueError, match="X must have shape"):
-        backward_pass_arm(X[:-1], U, rs, ts, SHORT, w2)
+        backward_pass_arm(X[:-1], U, rs, ts, SHORT)
     with pytest.raises(ValueError, match="term_spec"):
-        backward_pass_arm(X, U, rs, ts[:12], SHORT, w2)
+        backward_pass_arm(X, U, rs, ts[:12], SHORT)
     with pytest.raises(ValueError, match="run_spec"):
-        backward_pass_arm(X, U, None, ts, SHORT, w2)
+        backward_pass_arm(X, U, None, ts, SHORT)
     K = np.zeros((SHORT.n_steps, 3, 9))
     with pytest.raises(ValueError, match="K must have shape"):
-        forward_pass_arm(X[0], X, U, K[:-5], U * 0, 1.0, rs, ts, SHORT, w2)
+        forward_pass_arm(X[0], X, U, K[:-5], U * 0, 1.0, rs, ts, SHORT)
     with pytest.raises(ValueError, match="x0"):
-        forward_pass_arm(X[0, :3], X, U, K, U * 0, 1.0, rs, ts, SHORT, w2)
+        forward_pass_arm(X[0, :3], X, U, K, U * 0, 1.0, rs, ts, SHORT)
     # lists are converted, not misread
-    Xl = forward_pass_arm(list(X[0]), X, U, K, U * 0, 1.0, rs, ts, SHORT, w2)[0]
+    Xl = forward_pass_arm(list(X[0]), X, U, K, U * 0, 1.0, rs, ts, SHORT)[0]
     np.testing.assert_allclose(Xl, X, rtol=0, atol=1e-12 * np.abs(X).max())
     from arm_env.costs import cost_derivatives
 

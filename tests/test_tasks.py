@@ -302,3 +302,48 @@ def test_random_targets_scale_with_the_arm() -> None:
 def test_obstacle_containing_the_start_gripper_is_rejected() -> None:
     with pytest.raises(ValueError, match="start gripper .* inside the obstacle"):
         make_task("obstacle", obstacle=(0.5, -2.9, 0.3))
+
+
+# --------------------------------------------------------------------------- the packed cost
+@pytest.mark.parametrize("name", TASK_NAMES)
+def test_cost_spec_packs_running_with_effort_and_terminal(name):
+    """One packed description of (3.5): the running vector carries ``w2`` (``W_EFFORT``), the
+    terminal one none; the parts of ``J`` are the kernels' on those two vectors."""
+    task = make_task(name, PARAMS, w2=3e-2)
+    spec = task.cost_spec
+    assert spec.shape == (2, costs.SPEC_SIZE) and not spec.flags.writeable
+    np.testing.assert_array_equal(spec[costs.RUNNING], task.running_spec)
+    np.testing.assert_array_equal(spec[costs.TERMINAL], task.terminal_spec)
+    assert task.running_spec[costs.W_EFFORT] == 3e-2 and task.terminal_spec[costs.W_EFFORT] == 0
+    u = np.random.default_rng(0).normal(0, 10, (5, 3))
+    np.testing.assert_array_equal(task.effort_cost(u), 3e-2 * (u * u).sum(-1))
+    v, g, H = task.effort_derivatives(u, scale=1e-3)
+    np.testing.assert_allclose(v, 3e-5 * (u * u).sum(-1), rtol=1e-15)
+    np.testing.assert_allclose(g, 6e-5 * u, rtol=1e-15)
+    np.testing.assert_allclose(H, np.broadcast_to(6e-5 * np.eye(3), (5, 3, 3)), rtol=1e-15)
+
+
+# --------------------------------------------------------------------------- (de)serialization
+def test_to_dict_and_from_dict_round_trip_the_evaluation_suite():
+    """``train/eval_suite_v1.json`` is the format: every task there reads and writes back."""
+    import json
+    from pathlib import Path
+
+    suite = json.loads((Path(tasks.__file__).parents[1] / "train" / "eval_suite_v1.json")
+                       .read_text())
+    for ep in suite["episodes"]:
+        task = tasks.Task.from_dict(ep["task"])
+        assert task.to_dict() == ep["task"]
+        assert json.loads(json.dumps(task.to_dict())) == ep["task"]
+
+
+@pytest.mark.parametrize("name", TASK_NAMES)
+def test_from_dict_inverts_to_dict(name):
+    rng = np.random.default_rng(5)
+    extra = {"obstacle_delta": 0.05} if name.startswith("obstacle") else {}
+    task = sample_task(name, rng, PARAMS, w_final=123.0, **extra)
+    again = tasks.Task.from_dict(task.to_dict(), PARAMS)
+    assert again == task
+    np.testing.assert_array_equal(again.cost_spec, task.cost_spec)
+    with pytest.raises(TypeError, match="name"):
+        tasks.Task.from_dict({"target": [1.0, 1.0]})
