@@ -41,8 +41,10 @@ class Episode:
 
     @property
     def total_return(self) -> float:
-        """Sum of the rewards: ``-J`` (3.5) for a whole episode of ``ArmHoldingRod``."""
-        return float(np.sum(self.rewards))
+        """Sum of the rewards in step order, as a running total (what a hand-written loop or
+        gymnasium's ``RecordEpisodeStatistics`` adds up, to the last bit): ``-J`` (3.5) for a
+        whole episode of ``ArmHoldingRod``."""
+        return float(np.cumsum(self.rewards)[-1]) if self.rewards.size else 0.0
 
     @property
     def length(self) -> int:

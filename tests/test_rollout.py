@@ -64,3 +64,18 @@ def test_frames_and_bounded_loop() -> None:
         rollout_episode(env, object())
     with pytest.raises(ValueError, match="action_repeat"):
         rollout_episode(env, lambda obs: np.zeros(3), action_repeat=0)
+
+
+def test_total_return_is_the_running_total_and_infos_give_the_path() -> None:
+    """The return is added up in step order, to the bit (the leaderboard's and demos' numbers),
+    and the recorded infos carry the gripper of the reset and of every step."""
+    env = gym.make("ArmHoldingRod-v0", dt=1e-2)
+    rng = np.random.default_rng(0)
+    episode = rollout_episode(env, lambda obs: rng.uniform(-50, 50, 3), seed=1, record=True)
+    running = 0.0
+    for r in episode.rewards:
+        running += float(r)
+    assert episode.total_return == running
+    path = np.asarray([info["gripper"] for info in episode.infos])
+    assert path.shape == (episode.length + 1, 2)
+    np.testing.assert_array_equal(path[-1], episode.final_info["gripper"])

@@ -13,8 +13,9 @@ import pytest
 pytest.importorskip("minari")
 pytest.importorskip("torch")
 
+from arm_env.atomic import atomic_path, write_text  # noqa: E402
 from arm_env.train import demos  # noqa: E402
-from arm_env.train.common import atomic_path, make_env, write_text  # noqa: E402
+from arm_env.train.common import make_env  # noqa: E402
 from arm_env.train.wrappers import ActionRepeat, MotorNoise, TorqueDisturbance  # noqa: E402
 
 HORIZON = 0.2  # 200 steps: the expert's solve and the episodes take a fraction of a second

@@ -40,8 +40,8 @@ from typing import Any
 
 import numpy as np
 
+from arm_env.atomic import atomic_write
 from arm_env.train.common import (
-    atomic_write,
     float_arg,
     int_arg,
     limit_threads,
@@ -500,7 +500,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         help="seconds-long smoke run: small network, few epochs and episodes "
                              "(explicit flags override these)")
     parser.add_argument("--no-progress", action="store_true")
-    parser.set_defaults(func=run_from_args)
     return parser
 
 

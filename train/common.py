@@ -18,9 +18,11 @@ from typing import Any
 
 import numpy as np
 
-from arm_env.atomic import atomic_path, atomic_write, write_text  # noqa: F401
+from arm_env.atomic import atomic_write, write_text
 
 ENV_ID = "ArmHoldingRod-v0"
+REPO_ROOT = Path(__file__).resolve().parent.parent
+"""The repository (the folder holding ``train/``; in an installed copy, the package's)."""
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 """Thread variables a process may set for itself and its children. ``NUMBA_NUM_THREADS`` is not
 among them: numba refuses a change of it once its thread pool runs, so a running process uses
@@ -28,7 +30,6 @@ among them: numba refuses a change of it once its thread pool runs, so a running
 
 
 # ---------------------------------------------------------------------- atomic writes
-# (re-exported: atomic_path, atomic_write, write_text live in arm_env.atomic)
 def write_json(path: str | os.PathLike[str], data: Any) -> Path:
     """Write ``data`` as indented JSON to ``path`` atomically."""
     return write_text(path, json.dumps(data, indent=2, sort_keys=False, default=_json_default)
@@ -43,6 +44,16 @@ def _json_default(obj: Any) -> Any:
     if isinstance(obj, Path):
         return str(obj)
     raise TypeError(f"not JSON serializable: {type(obj).__name__}")
+
+
+def repo_path(path: str | os.PathLike[str]) -> str:
+    """``path`` as results record it: relative to :data:`REPO_ROOT` (with ``/``) when it lies
+    inside the repository, else as given, so a committed result names no folder of the
+    machine that wrote it."""
+    try:
+        return Path(path).resolve().relative_to(REPO_ROOT).as_posix()
+    except ValueError:
+        return os.fspath(path)
 
 
 def save_figure(fig: Any, path: str | os.PathLike[str], **kwargs: Any) -> Path:

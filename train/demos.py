@@ -5,13 +5,14 @@
 1. Episode ``i`` of a run with ``--seed s`` resets ``ArmHoldingRod-v0`` (``random_task=True``)
    with the seed ``SeedSequence([s, i])``: the environment draws the target, obstacle and
    start state from :func:`arm_env.tasks.sample_task` exactly as it does for any user.
-2. The iLQR expert (:func:`arm_env.baselines.expert.solve_expert`, multi-start; or one
-   :func:`arm_env.baselines.ilqr.solve` from zero control with ``--search single``) solves
-   that task and acts in the
-   environment with its feedback law ``u_k = u*_k + K_k (x_k - x*_k)`` (closed loop; with no
-   noise this is the optimal open-loop control). Every transition is recorded: observations
-   (``N + 1``), actions, rewards, terminations, truncations and the infos of the reset and of
-   each step. The same seed is replayed with zero torque rate for the zero-policy return.
+2. The iLQR expert, :class:`arm_env.baselines.policy.ILQRPolicy` in closed loop, plans that
+   task (:func:`arm_env.baselines.expert.solve_expert`, multi-start; or one iLQR solve from
+   the tuned warm start with ``--search single``) and acts in the environment with its
+   feedback law ``u_k = u*_k + K_k (x_k - x*_k)`` (4.8) (with no noise this is the optimal
+   open-loop control), through :func:`arm_env.rollout.rollout_episode`. Every transition is
+   recorded: observations (``N + 1``), actions, rewards, terminations, truncations and the
+   infos of the reset and of each step. The same seed is replayed with zero torque rate for
+   the zero-policy return.
 3. All episodes become one Minari dataset (``minari.create_dataset_from_buffers`` with
    :class:`minari.data_collector.EpisodeBuffer` built from whole arrays; no ``DataCollector``,
    no jax) under ``$MINARI_DATASETS_PATH`` (default ``~/.minari/datasets``), e.g.
@@ -66,10 +67,10 @@ from typing import Any
 import numpy as np
 
 from arm_env.atomic import recover_dir, recover_dirs, replace_dir
+from arm_env.rollout import rollout_episode
 from arm_env.train.common import (
     ENV_ID,
     THREAD_VARS,
-    env_task,
     episode_seed,
     limit_threads,
     make_env,
@@ -113,7 +114,8 @@ class DemoConfig:
         horizon: movement duration [s]; ``None``: the default (1 s).
         workers: parallel workers (``None``: all CPUs).
         backend: ``"process"`` or ``"ray"``.
-        search: ``"expert"`` (multi-start best plan) or ``"single"`` (one iLQR solve).
+        search: ``"expert"`` (multi-start best plan) or ``"single"`` (one iLQR solve from
+            the tuned warm start), as :class:`arm_env.baselines.policy.ILQRPolicy` plans.
         overwrite: replace an existing dataset with the same id.
         progress: show a tqdm progress bar.
     """
@@ -144,7 +146,6 @@ class DemoConfig:
         if self.horizon is not None:
             kwargs["horizon"] = self.horizon
         return kwargs
-
 
 
 def default_dataset_id(task: str) -> str:
@@ -187,71 +188,44 @@ def expert_episode(env_kwargs: dict[str, Any], seed: int, search: str = "expert"
                    ) -> dict[str, Any]:
     """Run the iLQR expert (closed loop) and the zero policy on the task drawn by ``seed``.
 
-    ``search="expert"`` plans with the multi-start expert
-    (:func:`arm_env.baselines.expert.solve_expert`), ``"single"`` with one iLQR solve from
-    zero control (faster, possibly a worse local minimum).
+    The expert is :class:`arm_env.baselines.policy.ILQRPolicy` in ``"closed_loop"`` mode: it
+    plans the episode when it starts (``search="expert"``: the multi-start expert
+    :func:`arm_env.baselines.expert.solve_expert`; ``"single"``: one iLQR solve from the tuned
+    warm start, faster, possibly a worse local minimum) and acts with the plan's feedback law
+    ``u_k = u*_k + K_k (x_k - x*_k)`` (4.8). Both episodes run through
+    :func:`arm_env.rollout.rollout_episode` with the same reset seed.
 
     Returns:
         dict with ``observations`` (N+1, d), ``actions`` (N, 3), ``rewards`` (N),
         ``terminations``, ``truncations`` (N), ``infos`` (dict of (N+1, ...) arrays), ``seed``,
-        ``expert_return``, ``zero_return``, ``solve_time`` [s] and ``ilqr_cost``.
+        ``expert_return``, ``zero_return``, ``solve_time`` (the plan's solver wall time [s])
+        and ``ilqr_cost``.
     """
-    from arm_env.baselines.expert import solve_expert
-    from arm_env.baselines.ilqr import solve
+    from arm_env.baselines.policy import ILQRPolicy
 
     if search not in ("expert", "single"):
         raise ValueError(f"unknown search {search!r}; choose 'expert' or 'single'")
     env = make_env(**env_kwargs)
     try:
-        obs, info = env.reset(seed=seed)
-        base = env.unwrapped
-        task, params = env_task(env), base.params
-        t0 = time.perf_counter()
-        sol = solve_expert(task, params) if search == "expert" else solve(task, params)
-        solve_time = time.perf_counter() - t0
-        n = sol.controls.shape[0]
-        low, high = env.action_space.low, env.action_space.high
-        peak = float(np.abs(sol.controls).max())
-        if peak > float(np.min(high)):
-            warnings.warn(f"episode seed {seed}: the expert's plan needs torque rates up to "
-                          f"{peak:.4g} N·m/s, beyond the action bound {float(np.min(high)):g}; "
-                          f"its actions are clipped, so this episode is not optimal (raise the "
-                          f"env's action_bound)", RuntimeWarning, stacklevel=2)
-        observations, actions, rewards, terms, truncs, infos = [obs], [], [], [], [], [info]
-        for k in range(n):
-            x = np.asarray(base.state, dtype=np.float64)
-            u = sol.controls[k] + sol.gains[k] @ (x - sol.states[k])
-            u = np.clip(u, low, high).astype(env.action_space.dtype)
-            obs, reward, terminated, truncated, info = env.step(u)
-            observations.append(obs)
-            actions.append(u)
-            rewards.append(float(reward))
-            terms.append(bool(terminated))
-            truncs.append(bool(truncated))
-            infos.append(info)
-            if terminated or truncated:
-                break
-        env.reset(seed=seed)
+        expert = ILQRPolicy(env, mode="closed_loop", search=search)
+        episode = rollout_episode(env, expert, seed=seed, record=True)
+        plan = expert.plan_for(0)
         zero = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
-        zero_return, done = 0.0, False
-        while not done:
-            _, reward, terminated, truncated, _ = env.step(zero)
-            zero_return += float(reward)
-            done = terminated or truncated
+        zero_return = rollout_episode(env, lambda obs: zero, seed=seed).total_return
     finally:
         env.close()
     return {
         "seed": seed,
-        "observations": np.asarray(observations, dtype=env.observation_space.dtype),
-        "actions": np.asarray(actions, dtype=env.action_space.dtype),
-        "rewards": np.asarray(rewards, dtype=np.float64),
-        "terminations": np.asarray(terms, dtype=bool),
-        "truncations": np.asarray(truncs, dtype=bool),
-        "infos": _stack_infos(infos),
-        "expert_return": float(np.sum(rewards)),
+        "observations": episode.observations,
+        "actions": episode.actions,
+        "rewards": episode.rewards,
+        "terminations": episode.terminations,
+        "truncations": episode.truncations,
+        "infos": _stack_infos(episode.infos),
+        "expert_return": float(np.sum(episode.rewards)),
         "zero_return": zero_return,
-        "solve_time": solve_time,
-        "ilqr_cost": float(sol.cost),
+        "solve_time": float(plan.time_s),
+        "ilqr_cost": float(plan.cost),
     }
 
 
@@ -856,16 +830,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--overwrite", action="store_true",
                         help="replace an existing dataset with the same id")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.set_defaults(func=run_from_args)
     return parser
-
-
-def add_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Register the ``demos`` subcommand on an ``argparse`` subparsers object."""
-    parser = subparsers.add_parser(
-        "demos", help="generate iLQR expert demonstrations as a Minari dataset",
-        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter)
-    return add_arguments(parser)
 
 
 def config_from_args(args: argparse.Namespace) -> DemoConfig:

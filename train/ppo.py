@@ -50,13 +50,13 @@ from typing import Any
 
 import numpy as np
 
-from arm_env.atomic import atomic_dir, recover_dir
+from arm_env.atomic import atomic_dir, atomic_write, recover_dir
 from arm_env.train.common import (
     ENV_ID,
-    atomic_write,
     int_arg,
     limit_threads,
     make_env,
+    repo_path,
     require_file,
     save_figure,
     script_main,
@@ -668,9 +668,9 @@ class SB3Policy:
     @property
     def description(self) -> str:
         """What was loaded, for reports."""
-        stats = f"VecNormalize {self.vecnormalize_path}" if self.vecnormalize_path else \
-            "no VecNormalize"
-        return f"SB3 {self.algo} model {self.model_path} ({stats})"
+        stats = f"VecNormalize {repo_path(self.vecnormalize_path)}" \
+            if self.vecnormalize_path else "no VecNormalize"
+        return f"SB3 {self.algo} model {repo_path(self.model_path)} ({stats})"
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
@@ -706,7 +706,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         help="seconds-long smoke run (the config's quick entry; --timesteps "
                              "still wins)")
     parser.add_argument("--no-progress", action="store_true")
-    parser.set_defaults(func=run_from_args)
     return parser
 
 
