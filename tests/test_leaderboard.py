@@ -10,13 +10,15 @@ import textwrap
 import numpy as np
 import pytest
 
+from arm_env.train import evaluation, policies
 from arm_env.train import leaderboard as lb
+from arm_env.train import suite as suite_mod
 
 
 def test_suite_is_frozen_and_round_trips() -> None:
-    suite = lb.load_suite()
+    suite = suite_mod.load_suite()
     assert suite["version"] == 1 and len(suite["episodes"]) == 20
-    regenerated = lb.generate_suite()
+    regenerated = suite_mod.generate_suite()
     # The frozen file keeps the cost weights it was drawn with; the task defaults may move
     # since (obstacle_less's barrier weight did), so only the draws must regenerate.
     weights = ("w1", "w2", "w_final", "w_twist", "success_radius")
@@ -28,9 +30,9 @@ def test_suite_is_frozen_and_round_trips() -> None:
     assert draws(regenerated["episodes"]) == draws(suite["episodes"])
     assert all(set(ep["task"]) >= set(weights) for ep in suite["episodes"])
     for ep in suite["episodes"]:
-        assert lb.task_to_dict(lb.task_from_dict(ep["task"])) == ep["task"]
-    quick = lb.load_suite(quick=True)
-    assert [e["task"]["name"] for e in quick["episodes"]] == list(lb.QUICK_TASKS)
+        assert suite_mod.task_to_dict(suite_mod.task_from_dict(ep["task"])) == ep["task"]
+    quick = suite_mod.load_suite(quick=True)
+    assert [e["task"]["name"] for e in quick["episodes"]] == list(suite_mod.QUICK_TASKS)
 
 
 def test_entry_point_policy(tmp_path, monkeypatch) -> None:
@@ -46,15 +48,15 @@ def test_entry_point_policy(tmp_path, monkeypatch) -> None:
         make.observation = "state"
     """))
     monkeypatch.syspath_prepend(str(tmp_path))
-    entry = lb.entry_from_spec("mine", "my_policy:make")
+    entry = policies.entry_from_spec("mine", "my_policy:make")
     assert entry.observation == "state"
-    suite = lb.load_suite(quick=True)
-    task = lb.task_from_dict(suite["episodes"][0]["task"])
-    res = lb.run_episode(entry, task, 0, "nominal", suite["env"])
-    zero = lb.run_episode(lb.builtin_entries()[0], task, 0, "nominal", suite["env"])
+    suite = suite_mod.load_suite(quick=True)
+    task = suite_mod.task_from_dict(suite["episodes"][0]["task"])
+    res = evaluation.run_episode(entry, task, 0, "nominal", suite["env"])
+    zero = evaluation.run_episode(policies.builtin_entries()[0], task, 0, "nominal", suite["env"])
     assert res["return"] == pytest.approx(zero["return"]) and res["path"].shape == (101, 2)
     with pytest.raises(ValueError, match="entry point"):
-        lb.entry_from_spec("bad", "no/such/file.pt")
+        policies.entry_from_spec("bad", "no/such/file.pt")
 
 
 def test_quick_leaderboard(tmp_path, monkeypatch) -> None:
@@ -72,7 +74,7 @@ def test_quick_leaderboard(tmp_path, monkeypatch) -> None:
     assert {"zero", "random", "ilqr-open", "ilqr-closed", "ilqr-receding", "bc-3",
             "ppo"} <= policies
     score = {(r["track"], r["policy"], r["task"]): float(r["normalized_score"]) for r in rows}
-    for task in lb.QUICK_TASKS:
+    for task in suite_mod.QUICK_TASKS:
         assert score[("nominal", "zero", task)] == pytest.approx(0.0, abs=1e-12)
         assert score[("nominal", "ilqr-open", task)] == pytest.approx(1.0, abs=1e-6)
         assert score[("nominal", "ilqr-closed", task)] == pytest.approx(1.0, abs=1e-6)
@@ -87,7 +89,7 @@ def test_quick_leaderboard(tmp_path, monkeypatch) -> None:
 
 
 def test_cli_errors(tmp_path, capsys) -> None:
-    assert lb.main(["--generate-suite", "--suite", str(lb.SUITE_PATH)]) == 2
+    assert lb.main(["--generate-suite", "--suite", str(suite_mod.SUITE_PATH)]) == 2
     assert lb.main(["--quick", "--no-train", "--policy", "oops", "--out", str(tmp_path),
                     "--no-progress"]) == 2
     assert "NAME=SPEC" in capsys.readouterr().err

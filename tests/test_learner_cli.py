@@ -15,8 +15,10 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
 torch.set_num_threads(1)
 
-from arm_env.train import bc, ppo  # noqa: E402
+from arm_env.train import bc, figures, policies, ppo, reports  # noqa: E402
 from arm_env.train import leaderboard as lb  # noqa: E402
+from arm_env.train import records as records_mod  # noqa: E402
+from arm_env.train import suite as suite_mod  # noqa: E402
 
 
 def _refused(main, argv: list[str], capsys) -> str:
@@ -181,11 +183,11 @@ def test_leaderboard_missing_files_are_one_line(tmp_path: Path, capsys) -> None:
     assert not (tmp_path / "out").exists()
 
 
-def _synthetic_run() -> tuple[list[dict], dict, list[lb.PolicyEntry], dict]:
+def _synthetic_run() -> tuple[list[dict], dict, list[policies.PolicyEntry], dict]:
     """Records of two policies on the quick suite (no evaluation: made-up numbers)."""
-    suite = lb.load_suite(quick=True)
+    suite = suite_mod.load_suite(quick=True)
     rng = np.random.default_rng(0)
-    entries = [lb.PolicyEntry(n, lambda env: None, "state", None, f"{n} row")
+    entries = [policies.PolicyEntry(n, lambda env: None, "state", None, f"{n} row")
                for n in ("zero", "mine")]
     records, refs = [], {}
     for ep in suite["episodes"]:
@@ -205,14 +207,15 @@ def _synthetic_run() -> tuple[list[dict], dict, list[lb.PolicyEntry], dict]:
 def test_records_round_trip_and_redraw(tmp_path: Path) -> None:
     records, refs, entries, suite = _synthetic_run()
     run = {"command": "test", "work": str(tmp_path / "work"), "training": {}}
-    lb._save_records(tmp_path / "work" / lb.RECORDS_FILE, records, refs, entries, suite, run)
-    loaded = lb.load_records(tmp_path / "work" / lb.RECORDS_FILE)
+    path = tmp_path / "work" / records_mod.RECORDS_FILE
+    records_mod.save_records(path, records, refs, entries, suite, run)
+    loaded = records_mod.load_records(path)
     assert len(loaded["records"]) == len(records)
     for a, b in zip(loaded["records"], records, strict=True):
         np.testing.assert_array_equal(a["path"], b["path"])
         assert {k: v for k, v in a.items() if k not in ("path", "distance")} == \
             {k: v for k, v in b.items() if k not in ("path", "distance")}
-    direct = lb.write_reports(records, refs, entries, suite, tmp_path / "a", run)
+    direct = reports.write_reports(records, refs, entries, suite, tmp_path / "a", run)
     redrawn = lb.redraw(tmp_path / "work", tmp_path / "b")
     assert direct["md"].read_text() == redrawn["md"].read_text()
     assert direct["csv"].read_text() == redrawn["csv"].read_text()
@@ -223,7 +226,7 @@ def test_reports_failure_mid_write_leaves_the_old_reports(tmp_path: Path, monkey
     out = tmp_path / "results"
     out.mkdir()
     (out / "reproduction.md").write_text("another command's file")
-    lb.write_reports(records, refs, entries, suite, out, {"command": "first"})
+    reports.write_reports(records, refs, entries, suite, out, {"command": "first"})
     (out / "leaderboard_ppo_curves.png").write_bytes(b"an older run's curves")
     before = _tree(out)
     records[0]["return"] += 1.0  # a new run with other numbers
@@ -231,13 +234,13 @@ def test_reports_failure_mid_write_leaves_the_old_reports(tmp_path: Path, monkey
     def boom(*args, **kwargs):  # after the tables and the paths figure are written
         raise RuntimeError("fault while drawing scores")
 
-    monkeypatch.setattr(lb, "plot_scores", boom)
+    monkeypatch.setattr(figures, "plot_scores", boom)
     with pytest.raises(RuntimeError, match="fault while drawing"):
-        lb.write_reports(records, refs, entries, suite, out, {"command": "second"})
+        reports.write_reports(records, refs, entries, suite, out, {"command": "second"})
     assert _tree(out) == before
     assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no staging folder left
     monkeypatch.undo()
-    lb.write_reports(records, refs, entries, suite, out, {"command": "second"})
+    reports.write_reports(records, refs, entries, suite, out, {"command": "second"})
     after = _tree(out)
     assert "second" in (out / "leaderboard.md").read_text()
     assert "leaderboard_ppo_curves.png" not in after  # the older run's figure is not kept

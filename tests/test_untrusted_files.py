@@ -24,7 +24,9 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
 torch.set_num_threads(1)
 
+from arm_env.train import evaluation, policies  # noqa: E402
 from arm_env.train import leaderboard as lb  # noqa: E402
+from arm_env.train import suite as suite_mod  # noqa: E402
 from arm_env.train.bc import BCPolicy, build_mlp  # noqa: E402
 from arm_env.train.common import ENV_ID, make_env  # noqa: E402
 from arm_env.train.ppo import (  # noqa: E402
@@ -176,21 +178,21 @@ def sac_zip(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_sac_model_is_detected_and_scored_by_the_leaderboard(sac_zip: Path) -> None:
     assert detect_algorithm(read_sb3_data(sac_zip)) == "SAC"
     with pytest.warns(MissingNormalizationWarning, match="if it was trained with them"):
-        entry = lb.entry_from_spec("sac", str(sac_zip))
+        entry = policies.entry_from_spec("sac", str(sac_zip))
     assert entry.observation == "goal" and "SB3 SAC model" in entry.description
-    suite = lb.load_suite(quick=True)
-    task = lb.task_from_dict(suite["episodes"][0]["task"])
-    res = lb.run_episode(entry, task, 0, "nominal", suite["env"])
+    suite = suite_mod.load_suite(quick=True)
+    task = suite_mod.task_from_dict(suite["episodes"][0]["task"])
+    res = evaluation.run_episode(entry, task, 0, "nominal", suite["env"])
     assert np.isfinite(res["return"]) and res["path"].shape == (101, 2)
     # the zero policy's return differs: the SAC actions were really applied
-    zero = lb.run_episode(lb.builtin_entries()[0], task, 0, "nominal", suite["env"])
+    zero = evaluation.run_episode(policies.builtin_entries()[0], task, 0, "nominal", suite["env"])
     assert res["return"] != pytest.approx(zero["return"])
     # ALGO:path names the algorithm; a wrong one is a clear error
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # vecnormalize="none": no warning
-        assert lb.entry_from_spec("sac", f"SAC:{sac_zip}", "none").observation == "goal"
+        assert policies.entry_from_spec("sac", f"SAC:{sac_zip}", "none").observation == "goal"
     with pytest.raises(ValueError, match=r"policy p: cannot load SB3 model .*sac\.zip as PPO"):
-        lb.entry_from_spec("p", f"PPO:{sac_zip}", "none")
+        policies.entry_from_spec("p", f"PPO:{sac_zip}", "none")
 
 
 @pytest.mark.parametrize("algo", ["PPO", "A2C", "TD3"])
