@@ -1,24 +1,70 @@
-"""Throughput of ArmHoldingRod-v0 against Acrobot-v1, and of the native vector env.
+"""Throughput of ArmHoldingRod-v0 against Acrobot-v1, of the native vector env, and of a JAX
+``jit(vmap)`` of the same step and reward, on one thread.
 
-Usage: ``python benchmarks/env_throughput.py [--seconds 2]``. Single environments are built
-with ``gym.make`` (default wrappers) and stepped with pre-sampled actions; episodes are reset
-when they end. Targets: single env >= 2x Acrobot-v1; 1024 vector envs > 2,000,000
-transitions/s.
+Usage: ``python benchmarks/env_throughput.py [--seconds 1] [--repeats 3] [--out PATH]``
+(from the repository root; the report goes to ``results/env_throughput.md``, ``--out ''``
+prints only).
+
+* Single environments are built with ``gym.make`` (default wrappers) and stepped with
+  pre-sampled actions; episodes are reset when they end. Target: >= 2x Acrobot-v1.
+* The vector env (``gym.make_vec(..., vectorization_mode="vector_entry_point")``, default task,
+  horizon 1000 steps, autoresets included) at 1, 64, 1024 and 4096 envs. Its time per call at
+  1 env is the per-call overhead. Targets: overhead <= 20 us; 1024 envs > 2,000,000
+  transitions/s.
+* JAX peer (skipped when jax is not installed): ``jit(vmap(step))`` of the Euler step (3.4)
+  and the reward of the running cost and effort (3.5), traced from the package's own kernels
+  (:func:`arm_env.dynamics._accel_kernel`, :func:`arm_env.costs._cost_kernel`) with
+  ``jax.numpy`` in place of numpy, float64, state kept on the device. Its numbers are checked
+  against the vector env's rewards and states before it is timed. Target: the vector env >=
+  1.5x at 64, 1024 and 4096 envs.
+* Compute bound: a compiled loop over 4096 states that does only the arithmetic of one
+  transition (the step (3.4), the gripper (2.1) of the new state for the infos, the twist and
+  effort terms of the reward: 12 sin/cos and ~130 flops), in ns per transition. Target: the
+  vector env at 4096 envs reaches at least half of it.
+
+Everything runs on one thread: ``NUMBA_NUM_THREADS=1`` and XLA's CPU client without its
+thread pool are set before numba and jax are imported; the JAX column prints its CPU time
+over wall time to show it. Each repeat measures the vector env and its JAX peer side by side;
+ratios are formed within a repeat and reported as ranges over the repeats. A target is MET
+when every repeat meets it, "MET (median)" when the median repeat does.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
+import types
+from collections.abc import Callable
+from pathlib import Path
 
-import gymnasium as gym
-import numpy as np
+# one thread, before numba and jax are imported
+os.environ["NUMBA_NUM_THREADS"] = "1"
+os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
+                           " --xla_cpu_multi_thread_eigen=false"
+                           " intra_op_parallelism_threads=1").strip()
 
-import arm_env  # noqa: F401  (registers ArmHoldingRod-v0)
-from arm_env._jit import HAVE_NUMBA
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+
+import arm_env  # noqa: E402,F401  (registers ArmHoldingRod-v0)
+from arm_env import costs, dynamics  # noqa: E402
+from arm_env._jit import HAVE_NUMBA, njit  # noqa: E402
+from arm_env.tasks import make_task  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from report import tee_report  # noqa: E402
+
+SIZES = (1, 64, 1024, 4096)
+JAX_SIZES = (64, 1024, 4096)
+OVERHEAD_TARGET_US = 20.0
+JAX_RATIO_TARGET = 1.5
+BOUND_FRACTION_TARGET = 0.5
+BOUND_N = 4096
 
 
+# ---------------------------------------------------------------------------- single env
 def single_env_steps_per_s(env_id: str, seconds: float, **kwargs) -> float:
     env = gym.make(env_id, **kwargs)
     env.reset(seed=0)
@@ -39,45 +85,251 @@ def single_env_steps_per_s(env_id: str, seconds: float, **kwargs) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def vector_transitions_per_s(num_envs: int, seconds: float) -> float:
+# ---------------------------------------------------------------------------- vector env
+def _actions(num_envs: int) -> np.ndarray:
+    batches = int(np.clip(65536 // num_envs, 8, 64))
+    return np.random.default_rng(0).uniform(-100.0, 100.0, (batches, num_envs, 3))
+
+
+def make_vector(num_envs: int):
     env = gym.make_vec("ArmHoldingRod-v0", num_envs=num_envs,
                        vectorization_mode="vector_entry_point")
     env.reset(seed=0)
-    rng = np.random.default_rng(0)
-    actions = rng.uniform(-100.0, 100.0, (64, num_envs, 3))
+    actions = _actions(num_envs)
     for a in actions[:5]:
         env.step(a)
+    return env, actions
+
+
+def vector_transitions_per_s(env, actions: np.ndarray, seconds: float) -> float:
+    step = env.step
     steps, start = 0, time.perf_counter()
     while time.perf_counter() - start < seconds:
         for a in actions:
-            env.step(a)
+            step(a)
         steps += len(actions)
-    return steps * num_envs / (time.perf_counter() - start)
+    return steps * actions.shape[1] / (time.perf_counter() - start)
+
+
+# ---------------------------------------------------------------------------- JAX peer
+def _with_numpy(module: types.ModuleType, namespace: object) -> dict:
+    """The functions of ``module`` re-bound to globals where ``np`` is ``namespace``."""
+    glb = dict(vars(module))
+    glb["np"] = namespace
+    for name, obj in vars(module).items():
+        if isinstance(obj, types.FunctionType) and obj.__module__ == module.__name__:
+            glb[name] = types.FunctionType(obj.__code__, glb, name, obj.__defaults__,
+                                           obj.__closure__)
+    return glb
+
+
+def jax_step_factory(num_envs: int) -> tuple[Callable, Callable, Callable] | str:
+    """``(step, to_device, block)`` of the JAX peer, or why there is none."""
+    try:
+        import jax
+        import jax.numpy as jnp
+    except ImportError:
+        return "jax not installed (pip install jax)"
+    jax.config.update("jax_enable_x64", True)
+    env = gym.make_vec("ArmHoldingRod-v0", num_envs=num_envs,
+                       vectorization_mode="vector_entry_point").unwrapped
+    task, params = make_task("reach_point", env.params), env.params
+    dyn = _with_numpy(dynamics, jnp)
+    cst = _with_numpy(costs, jnp)
+    accel, cost_kernel = dyn["_accel_kernel"], cst["_cost_kernel"]
+    k = tuple(float(v) for v in params.constants)
+    dt, w2 = float(params.dt), float(task.w2)
+    spec = np.array(task.running_spec)
+
+    def one(x, u):
+        a0, a1, a2 = accel(x, k)[:3]
+        new = x + dt * jnp.stack([x[3], x[4], x[5], a0, a1, a2, u[0], u[1], u[2]])
+        running = cost_kernel(x, spec, 1.0, k, 0, False, None, None) * dt
+        effort = w2 * jnp.sum(u * u) * dt
+        return new, -(running + effort)
+
+    step = jax.jit(jax.vmap(one))
+    # same numbers as the vector env (one step from its start, then one more)
+    obs, _ = env.reset(seed=0)
+    U = np.random.default_rng(1).uniform(-100.0, 100.0, (2, num_envs, 3))
+    X = jnp.asarray(obs)
+    for u in U:
+        obs, rewards, *_ = env.step(u)
+        X, r = step(X, jnp.asarray(u))
+        if not (np.allclose(np.asarray(X), obs, rtol=1e-12, atol=1e-12)
+                and np.allclose(np.asarray(r), rewards, rtol=1e-12, atol=1e-15)):
+            return "the JAX step differs from the vector env's; not timed"
+    return step, jnp.asarray, lambda x: x.block_until_ready()
+
+
+def jax_transitions_per_s(peer, actions: np.ndarray, seconds: float) -> tuple[float, float]:
+    """Transitions/s and CPU time over wall time of the JAX peer."""
+    step, to_device, block = peer
+    n = actions.shape[1]
+    U = [to_device(a) for a in actions]
+    X = to_device(np.tile(np.array([-1.4, -1.4, -1.4, 0, 0, 0, 0, 0, 0.0]), (n, 1)))
+    for u in U[:5]:
+        X, r = step(X, u)
+    block(X)
+    steps, start, cpu = 0, time.perf_counter(), time.process_time()
+    while time.perf_counter() - start < seconds:
+        for u in U:
+            X, r = step(X, u)
+        block(X)
+        steps += len(U)
+    wall = time.perf_counter() - start
+    return steps * n / wall, (time.process_time() - cpu) / wall
+
+
+# ---------------------------------------------------------------------------- compute bound
+@njit(cache=False, _nrt=False)  # no reference counting of the row views
+def _bound_kernel(X, U, k, dt, w2, w_twist, out, reps):  # pragma: no cover - compiled
+    acc = 0.0
+    for _ in range(reps):
+        for i in range(X.shape[0]):
+            x, u, o = X[i], U[i], out[i]
+            a0, a1, a2 = dynamics._accel_kernel(x, k)[:3]
+            o[0], o[1], o[2] = x[0] + dt * x[3], x[1] + dt * x[4], x[2] + dt * x[5]
+            o[3], o[4], o[5] = x[3] + dt * a0, x[4] + dt * a1, x[5] + dt * a2
+            o[6], o[7], o[8] = x[6] + dt * u[0], x[7] + dt * u[1], x[8] + dt * u[2]
+            gx, gy = dynamics._gripper_kernel(o, k)
+            t0, t1, t2 = x[0], x[1], x[2]
+            twist = t0 * t0 + (t1 - t0) * (t1 - t0) + (t2 - t1) * (t2 - t1)
+            acc += gx + gy + (w_twist * twist + w2 * (u[0] * u[0] + u[1] * u[1]
+                                                      + u[2] * u[2])) * dt
+    return acc
+
+
+def compute_bound_ns(seconds: float) -> float:
+    """ns per transition of :func:`_bound_kernel` over :data:`BOUND_N` states, averaged over
+    ``seconds`` as the vector env's rate is."""
+    rng = np.random.default_rng(0)
+    X = np.tile(np.array([-1.4, -1.4, -1.4, 0, 0, 0, 0, 0, 0.0]), (BOUND_N, 1))
+    X += rng.normal(0.0, 0.3, X.shape)
+    U = rng.uniform(-100.0, 100.0, (BOUND_N, 3))
+    out = np.empty_like(X)
+    k, dt = arm_env.ArmParams().constants, 1e-3
+    _bound_kernel(X, U, k, dt, 1e-2, 1e-5, out, 1)
+    reps, calls = 16, 0
+    start = time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        _bound_kernel(X, U, k, dt, 1e-2, 1e-5, out, reps)
+        calls += 1
+    return (time.perf_counter() - start) / (calls * reps * BOUND_N) * 1e9
+
+
+# ---------------------------------------------------------------------------- report
+def _range(values: list[float], fmt: str) -> str:
+    lo, hi = min(values), max(values)
+    return format(lo, fmt) if format(lo, fmt) == format(hi, fmt) else \
+        f"{format(lo, fmt)}-{format(hi, fmt)}"
+
+
+def _verdict(values: list[float], ok: Callable[[float], bool]) -> str:
+    if all(ok(v) for v in values):
+        return "MET"
+    if ok(float(np.median(values))):
+        return f"MET (median; {sum(ok(v) for v in values)}/{len(values)} repeats)"
+    return "NOT MET"
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--seconds", type=float, default=2.0, help="time per measurement [s]")
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seconds", type=float, default=1.0, help="time per measurement [s]")
+    parser.add_argument("--repeats", type=int, default=3, help="side-by-side repeats")
+    parser.add_argument("--out", default="results/env_throughput.md",
+                        help="Markdown report ('' to print only)")
     args = parser.parse_args()
-    print(f"numba: {HAVE_NUMBA}, cpus: {os.cpu_count()}")
-    acro = single_env_steps_per_s("Acrobot-v1", args.seconds)
-    ours = single_env_steps_per_s("ArmHoldingRod-v0", args.seconds)
-    obst = single_env_steps_per_s("ArmHoldingRod-v0", args.seconds, task="obstacle")
-    rows = [
-        ("Acrobot-v1 (gym.make)", acro, "", ""),
-        ("ArmHoldingRod-v0 (gym.make)", ours, f"{ours / acro:.2f}x",
-         "met" if ours >= 2 * acro else "NOT met (>= 2x Acrobot)"),
-        ("ArmHoldingRod-v0 task=obstacle", obst, f"{obst / acro:.2f}x", "(no target)"),
-    ]
-    for n in (1, 64, 1024):
-        rate = vector_transitions_per_s(n, args.seconds)
-        target = ""
-        if n == 1024:
-            target = "met" if rate > 2e6 else "NOT met (> 2,000,000/s)"
-        rows.append((f"vector env, {n} envs", rate, f"{rate / acro:.1f}x", target))
-    print(f"{'environment':34s} {'steps/s':>14s} {'vs Acrobot':>11s}  target")
-    for name, rate, ratio, target in rows:
-        print(f"{name:34s} {rate:14,.0f} {ratio:>11s}  {target}")
+    with tee_report(args.out or None, "Environment throughput"):
+        run(args.seconds, args.repeats)
+
+
+def run(seconds: float, repeats: int) -> None:
+    print(f"numba: {HAVE_NUMBA}, cpus: {os.cpu_count()}, NUMBA_NUM_THREADS=1, "
+          f"{repeats} repeats of {seconds:g} s per measurement\n")
+    print("## Single environment\n")
+    acro = single_env_steps_per_s("Acrobot-v1", 2 * seconds)
+    ours = single_env_steps_per_s("ArmHoldingRod-v0", 2 * seconds)
+    obst = single_env_steps_per_s("ArmHoldingRod-v0", 2 * seconds, task="obstacle")
+    print("```")
+    print(f"{'environment':34s} {'steps/s':>12s} {'vs Acrobot':>11s}  target")
+    print(f"{'Acrobot-v1 (gym.make)':34s} {acro:12,.0f}")
+    print(f"{'ArmHoldingRod-v0 (gym.make)':34s} {ours:12,.0f} {ours / acro:10.2f}x  "
+          f"{'MET' if ours >= 2 * acro else 'NOT MET'} (>= 2x Acrobot)")
+    print(f"{'ArmHoldingRod-v0 task=obstacle':34s} {obst:12,.0f} {obst / acro:10.2f}x")
+    print("```\n")
+
+    envs = {n: make_vector(n) for n in SIZES}
+    peers: dict[int, object] = {}
+    why_no_jax = ""
+    for n in JAX_SIZES:
+        peer = jax_step_factory(n)
+        if isinstance(peer, str):
+            why_no_jax = peer
+            peers = {}
+            break
+        peers[n] = peer
+    ours_r: dict[int, list[float]] = {n: [] for n in SIZES}
+    jax_r: dict[int, list[float]] = {n: [] for n in peers}
+    jax_cpu: dict[int, list[float]] = {n: [] for n in peers}
+    bound: list[float] = []
+    for _ in range(repeats):
+        for n in SIZES:
+            env, actions = envs[n]
+            ours_r[n].append(vector_transitions_per_s(env, actions, seconds))
+            if n in peers:
+                rate, cpu = jax_transitions_per_s(peers[n], actions, seconds)
+                jax_r[n].append(rate)
+                jax_cpu[n].append(cpu)
+        bound.append(compute_bound_ns(seconds))
+
+    print("## Vector env (1 thread)\n")
+    print("```")
+    print(f"{'envs':>5s} {'us/step':>13s} {'transitions/s':>23s} {'ns/transition':>14s} "
+          f"{'JAX jit(vmap) /s':>23s} {'JAX cpu/wall':>12s} {'vs JAX':>11s}")
+    ratios: dict[int, list[float]] = {}
+    for n in SIZES:
+        rates = ours_r[n]
+        us = [n / r * 1e6 for r in rates]
+        ns = [1e9 / r for r in rates]
+        line = (f"{n:5d} {_range(us, '.1f'):>13s} {_range(rates, ',.0f'):>23s} "
+                f"{_range(ns, '.0f'):>14s}")
+        if n in jax_r:
+            ratios[n] = [a / b for a, b in zip(rates, jax_r[n])]
+            line += (f" {_range(jax_r[n], ',.0f'):>23s} {_range(jax_cpu[n], '.2f'):>12s} "
+                     f"{_range(ratios[n], '.2f') + 'x':>11s}")
+        print(line)
+    print("```\n")
+    if why_no_jax:
+        print(f"JAX column skipped: {why_no_jax}.\n")
+    fractions = [b / (1e9 / r) for b, r in zip(bound, ours_r[BOUND_N])]
+    print(f"Compute bound (compiled loop of the arithmetic only, {BOUND_N} states): "
+          f"{_range(bound, '.1f')} ns per transition; the vector env at {BOUND_N} envs "
+          f"reaches {_range(fractions, '.2f')} of it.\n")
+
+    print("## Targets\n")
+    overhead = [1e6 / r for r in ours_r[1]]
+    rows = [(f"per-call overhead (1 env) <= {OVERHEAD_TARGET_US:g} us",
+             f"{_range(overhead, '.1f')} us",
+             _verdict(overhead, lambda v: v <= OVERHEAD_TARGET_US))]
+    for n in JAX_SIZES:
+        if n in ratios:
+            rows.append((f"{n} envs >= {JAX_RATIO_TARGET:g}x JAX jit(vmap)",
+                         f"{_range(ratios[n], '.2f')}x",
+                         _verdict(ratios[n], lambda v: v >= JAX_RATIO_TARGET)))
+        else:
+            rows.append((f"{n} envs >= {JAX_RATIO_TARGET:g}x JAX jit(vmap)", "-",
+                         "not measured (no JAX)"))
+    rows.append((f"{BOUND_N} envs >= {BOUND_FRACTION_TARGET:g} of the compute bound",
+                 _range(fractions, ".2f"),
+                 _verdict(fractions, lambda v: v >= BOUND_FRACTION_TARGET)))
+    rows.append(("1024 envs > 2,000,000 transitions/s", _range(ours_r[1024], ",.0f"),
+                 _verdict(ours_r[1024], lambda v: v > 2e6)))
+    print("| target | measured | verdict |\n|---|---|---|")
+    for target, value, verdict in rows:
+        print(f"| {target} | {value} | {verdict} |")
+    print()
 
 
 if __name__ == "__main__":

@@ -119,29 +119,122 @@ def test_divergence_in_batch() -> None:
     assert not terminated[1]
 
 
-def test_numpy_path_matches_numba() -> None:
-    from arm_env.vector_env import _batch_step_numpy, batch_step_kernel
+def _kernel_inputs(n: int = 16):
+    """A batch with mixed tasks, rows at the horizon, a diverging row and a skipped row."""
+    from arm_env import batch_kernels as bk
 
-    kernel = batch_step_kernel(parallel=False)
-    if kernel is None:
-        pytest.skip("numba not installed")
-    vec = ArmHoldingRodVectorEnv(num_envs=16)
-    vec.reset(seed=0)
+    vec = ArmHoldingRodVectorEnv(num_envs=n, observation="goal", divergence_limit=50.0)
+    names = ["obstacle", "reach_point", "reach_speed", "reach_state"]
+    vec.reset(seed=0, options={"task": [names[i % 4] for i in range(n)]})
     rng = np.random.default_rng(0)
-    X = vec._X + rng.normal(0, 0.5, (16, 9))
-    U = rng.uniform(-100, 100, (16, 3))
-    k, dt = vec.params.constants, vec.params.dt
-    out_a, out_b = np.empty((16, 9)), np.empty((16, 9))
-    div_a, div_b = np.zeros(16, bool), np.zeros(16, bool)
-    g_a, g_b = np.empty((16, 2)), np.empty((16, 2))
-    assert kernel(X, U, k, dt, 1e3, 1e6, True, out_a, div_a, g_a) == -1
-    assert _batch_step_numpy(X, U, k, dt, 1e3, 1e6, True, out_b, div_b, g_b, vec.params) == -1
-    np.testing.assert_allclose(out_a, out_b, rtol=1e-13, atol=1e-13)
-    np.testing.assert_array_equal(div_a, div_b)
-    np.testing.assert_allclose(g_a, g_b, rtol=1e-13, atol=1e-13)
-    U[5, 1] = np.nan
-    assert kernel(X, U, k, dt, 1e3, 1e6, True, out_a, div_a, g_a) == 5
-    assert _batch_step_numpy(X, U, k, dt, 1e3, 1e6, True, out_b, div_b, g_b, vec.params) == 5
+    X = vec._X + rng.normal(0, 0.5, (n, 9))
+    X[3, 3] = 49.99  # diverges (|dtheta| > 50 after the step)
+    count = np.zeros(n, dtype=np.int64)
+    count[[2, 7, 9]] = vec.params.n_steps - 1  # reach the horizon
+    done = np.zeros(n, dtype=np.bool_)
+    done[4] = True  # a next-step autoreset row: not stepped
+    U = rng.uniform(-100, 100, (n, 3))
+    c = vec._consts
+    outputs = (np.full((n, 17), np.nan), np.full((bk.N_REAL, n), np.nan),
+               np.zeros((bk.N_FLAGS, n), bool), np.full(n, -1), np.full((n, 2), np.nan),
+               np.zeros((9, n), bool))
+    return vec, [X, U, count, vec._rows.copy(), done, *c, *outputs, np.zeros((10, 9))]
+
+
+def _copies(args):
+    return [a.copy() if isinstance(a, np.ndarray) else a for a in args]
+
+
+def test_numpy_path_matches_numba() -> None:
+    from arm_env import batch_kernels as bk
+
+    if not bk.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    vec, args = _kernel_inputs()
+    a, b = _copies(args), _copies(args)
+    assert bk.step_rows(*a) == bk._step_numpy(*b) == 4  # three at the horizon, one diverged
+    for x, y, name in zip(a, b, ["X", "U", "count", "rows", "done", *"k dt bound limit "
+                                 "penalty n_steps goal".split(), "obs", "real", "flags",
+                                 "steps", "gripper", "masks", "scratch"]):
+        if isinstance(x, np.ndarray):
+            np.testing.assert_allclose(x.astype(float), y.astype(float), rtol=1e-13,
+                                       atol=1e-13, err_msg=name)
+    real, flags = a[13], a[14]
+    assert flags[bk.DIVERGED, 3] and flags[bk.TERMINATED, [2, 3, 7, 9]].all()
+    assert real[bk.COST_TERMINAL, 3] > vec.divergence_penalty and np.isnan(real[:, 4]).all()
+    np.testing.assert_array_equal(a[0][3], args[0][3])  # the diverged row keeps its state
+    # fill of the skipped row, both ways
+    idx = np.array([4])
+    bk.fill_rows(idx, a[0], a[2], a[3], *vec._consts, *a[12:17], True)
+    bk._fill_numpy(idx, b[0], b[2], b[3], *vec._consts, *b[12:17], True)
+    for x, y in zip(a[12:17], b[12:17]):
+        np.testing.assert_allclose(x.astype(float), y.astype(float), rtol=1e-13, atol=1e-13)
+    assert not np.isnan(a[13][:, 4]).any()
+    # a bad action: reported by both, nothing changed
+    for bad in (np.nan, 2e3):
+        a, b = _copies(args), _copies(args)
+        a[1][5, 1] = b[1][5, 1] = bad
+        assert bk.step_rows(*a) == bk._step_numpy(*b) == -6
+        np.testing.assert_array_equal(a[0], args[0])
+        np.testing.assert_array_equal(a[2], args[2])
+    a = _copies(args)
+    a[1][4, 0] = np.nan  # the skipped row's action is not checked
+    assert bk.step_rows(*a) == 4
+
+
+def test_parallel_kernel_matches_serial() -> None:
+    from arm_env import batch_kernels as bk
+
+    if not bk.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    _, args = _kernel_inputs()
+    a, b = _copies(args), _copies(args)
+    assert bk.step_rows(*a) == bk.step_rows_parallel(*b)
+    for x, y in zip(a, b):
+        if isinstance(x, np.ndarray):
+            np.testing.assert_array_equal(x, y)
+
+
+def test_numpy_twin_matches_single_envs(monkeypatch) -> None:
+    """The whole vector env on the batched-numpy twins (as without numba) == single envs."""
+    from arm_env import batch_kernels as bk
+
+    monkeypatch.setattr(bk, "step_rows", bk._step_numpy)
+    monkeypatch.setattr(bk, "fill_rows", bk._fill_numpy)
+    for mode in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+        test_matches_single_envs_across_autoreset(
+            mode, {"task": "obstacle", "random_task": True, "observation": "goal"})
+
+
+def test_every_returned_array_is_new() -> None:
+    vec = ArmHoldingRodVectorEnv(num_envs=2, horizon=0.003)
+    first = vec.reset(seed=0)
+    kept = [first]
+    for _ in range(5):  # through an episode end and its autoreset
+        kept.append(vec.step(np.ones((2, 3))))
+    snapshots = [[np.copy(v) for v in _arrays(out)] for out in kept]
+    vec.step(np.ones((2, 3)))
+    for out, snap in zip(kept, snapshots):
+        for v, s in zip(_arrays(out), snap):
+            np.testing.assert_array_equal(v, s)
+
+
+def _arrays(out) -> list:
+    info = out[-1]
+    return [a for a in out[:-1]] + [info[k] for k in sorted(info)]
+
+
+def test_observation_dtypes_and_info_keys_as_single_env() -> None:
+    vec = ArmHoldingRodVectorEnv(num_envs=3, observation="goal")
+    obs, info = vec.reset(seed=0)
+    env = gym.make(ENV_ID, observation="goal")
+    obs1, info1 = env.reset(seed=0)
+    assert obs.dtype == obs1.dtype == np.float64 and obs.shape == (3, 17)
+    assert set(info) == set(info1) | {"_" + k for k in info1}
+    out = vec.step(np.zeros((3, 3)))
+    assert out[1].dtype == np.float64 and out[2].dtype == out[3].dtype == np.bool_
+    assert out[4]["step"].dtype == np.int64 and out[4]["gripper"].shape == (3, 2)
+    assert vec.observation_space.contains(out[0])
 
 
 def test_rgb_render() -> None:
