@@ -1,5 +1,8 @@
 """Drawing of the arm (segment end points (2.1)), the gripper's trail, the target and the obstacle.
 
+Colours and the velocity arrow's length come from :mod:`arm_env.scene`, which the matplotlib
+figures (:func:`arm_env.baselines.plots.draw_scene`) use too.
+
 pygame-ce is imported lazily, on the first drawn frame; without it rendering raises
 :class:`gymnasium.error.DependencyNotInstalled` (``pip install arm-holding-rod[render]``).
 ``"rgb_array"`` draws on an off-screen ``pygame.Surface`` and never opens a window (nor
@@ -15,15 +18,21 @@ from gymnasium.error import DependencyNotInstalled
 
 from arm_env.dynamics import joint_positions
 from arm_env.params import ArmParams
+from arm_env.scene import (
+    JOINT,
+    OBSTACLE,
+    SEGMENT_COLOURS,
+    TARGET,
+    TRAIL,
+    VELOCITY,
+    VELOCITY_ARROW_S,
+)
+
+__all__ = ["ArmRenderer", "JOINT", "OBSTACLE", "SEGMENT_COLOURS", "TARGET", "TRAIL",
+           "VELOCITY"]
 
 BACKGROUND = (255, 255, 255)
 GROUND = (200, 200, 200)
-SEGMENT_COLOURS = ((40, 70, 160), (60, 130, 200), (150, 90, 40))  # upper arm, forearm, rod
-JOINT = (30, 30, 30)
-TRAIL = (120, 120, 120)
-TARGET = (220, 30, 30)
-VELOCITY = (240, 140, 0)
-OBSTACLE = (60, 170, 80)
 TARGET_RADIUS_PX = 8
 MAX_TRAIL = 5000
 
@@ -94,7 +103,7 @@ class ArmRenderer:
         target = task.target_point
         pygame.draw.circle(surf, TARGET, w2p(target), TARGET_RADIUS_PX)
         if task.target_velocity is not None:
-            v = np.asarray(task.target_velocity) * 0.25  # 0.25 s of travel
+            v = np.asarray(task.target_velocity) * VELOCITY_ARROW_S
             pygame.draw.line(surf, VELOCITY, w2p(target), w2p(np.asarray(target) + v), 3)
         if len(self.trail) > 1:
             pygame.draw.lines(surf, TRAIL, False, [w2p(p) for p in self.trail], 1)

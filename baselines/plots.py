@@ -6,8 +6,11 @@ Small reusable pieces that draw on a given ``Axes``:
   thesis's Fig. 2-4 "positions at earlier times are shown paler");
 * :func:`draw_gripper_paths` — the gripper's path ``e^3(x^k)`` (2.1) at every iLQR iteration,
   earlier iterations paler (the right halves of Fig. 3, 4);
-* :func:`draw_target`, :func:`draw_obstacle`, :func:`draw_target_pose`, :func:`finish_axes`
-  (equal axes, labels in metres).
+* :func:`draw_scene` — the task's scene: obstacle disc, target with its velocity arrow and,
+  optionally, the reachable workspace; every matplotlib figure of the project draws its scene
+  with it (the thesis figures here, the leaderboard's paths in :mod:`arm_env.train.figures`),
+  in the colours the pygame frames use (:mod:`arm_env.scene`);
+* :func:`draw_target_pose`, :func:`finish_axes` (equal axes, labels in metres).
 
 and composite figures built from them: :func:`solution_figure` (left: poses of the final
 solution, right: gripper paths per iteration), :func:`free_fall_figure` (Fig. 2) and
@@ -23,21 +26,24 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib import colormaps
+from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.patches import Circle
+from matplotlib.patches import Circle, Patch
 from matplotlib.ticker import MaxNLocator
 
+from arm_env import scene
 from arm_env.atomic import atomic_write
 from arm_env.dynamics import gripper_position, joint_positions
 from arm_env.params import ArmParams
 
-SEGMENT_COLOURS = ("#28469f", "#3c82c8", "#965a28")  # upper arm, forearm, rod
-TARGET_COLOUR = "#d21e1e"
-OBSTACLE_COLOUR = "#3caa50"
+SEGMENT_COLOURS = tuple(scene.hex_colour(c) for c in scene.SEGMENT_COLOURS)
+TARGET_COLOUR = scene.hex_colour(scene.TARGET)
+VELOCITY_COLOUR = scene.hex_colour(scene.VELOCITY)
+OBSTACLE_COLOUR = scene.hex_colour(scene.OBSTACLE)
 PATH_CMAP = "Blues"
 DPI = 100
 
@@ -117,21 +123,69 @@ def draw_gripper_paths(ax: Axes, params: ArmParams, trajectories: Sequence[np.nd
         ax.plot(*e0, "o", color="k", ms=5, mfc="w", zorder=4)
 
 
-def draw_target(ax: Axes, point: Sequence[float], velocity: Sequence[float] | None = None,
-                scale: float = 0.3) -> None:
-    """The gripper target ``e_final`` as a red cross, with its velocity as an arrow."""
-    ax.plot(point[0], point[1], "x", color=TARGET_COLOUR, ms=10, mew=2.5, zorder=5)
-    if velocity is not None:
-        ax.annotate("", xy=(point[0] + scale * velocity[0], point[1] + scale * velocity[1]),
-                    xytext=(point[0], point[1]), zorder=5,
-                    arrowprops={"arrowstyle": "->", "color": TARGET_COLOUR, "lw": 1.8})
+def draw_scene(ax: Axes, target: Sequence[float] | None = None,
+               velocity: Sequence[float] | None = None,
+               obstacle: Sequence[float] | None = None, *,
+               workspace: float | None = None) -> list[np.ndarray]:
+    """The task's scene on ``ax``, in the colours of the pygame frames (:mod:`arm_env.scene`).
+
+    Args:
+        target: the gripper target ``e_final``, a red cross.
+        velocity: its target velocity, an arrow of the distance covered in
+            :data:`arm_env.scene.VELOCITY_ARROW_S`.
+        obstacle: ``(cx, cy, r)``, a translucent green disc.
+        workspace: radius of the reachable workspace (arm + rod length), a dashed grey circle
+            about the shoulder.
+
+    Returns:
+        points the axis limits must enclose.
+    """
+    if workspace is not None:
+        ax.add_patch(Circle((0.0, 0.0), workspace, fill=False, edgecolor="0.8", lw=0.8,
+                            ls="--", zorder=0))
+    if obstacle is not None:
+        cx, cy, r = obstacle
+        ax.add_patch(Circle((cx, cy), r, facecolor=to_rgba(OBSTACLE_COLOUR, 0.3),
+                            edgecolor=OBSTACLE_COLOUR, lw=1.5, zorder=1))
+    if target is not None:
+        ax.plot(target[0], target[1], "x", color=TARGET_COLOUR, ms=10, mew=2.5, zorder=5)
+        if velocity is not None:
+            tip = scene_points(target, velocity)[-1][0]
+            ax.annotate("", xy=tuple(tip), xytext=(target[0], target[1]), zorder=5,
+                        arrowprops={"arrowstyle": "->", "color": VELOCITY_COLOUR, "lw": 1.8})
+    return scene_points(target, velocity, obstacle)
 
 
-def draw_obstacle(ax: Axes, obstacle: Sequence[float]) -> None:
-    """The obstacle ``(cx, cy, r)`` as a translucent green disc."""
-    cx, cy, r = obstacle
-    ax.add_patch(Circle((cx, cy), r, facecolor=to_rgba(OBSTACLE_COLOUR, 0.3),
-                        edgecolor=OBSTACLE_COLOUR, lw=1.5, zorder=1))
+def scene_points(target: Sequence[float] | None = None,
+                 velocity: Sequence[float] | None = None,
+                 obstacle: Sequence[float] | None = None) -> list[np.ndarray]:
+    """Points the axis limits must enclose to show the target, the tip of its velocity arrow
+    and the whole obstacle (as :func:`draw_scene` draws them)."""
+    pts: list[np.ndarray] = []
+    if obstacle is not None:
+        cx, cy, r = obstacle
+        pts.append(np.array([[cx - r, cy - r], [cx + r, cy + r]]))
+    if target is not None:
+        point = np.asarray(target, dtype=float)
+        pts.append(point[None])
+        if velocity is not None:
+            pts.append((point + scene.VELOCITY_ARROW_S * np.asarray(velocity))[None])
+    return pts
+
+
+def scene_handles(target: bool = True, velocity: bool = False,
+                  obstacle: bool = False) -> list[Artist]:
+    """Legend entries for what :func:`draw_scene` drew."""
+    handles: list[Artist] = []
+    if target:
+        handles.append(Line2D([], [], color=TARGET_COLOUR, marker="x", mew=2, ls="",
+                              label="target"))
+    if velocity:
+        handles.append(Line2D([], [], color=VELOCITY_COLOUR, lw=1.8, label="target velocity"))
+    if obstacle:
+        handles.append(Patch(facecolor=to_rgba(OBSTACLE_COLOUR, 0.3), edgecolor=OBSTACLE_COLOUR,
+                             label="obstacle"))
+    return handles
 
 
 def finish_axes(ax: Axes, title: str | None = None, points: np.ndarray | None = None,
@@ -150,20 +204,6 @@ def finish_axes(ax: Axes, title: str | None = None, points: np.ndarray | None = 
     ax.set_ylabel("y [m]")
     if title:
         ax.set_title(title, fontsize=10)
-
-
-def _scene(ax: Axes, target: Sequence[float] | None, velocity: Sequence[float] | None,
-           obstacle: Sequence[float] | None) -> list[np.ndarray]:
-    """Target and obstacle on ``ax``; returns points the limits must enclose."""
-    pts: list[np.ndarray] = []
-    if obstacle is not None:
-        draw_obstacle(ax, obstacle)
-        cx, cy, r = obstacle
-        pts.append(np.array([[cx - r, cy - r], [cx + r, cy + r]]))
-    if target is not None:
-        draw_target(ax, target, velocity)
-        pts.append(np.asarray(target, dtype=float)[None])
-    return pts
 
 
 # --------------------------------------------------------------------------- composite figures
@@ -194,11 +234,7 @@ def solution_figure(params: ArmParams, states: np.ndarray, history: Sequence[np.
         pts.append(gripper_position(params, np.asarray(expert_states)))
     if target_state is not None:
         pts.append(joint_positions(params, np.asarray(target_state)))
-    if target is not None:
-        pts.append(np.asarray(target, dtype=float)[None])
-    if obstacle is not None:
-        cx, cy, r = obstacle
-        pts.append(np.array([[cx - r, cy - r], [cx + r, cy + r]]))
+    pts += scene_points(target, velocity, obstacle)
     allpts = np.concatenate(pts)
     width, height = np.ptp(allpts, axis=0) + 0.5
     panel_w = float(np.clip(4.4 * width / height, 4.0, 6.5))
@@ -207,13 +243,13 @@ def solution_figure(params: ArmParams, states: np.ndarray, history: Sequence[np.
     if target_state is not None:
         draw_target_pose(left, params, target_state)
     draw_arm_poses(left, params, states, n_poses)
-    _scene(left, target, velocity, obstacle)
+    draw_scene(left, target, velocity, obstacle)
     finish_axes(left, f"arm, t = 0 .. {params.horizon:g} s (earlier paler)", allpts)
     draw_gripper_paths(right, params, history)
     if expert_states is not None:
         e = gripper_position(params, np.asarray(expert_states))
         right.plot(e[:, 0], e[:, 1], color="tab:orange", lw=2, ls="--", zorder=4)
-    _scene(right, target, velocity, obstacle)
+    draw_scene(right, target, velocity, obstacle)
     finish_axes(right, f"gripper path, {len(history) - 1} iterations (earlier paler)", allpts)
     handles = [Line2D([], [], color=colormaps[PATH_CMAP](0.35), ls=":", label="initial"),
                Line2D([], [], color=colormaps[PATH_CMAP](0.7), label="iterations"),
@@ -221,9 +257,8 @@ def solution_figure(params: ArmParams, states: np.ndarray, history: Sequence[np.
                Line2D([], [], color="k", marker="o", mfc="w", ls="", label="start")]
     if expert_states is not None:
         handles.append(Line2D([], [], color="tab:orange", lw=2, ls="--", label=expert_label))
-    if target is not None:
-        handles.append(Line2D([], [], color=TARGET_COLOUR, marker="x", mew=2, ls="",
-                              label="target"))
+    handles += scene_handles(target is not None, velocity is not None and target is not None,
+                             obstacle is not None)
     right.legend(handles=handles, fontsize=8, loc="best", framealpha=0.85)
     if target_state is not None:
         left.legend(fontsize=8, loc="best", framealpha=0.85)

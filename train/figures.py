@@ -13,7 +13,7 @@ import numpy as np
 
 from arm_env.train.common import save_figure
 from arm_env.train.policies import PolicyEntry
-from arm_env.train.suite import task_from_dict
+from arm_env.train.suite import first_instances, suite_params, task_from_dict
 
 _ILQR_STYLES = {"ilqr-open": dict(color="#1f77b4", lw=4.0, alpha=0.35, ls="-"),
                 "ilqr-closed": dict(color="#1f77b4", lw=1.6, alpha=1.0, ls="--"),
@@ -51,20 +51,14 @@ def plot_paths(records: list[dict[str, Any]], suite: dict[str, Any], path: Path,
                names: Sequence[str] | None = None, track: str = "nominal") -> Path:
     """Gripper paths of every policy (but ``random``) on the first instance of each task.
 
-    One panel per task (3 per row), the reachable workspace (radius = arm + rod length) as
-    the axis limits, start (circle), target (star) and obstacle (grey disc); one shared legend.
+    One panel per task (3 per row) on the task's scene (:func:`arm_env.baselines.plots.
+    draw_scene`: target, velocity arrow, obstacle, the reachable workspace of radius arm + rod
+    length as the axis limits), the start as a circle; one shared legend.
     """
-    import matplotlib
+    from arm_env.baselines import plots
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from arm_env.params import ArmParams
-
-    firsts: dict[str, dict[str, Any]] = {}
-    for ep in suite["episodes"]:
-        firsts.setdefault(ep["task"]["name"], ep)
-    params = ArmParams(dt=suite["env"]["dt"], horizon=suite["env"]["horizon"])
+    firsts = first_instances(suite)
+    params = suite_params(suite)
     reach = float(sum(params.lengths))
     names = list(names) if names is not None else list(dict.fromkeys(
         r["policy"] for r in records))
@@ -73,13 +67,17 @@ def plot_paths(records: list[dict[str, Any]], suite: dict[str, Any], path: Path,
     n = len(firsts)
     cols = min(3, n)
     rows_ = -(-(n + 1) // cols)
-    fig, axes = plt.subplots(rows_, cols, figsize=(3.6 * cols, 3.6 * rows_),
-                             constrained_layout=True, squeeze=False)
-    flat = list(axes.flat)
+    fig = plots.new_figure((3.6 * cols, 3.6 * rows_))
+    fig.set_layout_engine("constrained")
+    flat = list(fig.subplots(rows_, cols, squeeze=False).flat)
     handles: dict[str, Any] = {}
+    drawn = {"velocity": False, "obstacle": False}
     for ax, (name, ep) in zip(flat, firsts.items()):
         task = task_from_dict(ep["task"], params)
-        ax.add_patch(plt.Circle((0, 0), reach, fill=False, color="0.8", lw=0.8, ls="--"))
+        plots.draw_scene(ax, task.target_point, task.target_velocity, task.obstacle,
+                         workspace=reach)
+        drawn["velocity"] |= task.target_velocity is not None
+        drawn["obstacle"] |= task.obstacle is not None
         by_policy = {r["policy"]: r for r in records
                      if r["track"] == track and r["episode"] == ep["id"]}
         start = None
@@ -87,19 +85,12 @@ def plot_paths(records: list[dict[str, Any]], suite: dict[str, Any], path: Path,
             r = by_policy.get(p)
             if r is None:
                 continue
-            (line,) = ax.plot(r["path"][:, 0], r["path"][:, 1], **styles[p],
-                              label=f"{p}")
+            (line,) = ax.plot(r["path"][:, 0], r["path"][:, 1], **styles[p], label=p)
             handles.setdefault(p, line)
             start = r["path"][0]
-        if task.obstacle is not None:
-            cx, cy, rad = task.obstacle
-            handles.setdefault("obstacle", ax.add_patch(
-                plt.Circle((cx, cy), rad, color="grey", alpha=0.45, label="obstacle")))
         if start is not None:
-            handles.setdefault("start", ax.plot(*start, "ko", ms=5, mfc="white",
+            handles.setdefault("start", ax.plot(*start, "ko", ms=5, mfc="white", zorder=6,
                                                 label="start")[0])
-        handles.setdefault("target", ax.plot(*task.target_point, "k*", ms=12,
-                                             label="target")[0])
         ax.set_title(f"{name} ({ep['id']})", fontsize=10)
         ax.set_xlim(-reach - 0.2, reach + 0.2)
         ax.set_ylim(-reach - 0.2, reach + 0.2)
@@ -108,14 +99,13 @@ def plot_paths(records: list[dict[str, Any]], suite: dict[str, Any], path: Path,
         ax.grid(alpha=0.3)
     for ax in flat[n:]:
         ax.axis("off")
+    for h in plots.scene_handles(True, drawn["velocity"], drawn["obstacle"]):
+        handles[h.get_label()] = h
     legend_ax = flat[n] if n < len(flat) else flat[-1]
     legend_ax.legend(list(handles.values()), list(handles), loc="center", fontsize=9,
                      frameon=False, title=f"gripper paths, {track} track\n(nominal iLQR "
                      "rows coincide)")
-    try:
-        return save_figure(fig, path, dpi=100)
-    finally:
-        plt.close(fig)
+    return save_figure(fig, path, dpi=100)
 
 
 def plot_scores(rows: list[dict[str, Any]], entries: Sequence[PolicyEntry], path: Path,
