@@ -11,6 +11,9 @@ import pytest
 from arm_env import ArmParams, make_task
 from arm_env.baselines import reproduce as rp
 from arm_env.baselines.ilqr import ILQRConfig, solve
+from arm_env.baselines.reproduction_markdown import render_markdown
+from arm_env.baselines.reproduction_notes import format_cm, format_cost
+from arm_env.baselines.reproduction_problems import POINT_FIGURES, QUICK_DT
 from arm_env.baselines.warm_start import warm_starts
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -55,7 +58,7 @@ def test_one_row_per_figure(quick: rp.Reproduction) -> None:
     for fig in ("3", "4", "5"):
         assert any("reach_state" in r for r in rows[fig])
     assert "14 from zeros" in rows["3"][0] and "4 from warm start" in rows["4"][0]
-    for fig, name in rp.POINT_FIGURES:
+    for fig, name in POINT_FIGURES:
         assert name in rows[fig][0]
     assert "## Discrepancies with the thesis" in md
 
@@ -63,30 +66,43 @@ def test_one_row_per_figure(quick: rp.Reproduction) -> None:
 def test_numbers_equal_a_direct_solve(quick: rp.Reproduction) -> None:
     md = quick.report.read_text(encoding="utf-8")
     rows = _summary_rows(md)
-    params = ArmParams(inertia="thesis", dt=rp.QUICK_DT)
+    params = ArmParams(inertia="thesis", dt=QUICK_DT)
     task = make_task("reach_state", params, preset="thesis")
     cfg = ILQRConfig(stop="thesis", eps=1e-2, second_order=False)  # the thesis's iLQR
     zero = solve(task, params, None, cfg)
     warm = solve(task, params, warm_starts(task, params, "thesis")["warm"], cfg)
     fig3 = rows["3"][0]
-    assert f"**{zero.iterations} it, J={rp.format_cost(zero.cost)}**" in fig3
-    assert f"**{warm.iterations} it, J={rp.format_cost(warm.cost)}**" in rows["4"][0]
+    assert f"**{zero.iterations} it, J={format_cost(zero.cost)}**" in fig3
+    assert f"**{warm.iterations} it, J={format_cost(warm.cost)}**" in rows["4"][0]
     # the detail table carries the parts of J
     t = zero.cost_terms
-    detail = (f"| zeros | {rp.format_cost(zero.cost_history[0])} | {zero.iterations} | (4.1) | "
-              f"{rp.format_cost(zero.cost)} | {rp.format_cost(t['terminal'])} | "
-              f"{rp.format_cost(t['running'])} | {rp.format_cost(t['effort'])} | "
-              f"{rp.format_cm(zero.final_distance)} |")
+    detail = (f"| zeros | {format_cost(zero.cost_history[0])} | {zero.iterations} | (4.1) | "
+              f"{format_cost(zero.cost)} | {format_cost(t['terminal'])} | "
+              f"{format_cost(t['running'])} | {format_cost(t['effort'])} | "
+              f"{format_cm(zero.final_distance)} |")
     assert detail in md
     # a §6 task in the physical convention with the default preset
-    p2 = ArmParams(dt=rp.QUICK_DT)
+    p2 = ArmParams(dt=QUICK_DT)
     t2 = make_task("reach_point", p2)
     s2 = solve(t2, p2, None, cfg)
-    assert f"{s2.iterations} it, J={rp.format_cost(s2.cost)}" in rows["6"][0]
+    assert f"{s2.iterations} it, J={format_cost(s2.cost)}" in rows["6"][0]
     # the stored solutions are those the markdown reports
     stored = quick.problems["reach_state/thesis"].runs["zeros"]
     np.testing.assert_allclose(stored.controls, zero.controls)
     assert stored.iterations == zero.iterations
+
+
+def test_report_is_a_function_of_the_solutions(quick: rp.Reproduction) -> None:
+    """No date and no run time in reproduction.md (a rerun of the same code rewrites the same
+    committed file, so ``arm-rod main`` leaves results/ unchanged): the text on disk is what
+    the solutions render to, and nothing in it looks like a clock."""
+    md = quick.report.read_text(encoding="utf-8")
+    ff_image = quick.images[0].name
+    conv_image = next(r.image for r in quick.rows if r.figure == "5")
+    assert md == render_markdown(quick.rows, quick.problems, quick.free_fall, quick.quick,
+                                 ff_image, conv_image)
+    assert not re.search(r"run time|wall time|\d{4}-\d{2}-\d{2}|\b\d{1,2}:\d{2}\b|UTC", md,
+                         re.IGNORECASE)
 
 
 def test_expert_is_no_worse_than_any_run(quick: rp.Reproduction) -> None:
