@@ -24,16 +24,22 @@ the barrier-free optima of 200 random instances (``scripts/obstacle_relevance.py
 --seed 10 --n 200``; coefficients :data:`BULGE_COEF`). The features are clipped to the domain
 the fit saw (:data:`FEATURE_DOMAIN`), so other targets or starts get the nearest calibrated
 bulge; the fit is for the default arm (``ArmParams()``), for other arms it is a heuristic.
-On held-out instances the point at ``u = 1/2`` lies a median 4 cm from the true optimal path;
-what it cannot predict are the targets above the shoulder (``phi > 55 deg``,
-``rho < 0.67``) where the optimum passes the shoulder on either side, near-equal in cost.
+On held-out instances the point at ``u = 1/2`` lies a median 4 cm from the true optimal path.
+What it cannot predict are paths of another family, near-equal in cost: for targets above the
+shoulder (``phi > 55 deg``, ``rho < 0.67``) the optimum passes the shoulder on its left on
+about a quarter of the instances (some 5 % of all), and for some targets near the full reach
+at ``phi ~ -20 deg`` it first swings back to the left (about 2 %); there the obstacle on the
+predicted path is missed.
 
-**The distribution** (:func:`place_obstacle`): fraction ``u ~ U(0.4, 0.6)``
+**The distribution** (:func:`place_obstacle`): fraction ``u ~ U(0.4, 0.5)``
 (:data:`FRACTION`), radius ``r ~ U(1/15, 1/10)`` times the reach (:data:`RADIUS`, 0.2-0.3 m for
 the default arm), centre ``p(u)`` with no offset across the path; redrawn (both numbers) until
 the start gripper and the target are at least ``r + reach / 30`` (:data:`CLEARANCE`, 0.1 m)
-outside the circle. It consumes two ``rng.uniform`` draws per try, takes about 20 us and
-imports nothing from the expert.
+outside the circle. The first half of the middle is where the prediction is best: the path's
+alternatives (above) drift further from it later, and early on the optimum's slow start is not
+parabolic (on three sets of 100-200 instances a circle of radius 0.25 m at ``u`` catches the
+optimum most often for ``u`` in 0.4-0.5). It consumes two ``rng.uniform`` draws per try (as
+the straight-segment placement did), takes some 50 us and imports nothing from the expert.
 """
 
 from __future__ import annotations
@@ -44,7 +50,7 @@ import numpy as np
 
 from arm_env.params import ArmParams
 
-FRACTION = (0.4, 0.6)  # u ~ U(FRACTION): how far along the path the centre lies
+FRACTION = (0.4, 0.5)  # u ~ U(FRACTION): how far along the path the centre lies
 RADIUS = (1.0 / 15.0, 1.0 / 10.0)  # r ~ U(RADIUS) * reach
 CLEARANCE = 1.0 / 30.0  # start gripper and target at least r + CLEARANCE * reach from the centre
 MAX_DRAWS = 1000
@@ -130,7 +136,7 @@ def place_obstacle(params: ArmParams, x_start, target, rng: np.random.Generator,
                    max_draws: int = MAX_DRAWS) -> tuple[float, float, float]:
     """Draw an obstacle ``(cx, cy, r)`` on the approximate barrier-free optimal path.
 
-    Distribution (module docstring): ``u ~ U(0.4, 0.6)``, ``r ~ U(1/15, 1/10) * reach``,
+    Distribution (module docstring): ``u ~ U(0.4, 0.5)``, ``r ~ U(1/15, 1/10) * reach``,
     centre ``p(u)``, both redrawn until the start gripper and ``target`` are at least
     ``r + reach / 30`` outside the circle.
 

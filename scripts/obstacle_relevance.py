@@ -58,6 +58,7 @@ ROOT = Path(__file__).resolve().parent.parent
 FIT_U = np.linspace(0.3, 0.7, 9)  # fractions at which the bulge is fitted
 TARGET_ENTER = 0.9
 TARGET_INCREASE = 0.05
+ANGLE_BINS = ((-60, 0), (0, 30), (30, 55), (55, 70), (70, 91))  # [deg], for the report
 QUICK_EXPERT = {"starts": ("tuned",), "methods": ("ddp",)}  # --quick: one start, one method
 
 
@@ -285,20 +286,27 @@ APPROX_LABELS = {
 
 
 def _git_state() -> str:
+    """``HEAD``, whether the placement and this script differ from it, and how many other files
+    of the package do (read when the run starts: the code it imported)."""
     def git(*args: str) -> str:
         return subprocess.run(["git", *args], cwd=ROOT, check=True, capture_output=True,
-                              text=True, timeout=10).stdout.strip()
+                              text=True, timeout=10).stdout
+    own = ("arm_env/placement.py", "scripts/obstacle_relevance.py")
     try:
-        head = git("rev-parse", "--short", "HEAD")
-        dirty = git("status", "--porcelain", "--untracked-files=all", "--", "arm_env",
-                    "baselines", "scripts/obstacle_relevance.py")
+        head = git("rev-parse", "--short", "HEAD").strip()
+        changed = [line[3:] for line in git("status", "--porcelain", "--untracked-files=all",
+                                            "--", "arm_env", "baselines", *own).splitlines()]
     except (OSError, subprocess.SubprocessError):
         return "unknown (not a git checkout)"
-    return f"`{head}`" + (" (with uncommitted changes in arm_env/, baselines/ or this script)"
-                          if dirty else "")
+    mine = [f for f in changed if f in own]
+    others = len(changed) - len(mine)
+    return (f"`{head}` (at the start; " + (f"uncommitted changes in {', '.join(mine)}; " if mine
+                                           else "placement and script as committed; ")
+            + f"{others} other uncommitted file(s) in arm_env/ and baselines/)")
 
 
-def report(rows: list[Row], args: argparse.Namespace, elapsed: float, figure: Path | None) -> str:
+def report(rows: list[Row], args: argparse.Namespace, elapsed: float, figure: Path | None,
+           git_state: str) -> str:
     """The markdown of a run."""
     n = len(rows)
     enter = np.array([r.enters for r in rows])
@@ -319,7 +327,7 @@ def report(rows: list[Row], args: argparse.Namespace, elapsed: float, figure: Pa
         "",
         f"* Command: `{args.command}`",
         f"* Date: {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}; git "
-        f"commit {_git_state()}; Python {platform.python_version()} on {platform.machine()}",
+        f"commit {git_state}; Python {platform.python_version()} on {platform.machine()}",
         f"* {n} instances (seed {args.seed}, instance `i` drawn with "
         f"`numpy.random.default_rng([{args.seed}, i])`); run time {elapsed:.0f} s "
         f"({elapsed / max(n, 1):.1f} s per instance: three expert solves)",
@@ -361,6 +369,25 @@ def report(rows: list[Row], args: argparse.Namespace, elapsed: float, figure: Pa
         f"{enter.sum()} | |",
         f"| J* lowered by starting from the other two problems' optima: barrier-free / "
         f"`obstacle` / `obstacle_less` | {cross} | |",
+        "",
+        "### By the target's polar angle",
+        "",
+        "Above the shoulder (large angles) the barrier-free optimum has near-equal alternatives "
+        "(passing the shoulder on its left, or a straighter path), which no single predicted "
+        "path catches.",
+        "",
+        "| target angle [deg] | instances | barrier-free optimum enters | median J* increase, "
+        "`obstacle` [%] | median J* increase, `obstacle_less` [%] |",
+        "|---|---|---|---|---|",
+    ]
+    phi = np.degrees([math.atan2(r.target[1], r.target[0]) for r in rows])
+    for lo_a, hi_a in ANGLE_BINS:
+        m = (phi >= lo_a) & (phi < hi_a)
+        if m.any():
+            lines.append(f"| [{lo_a}, {hi_a}) | {m.sum()} | {enter[m].sum()} "
+                         f"({100 * enter[m].mean():.0f} %) | {_med(inc_obs[m])} | "
+                         f"{_med(inc_less[m])} |")
+    lines += [
         "",
         "## How well cheap approximations predict the barrier-free optimal path",
         "",
@@ -500,12 +527,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     params = ArmParams()
     if args.fit:
         return run_fit(params, args)
+    git_state = _git_state()
     t0 = time.perf_counter()
     rows = [solve_instance(params, args.seed, i, not args.no_cross_starts, args.quick)
             for i in _progress(range(args.n), args.n, "instances")]
     elapsed = time.perf_counter() - t0
     figure = None if args.no_figure else plot(rows, params, args.out.with_suffix(".png"))
-    text = report(rows, args, elapsed, figure)
+    text = report(rows, args, elapsed, figure, git_state)
     write_text(args.out, text)
     print(text.split("## How well")[0])
     print(f"wrote {args.out}" + (f" and {figure}" if figure else ""))
