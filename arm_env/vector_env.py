@@ -160,14 +160,15 @@ class ArmHoldingRodVectorEnv(VectorEnv):
 
     @staticmethod
     def _info(real: np.ndarray, flags: np.ndarray, steps: np.ndarray, gripper: np.ndarray,
-              masks: np.ndarray) -> dict[str, Any]:
-        _, running, effort, terminal, distance, time = real
-        info = {"cost_running": running, "cost_effort": effort, "cost_terminal": terminal,
-                "gripper": gripper, "distance": distance, "is_success": flags[bk.SUCCESS],
-                "step": steps, "time": time, "diverged": flags[bk.DIVERGED]}
-        for key, mask in zip(INFO_KEYS, masks):
-            info["_" + key] = mask
-        return info
+              m: np.ndarray) -> dict[str, Any]:
+        return {"cost_running": real[bk.COST_RUNNING], "cost_effort": real[bk.COST_EFFORT],
+                "cost_terminal": real[bk.COST_TERMINAL], "gripper": gripper,
+                "distance": real[bk.DISTANCE], "is_success": flags[bk.SUCCESS], "step": steps,
+                "time": real[bk.TIME], "diverged": flags[bk.DIVERGED],
+                # Gymnasium's vector-info masks, in the order of INFO_KEYS
+                "_cost_running": m[0], "_cost_effort": m[1], "_cost_terminal": m[2],
+                "_gripper": m[3], "_distance": m[4], "_is_success": m[5], "_step": m[6],
+                "_time": m[7], "_diverged": m[8]}
 
     def _fill(self, idx: np.ndarray, outputs: tuple[np.ndarray, ...], clear_step: bool) -> None:
         """Observation and infos of the (just reset) sub-environments ``idx``."""

@@ -25,6 +25,7 @@ prints only).
 Everything runs on one thread: ``NUMBA_NUM_THREADS=1`` and XLA's CPU client without its
 thread pool are set before numba and jax are imported; the JAX column prints its CPU time
 over wall time to show it. Each repeat measures the vector env and its JAX peer side by side;
+they run in alternating turns of 50 ms, so that both see the same load of a shared machine;
 ratios are formed within a repeat and reported as ranges over the repeats. A target is MET
 when every repeat meets it, "MET (median)" when the median repeat does.
 """
@@ -91,24 +92,39 @@ def _actions(num_envs: int) -> np.ndarray:
     return np.random.default_rng(0).uniform(-100.0, 100.0, (batches, num_envs, 3))
 
 
-def make_vector(num_envs: int):
+def vector_runner(num_envs: int) -> Callable[[], int]:
+    """One pass of the vector env through its pre-sampled actions; returns its transitions."""
     env = gym.make_vec("ArmHoldingRod-v0", num_envs=num_envs,
                        vectorization_mode="vector_entry_point")
     env.reset(seed=0)
     actions = _actions(num_envs)
-    for a in actions[:5]:
-        env.step(a)
-    return env, actions
-
-
-def vector_transitions_per_s(env, actions: np.ndarray, seconds: float) -> float:
     step = env.step
-    steps, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
+    for a in actions[:5]:
+        step(a)
+
+    def run() -> int:
         for a in actions:
             step(a)
-        steps += len(actions)
-    return steps * actions.shape[1] / (time.perf_counter() - start)
+        return actions.size // 3
+
+    return run
+
+
+def interleaved(runners: dict[str, Callable[[], int]], seconds: float,
+                chunk: float = 0.05) -> dict[str, tuple[float, float]]:
+    """``(transitions/s, CPU time / wall time)`` of each runner, run in turns of ``chunk``
+    seconds until each has run ``seconds``: all of them see the same load of the machine."""
+    done = dict.fromkeys(runners, 0)
+    wall = dict.fromkeys(runners, 0.0)
+    cpu = dict.fromkeys(runners, 0.0)
+    while min(wall.values()) < seconds:
+        for name, run in runners.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            while time.perf_counter() - t0 < chunk:
+                done[name] += run()
+            wall[name] += time.perf_counter() - t0
+            cpu[name] += time.process_time() - c0
+    return {k: (done[k] / wall[k], cpu[k] / wall[k]) for k in runners}
 
 
 # ---------------------------------------------------------------------------- JAX peer
@@ -123,8 +139,9 @@ def _with_numpy(module: types.ModuleType, namespace: object) -> dict:
     return glb
 
 
-def jax_step_factory(num_envs: int) -> tuple[Callable, Callable, Callable] | str:
-    """``(step, to_device, block)`` of the JAX peer, or why there is none."""
+def jax_runner(num_envs: int) -> Callable[[], int] | str:
+    """One pass of the JAX peer through the vector env's actions (as :func:`vector_runner`),
+    or why there is none."""
     try:
         import jax
         import jax.numpy as jnp
@@ -136,16 +153,17 @@ def jax_step_factory(num_envs: int) -> tuple[Callable, Callable, Callable] | str
     task, params = make_task("reach_point", env.params), env.params
     dyn = _with_numpy(dynamics, jnp)
     cst = _with_numpy(costs, jnp)
-    accel, cost_kernel = dyn["_accel_kernel"], cst["_cost_kernel"]
+    accel, cost_kernel, effort_kernel = (dyn["_accel_kernel"], cst["_cost_kernel"],
+                                         cst["_effort_kernel"])
     k = tuple(float(v) for v in params.constants)
-    dt, w2 = float(params.dt), float(task.w2)
+    dt = float(params.dt)
     spec = np.array(task.running_spec)
 
     def one(x, u):
         a0, a1, a2 = accel(x, k)[:3]
         new = x + dt * jnp.stack([x[3], x[4], x[5], a0, a1, a2, u[0], u[1], u[2]])
         running = cost_kernel(x, spec, 1.0, k, 0, False, None, None) * dt
-        effort = w2 * jnp.sum(u * u) * dt
+        effort = effort_kernel(u, spec, 1.0, 0, None) * dt
         return new, -(running + effort)
 
     step = jax.jit(jax.vmap(one))
@@ -159,26 +177,19 @@ def jax_step_factory(num_envs: int) -> tuple[Callable, Callable, Callable] | str
         if not (np.allclose(np.asarray(X), obs, rtol=1e-12, atol=1e-12)
                 and np.allclose(np.asarray(r), rewards, rtol=1e-12, atol=1e-15)):
             return "the JAX step differs from the vector env's; not timed"
-    return step, jnp.asarray, lambda x: x.block_until_ready()
+    actions = [jnp.asarray(a) for a in _actions(num_envs)]
+    state = [jnp.asarray(obs)]
+    for u in actions[:5]:
+        state[0] = step(state[0], u)[0]
 
-
-def jax_transitions_per_s(peer, actions: np.ndarray, seconds: float) -> tuple[float, float]:
-    """Transitions/s and CPU time over wall time of the JAX peer."""
-    step, to_device, block = peer
-    n = actions.shape[1]
-    U = [to_device(a) for a in actions]
-    X = to_device(np.tile(np.array([-1.4, -1.4, -1.4, 0, 0, 0, 0, 0, 0.0]), (n, 1)))
-    for u in U[:5]:
-        X, r = step(X, u)
-    block(X)
-    steps, start, cpu = 0, time.perf_counter(), time.process_time()
-    while time.perf_counter() - start < seconds:
-        for u in U:
+    def run() -> int:
+        X = state[0]
+        for u in actions:
             X, r = step(X, u)
-        block(X)
-        steps += len(U)
-    wall = time.perf_counter() - start
-    return steps * n / wall, (time.process_time() - cpu) / wall
+        state[0] = X.block_until_ready()
+        return len(actions) * num_envs
+
+    return run
 
 
 # ---------------------------------------------------------------------------- compute bound
@@ -200,9 +211,8 @@ def _bound_kernel(X, U, k, dt, w2, w_twist, out, reps):  # pragma: no cover - co
     return acc
 
 
-def compute_bound_ns(seconds: float) -> float:
-    """ns per transition of :func:`_bound_kernel` over :data:`BOUND_N` states, averaged over
-    ``seconds`` as the vector env's rate is."""
+def bound_runner() -> Callable[[], int]:
+    """16 passes of :func:`_bound_kernel` over :data:`BOUND_N` states; returns their count."""
     rng = np.random.default_rng(0)
     X = np.tile(np.array([-1.4, -1.4, -1.4, 0, 0, 0, 0, 0, 0.0]), (BOUND_N, 1))
     X += rng.normal(0.0, 0.3, X.shape)
@@ -210,12 +220,12 @@ def compute_bound_ns(seconds: float) -> float:
     out = np.empty_like(X)
     k, dt = arm_env.ArmParams().constants, 1e-3
     _bound_kernel(X, U, k, dt, 1e-2, 1e-5, out, 1)
-    reps, calls = 16, 0
-    start = time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        _bound_kernel(X, U, k, dt, 1e-2, 1e-5, out, reps)
-        calls += 1
-    return (time.perf_counter() - start) / (calls * reps * BOUND_N) * 1e9
+
+    def run() -> int:
+        _bound_kernel(X, U, k, dt, 1e-2, 1e-5, out, 16)
+        return 16 * BOUND_N
+
+    return run
 
 
 # ---------------------------------------------------------------------------- report
@@ -260,29 +270,34 @@ def run(seconds: float, repeats: int) -> None:
     print(f"{'ArmHoldingRod-v0 task=obstacle':34s} {obst:12,.0f} {obst / acro:10.2f}x")
     print("```\n")
 
-    envs = {n: make_vector(n) for n in SIZES}
-    peers: dict[int, object] = {}
+    ours_runs = {n: vector_runner(n) for n in SIZES}
+    jax_runs: dict[int, Callable[[], int]] = {}
     why_no_jax = ""
     for n in JAX_SIZES:
-        peer = jax_step_factory(n)
+        peer = jax_runner(n)
         if isinstance(peer, str):
-            why_no_jax = peer
-            peers = {}
+            why_no_jax, jax_runs = peer, {}
             break
-        peers[n] = peer
+        jax_runs[n] = peer
+    bound_run = bound_runner()
     ours_r: dict[int, list[float]] = {n: [] for n in SIZES}
-    jax_r: dict[int, list[float]] = {n: [] for n in peers}
-    jax_cpu: dict[int, list[float]] = {n: [] for n in peers}
+    jax_r: dict[int, list[float]] = {n: [] for n in jax_runs}
+    jax_cpu: dict[int, list[float]] = {n: [] for n in jax_runs}
     bound: list[float] = []
     for _ in range(repeats):
         for n in SIZES:
-            env, actions = envs[n]
-            ours_r[n].append(vector_transitions_per_s(env, actions, seconds))
-            if n in peers:
-                rate, cpu = jax_transitions_per_s(peers[n], actions, seconds)
-                jax_r[n].append(rate)
-                jax_cpu[n].append(cpu)
-        bound.append(compute_bound_ns(seconds))
+            runners = {"ours": ours_runs[n]}
+            if n in jax_runs:
+                runners["jax"] = jax_runs[n]
+            if n == BOUND_N:
+                runners["bound"] = bound_run
+            rates = interleaved(runners, seconds)
+            ours_r[n].append(rates["ours"][0])
+            if "jax" in rates:
+                jax_r[n].append(rates["jax"][0])
+                jax_cpu[n].append(rates["jax"][1])
+            if "bound" in rates:
+                bound.append(1e9 / rates["bound"][0])
 
     print("## Vector env (1 thread)\n")
     print("```")

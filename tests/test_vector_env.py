@@ -253,3 +253,49 @@ def test_reset_accepts_one_seed_per_env() -> None:
     c, _ = venv.reset(seed=[4, 5, 7])
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a[2], c[2]) and np.array_equal(a[:2], c[:2])
+
+
+def test_disabled_autoreset_matches_single_envs() -> None:
+    n = 3
+    kwargs = {"horizon": 0.005, "task": "reach_speed", "random_task": True}
+    vec, ref = _pair(n, AutoresetMode.DISABLED, **kwargs)
+    vec.reset(seed=3)
+    ref.reset(seed=3)
+    rng = np.random.default_rng(0)
+    for t in range(11):
+        U = rng.uniform(-300, 300, (n, 3))
+        if t == 5:  # episodes of 5 steps: all ended at step 4; reset two of them, then one
+            with pytest.raises(RuntimeError, match="reset_mask"):
+                vec.step(U)
+            mask = np.array([True, False, True])
+            out_v = vec.reset(options={"reset_mask": mask})
+            out_r = ref.reset(options={"reset_mask": mask})
+            np.testing.assert_array_equal(out_v[0][mask], out_r[0][mask])
+            np.testing.assert_array_equal(out_v[1]["_step"], mask)
+            with pytest.raises(RuntimeError, match=r"sub-environments \[1\]"):
+                vec.step(U)
+            mask = np.array([False, True, False])
+            vec.reset(options={"reset_mask": mask})
+            ref.reset(options={"reset_mask": mask})
+            continue
+        out_v, out_r = vec.step(U), ref.step(U)
+        np.testing.assert_allclose(out_v[0], out_r[0], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(out_v[1], out_r[1], rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(out_v[2], out_r[2])
+        _assert_infos_equal(out_v[4], out_r[4], f"step {t}")
+
+
+def test_parallel_env_matches_serial() -> None:
+    kwargs = {"horizon": 0.01, "task": "obstacle", "random_task": True, "observation": "goal"}
+    a = ArmHoldingRodVectorEnv(num_envs=5, **kwargs)
+    b = ArmHoldingRodVectorEnv(num_envs=5, parallel=True, **kwargs)
+    a.reset(seed=1)
+    b.reset(seed=1)
+    rng = np.random.default_rng(0)
+    for _ in range(25):
+        U = rng.uniform(-300, 300, (5, 3))
+        out_a, out_b = a.step(U), b.step(U)
+        for x, y in zip(out_a[:4], out_b[:4]):
+            np.testing.assert_array_equal(x, y)
+        for key in out_a[4]:
+            np.testing.assert_array_equal(out_a[4][key], out_b[4][key])
