@@ -41,12 +41,21 @@ def _run(command: str, argv: Sequence[str]) -> int:
         return 1
 
 
-def run_main_job(quick: bool, out: str) -> int:
-    """Environment demo, thesis reproduction and a quick leaderboard, in that order."""
+def run_main_job(quick: bool, out: str | None = None) -> int:
+    """Environment demo, thesis reproduction and a quick leaderboard, in that order.
+
+    ``arm-rod main`` writes the demo and the reproduction to ``out`` (default ``results/``,
+    where they are committed: they hold no date or run time, so unchanged code rewrites them
+    unchanged) and the quick leaderboard, with its date and wall times, to ``out/quick/``
+    (git-ignored). ``--quick`` writes everything to ``out`` (default ``results/quick/``): a
+    quick reproduction is not the committed one.
+    """
+    out = out or ("results/quick" if quick else "results")
+    board = out if quick else f"{out}/quick"
     steps = [
         ("demo", ["--out", out]),
         ("reproduce", ["--out", out] + (["--quick"] if quick else [])),
-        ("leaderboard", ["--quick", "--out", f"{out}/quick"]),
+        ("leaderboard", ["--quick", "--out", board]),
     ]
     for name, argv in steps:
         t0 = time.perf_counter()
@@ -55,7 +64,7 @@ def run_main_job(quick: bool, out: str) -> int:
         print(f"=== {name}: done in {time.perf_counter() - t0:.1f} s (exit {rc})", flush=True)
         if rc:
             return rc
-    print(f"\nResults: {out}/demo.png, {out}/reproduction.md, {out}/quick/leaderboard.md")
+    print(f"\nResults: {out}/demo.png, {out}/reproduction.md, {board}/leaderboard.md")
     return 0
 
 
@@ -68,7 +77,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     main_p = sub.add_parser("main", help="demo + thesis reproduction + quick leaderboard")
     main_p.add_argument("--quick", action="store_true",
                         help="coarse dt for the reproduction too (seconds instead of minutes)")
-    main_p.add_argument("--out", default="results", help="output folder (default: results)")
+    main_p.add_argument("--out", default=None,
+                        help="output folder (default: results, the leaderboard in "
+                             "results/quick; with --quick everything in results/quick, "
+                             "git-ignored)")
     for name, (_, help_text) in COMMANDS.items():
         sub.add_parser(name, help=help_text, add_help=False)
     if not argv or argv[0] in ("-h", "--help"):
