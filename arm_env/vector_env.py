@@ -108,6 +108,15 @@ class ArmHoldingRodVectorEnv(VectorEnv):
                         self.divergence_limit, self.divergence_penalty, self._n,
                         self.observation_mode == "goal")
 
+    @property
+    def cost_specs(self) -> np.ndarray:
+        """The sub-environments' cost vectors stacked, ``(num_envs, 2, SPEC_SIZE)``: row ``i``
+        is ``self.tasks[i].cost_spec`` (running with the effort, then terminal; a read-only
+        view of the task table, rewritten where a sub-environment resets)."""
+        view = self._rows[:, bk.COSTS].reshape(self.num_envs, 2, -1)
+        view.flags.writeable = False
+        return view
+
     # ------------------------------------------------------------------ helpers
     def _task_row(self, task: Task) -> np.ndarray:
         prev, row = self._row_of

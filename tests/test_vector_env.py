@@ -85,7 +85,9 @@ def test_reset_mask_and_options() -> None:
     vec.reset(options={"task": tasks})
     assert [t.name for t in vec.tasks] == ["obstacle", "reach_point", "reach_speed",
                                            "reach_state"]
-    # mixed task types: grouped cost evaluation still matches each task's own cost
+    # mixed task types: the stacked cost vectors are the tasks' own, and so are the rewards
+    np.testing.assert_array_equal(vec.unwrapped.cost_specs,
+                                  np.stack([t.cost_spec for t in vec.tasks]))
     U = np.random.default_rng(1).uniform(-50, 50, (4, 3))
     X = vec._X.copy()
     _, rewards, *_ = vec.step(U)
