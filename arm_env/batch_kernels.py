@@ -41,12 +41,17 @@ from arm_env.costs import SPEC_SIZE, _cost_kernel, _effort_kernel
 from arm_env.tasks import GOAL_DIM, Task
 
 # ------------------------------------------------------------------ task table
+# compiled into the kernels, so defined here: a change of tasks.py (no kernel source,
+# _jit.KERNEL_SOURCES) would not drop their cached machine code
+GOAL_SIZE = 7
+if GOAL_SIZE != GOAL_DIM:  # pragma: no cover
+    raise ImportError(f"batch_kernels.GOAL_SIZE = {GOAL_SIZE} but tasks.GOAL_DIM = {GOAL_DIM}")
 RUN0 = 0
 TERM0 = RUN0 + SPEC_SIZE
 TARGET0 = TERM0 + SPEC_SIZE
 RADIUS = TARGET0 + 2
 GOAL0 = RADIUS + 1
-START0 = GOAL0 + GOAL_DIM
+START0 = GOAL0 + GOAL_SIZE
 ROW_SIZE = START0 + 9
 COSTS, RUN, TERM = slice(RUN0, TARGET0), slice(RUN0, TERM0), slice(TERM0, TARGET0)
 TARGET, GOAL, START = slice(TARGET0, TARGET0 + 2), slice(GOAL0, START0), slice(START0, ROW_SIZE)
@@ -77,7 +82,7 @@ def _observe(o, x, count, n_steps, rw, goal_obs):
         o[j] = x[j]
     if goal_obs:
         o[9] = count / n_steps
-        for j in range(GOAL_DIM):
+        for j in range(GOAL_SIZE):
             o[10 + j] = rw[GOAL0 + j]
 
 
