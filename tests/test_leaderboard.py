@@ -10,6 +10,7 @@ import textwrap
 import numpy as np
 import pytest
 
+from arm_env.tasks import Task
 from arm_env.train import evaluation, policies
 from arm_env.train import leaderboard as lb
 from arm_env.train import suite as suite_mod
@@ -30,7 +31,7 @@ def test_suite_is_frozen_and_round_trips() -> None:
     assert draws(regenerated["episodes"]) == draws(suite["episodes"])
     assert all(set(ep["task"]) >= set(weights) for ep in suite["episodes"])
     for ep in suite["episodes"]:
-        assert suite_mod.task_to_dict(suite_mod.task_from_dict(ep["task"])) == ep["task"]
+        assert Task.from_dict(ep["task"]).to_dict() == ep["task"]
     quick = suite_mod.load_suite(quick=True)
     assert [e["task"]["name"] for e in quick["episodes"]] == list(suite_mod.QUICK_TASKS)
 
@@ -51,7 +52,7 @@ def test_entry_point_policy(tmp_path, monkeypatch) -> None:
     entry = policies.entry_from_spec("mine", "my_policy:make")
     assert entry.observation == "state"
     suite = suite_mod.load_suite(quick=True)
-    task = suite_mod.task_from_dict(suite["episodes"][0]["task"])
+    task = Task.from_dict(suite["episodes"][0]["task"])
     res = evaluation.run_episode(entry, task, 0, "nominal", suite["env"])
     zero = evaluation.run_episode(policies.builtin_entries()[0], task, 0, "nominal", suite["env"])
     assert res["return"] == pytest.approx(zero["return"]) and res["path"].shape == (101, 2)

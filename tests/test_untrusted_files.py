@@ -24,6 +24,7 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
 torch.set_num_threads(1)
 
+from arm_env.tasks import Task  # noqa: E402
 from arm_env.train import evaluation, policies  # noqa: E402
 from arm_env.train import leaderboard as lb  # noqa: E402
 from arm_env.train import suite as suite_mod  # noqa: E402
@@ -181,7 +182,7 @@ def test_sac_model_is_detected_and_scored_by_the_leaderboard(sac_zip: Path) -> N
         entry = policies.entry_from_spec("sac", str(sac_zip))
     assert entry.observation == "goal" and "SB3 SAC model" in entry.description
     suite = suite_mod.load_suite(quick=True)
-    task = suite_mod.task_from_dict(suite["episodes"][0]["task"])
+    task = Task.from_dict(suite["episodes"][0]["task"])
     res = evaluation.run_episode(entry, task, 0, "nominal", suite["env"])
     assert np.isfinite(res["return"]) and res["path"].shape == (101, 2)
     # the zero policy's return differs: the SAC actions were really applied

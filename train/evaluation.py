@@ -16,9 +16,10 @@ from typing import Any
 import numpy as np
 
 from arm_env.rollout import rollout_episode
+from arm_env.tasks import Task
 from arm_env.train.common import make_env
 from arm_env.train.policies import NOMINAL_BOUND, PolicyEntry, builtin_entries
-from arm_env.train.suite import suite_params, task_from_dict
+from arm_env.train.suite import suite_params
 from arm_env.train.wrappers import ROBUSTNESS_TRACKS
 
 PERTURBED_BOUND = 1e9
@@ -77,7 +78,7 @@ def references(suite: dict[str, Any]) -> dict[str, dict[str, float]]:
     zero = builtin_entries()[0]
     out = {}
     for ep in suite["episodes"]:
-        task = task_from_dict(ep["task"], params)
+        task = Task.from_dict(ep["task"], params)
         sol = solve_expert(task, params)
         z = run_episode(zero, task, ep["seed"], "nominal", suite["env"])
         out[ep["id"]] = {"optimal_return": -float(sol.cost), "zero_return": z["return"]}
@@ -101,7 +102,7 @@ def evaluate(entries: Sequence[PolicyEntry], suite: dict[str, Any],
             for ep in suite["episodes"]]
     for track, entry, ep in tqdm(jobs, desc="leaderboard", unit="ep", disable=not progress,
                                  dynamic_ncols=True):
-        task = task_from_dict(ep["task"], params)
+        task = Task.from_dict(ep["task"], params)
         res = run_episode(entry, task, ep["seed"], track, suite["env"])
         ref = refs[ep["id"]]
         opt, zero = ref["optimal_return"], ref["zero_return"]

@@ -11,9 +11,10 @@ from typing import Any
 
 import numpy as np
 
+from arm_env.tasks import Task
 from arm_env.train.common import save_figure
 from arm_env.train.policies import PolicyEntry
-from arm_env.train.suite import first_instances, suite_params, task_from_dict
+from arm_env.train.suite import first_instances, suite_params
 
 _ILQR_STYLES = {"ilqr-open": dict(color="#1f77b4", lw=4.0, alpha=0.35, ls="-"),
                 "ilqr-closed": dict(color="#1f77b4", lw=1.6, alpha=1.0, ls="--"),
@@ -73,7 +74,7 @@ def plot_paths(records: list[dict[str, Any]], suite: dict[str, Any], path: Path,
     handles: dict[str, Any] = {}
     drawn = {"velocity": False, "obstacle": False}
     for ax, (name, ep) in zip(flat, firsts.items()):
-        task = task_from_dict(ep["task"], params)
+        task = Task.from_dict(ep["task"], params)
         plots.draw_scene(ax, task.target_point, task.target_velocity, task.obstacle,
                          workspace=reach)
         drawn["velocity"] |= task.target_velocity is not None

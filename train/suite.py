@@ -4,7 +4,8 @@
 not move when the task defaults change) and a reset seed per instance. It was drawn once by
 :func:`generate_suite` (``arm-rod leaderboard --generate-suite``, which refuses to overwrite a
 version) and is committed; a new suite is a new version file (docs/benchmark.md, "The
-suite").
+suite"). An instance is stored as :meth:`arm_env.tasks.Task.to_dict` and read back with
+:meth:`~arm_env.tasks.Task.from_dict`.
 """
 
 from __future__ import annotations
@@ -22,32 +23,6 @@ QUICK_TASKS = ("reach_point", "obstacle")
 QUICK_DT = 1e-2
 
 
-def task_to_dict(task: Any) -> dict[str, Any]:
-    """All parameters of a :class:`~arm_env.tasks.Task` as JSON-able ``make_task`` arguments."""
-    d: dict[str, Any] = {"name": task.name, "preset": task.preset,
-                         "x_start": list(task.x_start), "w1": task.w1, "w2": task.w2,
-                         "w_final": task.w_final, "w_twist": task.w_twist,
-                         "success_radius": task.success_radius}
-    if task.name == "reach_state":
-        d["target_state"] = list(task.target_state)
-    else:
-        d["target"] = list(task.target_point)
-    if task.target_velocity is not None:
-        d["target_velocity"] = list(task.target_velocity)
-    if task.obstacle is not None:
-        d["obstacle"] = list(task.obstacle)
-    return d
-
-
-def task_from_dict(d: dict[str, Any], params: Any = None) -> Any:
-    """Inverse of :func:`task_to_dict`."""
-    from arm_env.tasks import make_task
-
-    kwargs = dict(d)
-    name = kwargs.pop("name")
-    return make_task(name, params, **kwargs)
-
-
 def generate_suite(version: int = 1, per_task: int = 4, seed: int = 20_240_601) -> dict[str, Any]:
     """Draw ``per_task`` instances of every task with :func:`~arm_env.tasks.sample_task`
     (seeded), each with its reset seed."""
@@ -58,7 +33,7 @@ def generate_suite(version: int = 1, per_task: int = 4, seed: int = 20_240_601) 
         for i in range(per_task):
             rng = np.random.default_rng([seed, t, i])
             task = sample_task(name, rng)
-            episodes.append({"id": f"{name}-{i}", "task": task_to_dict(task),
+            episodes.append({"id": f"{name}-{i}", "task": task.to_dict(),
                              "seed": episode_seed(seed, 1000 * t + i)})
     return {"name": "ArmHoldingRod evaluation suite", "version": version,
             "generated_by": f"arm_env.train.suite.generate_suite(version={version}, "
