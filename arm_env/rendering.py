@@ -28,9 +28,6 @@ from arm_env.scene import (
     VELOCITY_ARROW_S,
 )
 
-__all__ = ["ArmRenderer", "JOINT", "OBSTACLE", "SEGMENT_COLOURS", "TARGET", "TRAIL",
-           "VELOCITY"]
-
 BACKGROUND = (255, 255, 255)
 GROUND = (200, 200, 200)
 TARGET_RADIUS_PX = 8

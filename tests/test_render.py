@@ -10,7 +10,8 @@ import pytest
 
 import arm_env  # noqa: F401
 from arm_env import dynamics
-from arm_env.rendering import OBSTACLE, SEGMENT_COLOURS, TARGET, TRAIL, ArmRenderer
+from arm_env.rendering import ArmRenderer
+from arm_env.scene import OBSTACLE, SEGMENT_COLOURS, TARGET, TRAIL
 
 pytest.importorskip("pygame")
 
