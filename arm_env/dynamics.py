@@ -20,6 +20,10 @@ from arm_env.params import ArmParams
 
 STATE_DIM = 9
 CONTROL_DIM = 3
+DIVERGENCE_LIMIT = 1e8
+"""A state with an entry beyond this (or not finite) has diverged: the largest state the model
+admits (a task's start and target, the environment's largest ``divergence_limit``) and the
+limit of the expert's rollouts. The environment's default ``divergence_limit`` is stricter."""
 
 
 # --------------------------------------------------------------------------- kernels
@@ -218,6 +222,15 @@ def _accel_hessian_from(x, p, k, jac, cs, am, out):
     out[..., 4, 4] = 2.0 * (y2 * e12 - y0 * e01)
     out[..., 5, 5] = -2.0 * (y0 * e02 + y1 * e12)
     return out
+
+
+@jitable
+def _within_limit(x, limit):
+    """Whether every entry of one state is finite and at most ``limit`` in magnitude."""
+    for i in range(x.shape[0]):
+        if not abs(x[i]) <= limit:  # also catches NaN
+            return False
+    return True
 
 
 @jitable

@@ -5,8 +5,9 @@ One step of the environment is one step ``k`` of the discrete problem: the Euler
 is the negated cost of the :class:`arm_env.tasks.Task` (one source of truth with the expert), so
 an episode's return is ``-J``.
 
-The state update uses :func:`arm_env.dynamics._step_kernel` compiled by numba when it is
-available (see :mod:`arm_env._jit`), the same kernel in numpy otherwise.
+A step is :func:`arm_env.kernels.guarded_step` (the action check, the Euler step and the
+divergence check in one compiled call; the same code without numba) and the reward the
+kernels of the task's cost vectors (:func:`arm_env.kernels.stage_cost`).
 """
 
 from __future__ import annotations
@@ -21,17 +22,24 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from arm_env import dynamics
-from arm_env._jit import HAVE_NUMBA
 from arm_env.arrays import as_float_array
-from arm_env.costs import _cost_value_nb as cost_value
-from arm_env.costs import _stage_cost_nb as stage_cost
+from arm_env.kernels import (
+    ACTION_BOUND,
+    ACTION_NONFINITE,
+    CONTROL_DIM,
+    DIVERGED,
+    DIVERGENCE_LIMIT,
+    STATE_DIM,
+    cost_value,
+    gripper_one,
+    guarded_step,
+    stage_cost,
+)
 from arm_env.params import ArmParams
 from arm_env.tasks import (
     GOAL_DIM,
     OBSTACLE_BOUND,
     PRESETS,
-    STATE_BOUND,
     TASK_NAMES,
     Task,
     check_task,
@@ -46,8 +54,6 @@ from arm_env.validation import (
     check_vector,
 )
 
-STATE_DIM = dynamics.STATE_DIM
-CONTROL_DIM = dynamics.CONTROL_DIM
 OBSERVATION_MODES = ("state", "goal")
 DEFAULT_ACTION_BOUND = 1000.0  # N m / s
 DEFAULT_DIVERGENCE_LIMIT = 1e6
@@ -55,7 +61,8 @@ DEFAULT_DIVERGENCE_PENALTY = 1e4
 # Accepted ranges of the environment's own arguments (EnvConfig); with the ranges of the task
 # (arm_env.tasks) they keep every reward finite: e.g. w2 |u|^2 <= 1e12 * 3 * 1e18.
 ACTION_BOUND_MAX = 1e9  # N m / s
-DIVERGENCE_LIMIT_MAX = STATE_BOUND  # every state the env can be in is an admissible start
+DIVERGENCE_LIMIT_MAX = DIVERGENCE_LIMIT  # the model's; every state the env can be in is an
+# admissible start (tasks.STATE_BOUND)
 DIVERGENCE_PENALTY_MAX = 1e12
 GOAL_BOUND = OBSTACLE_BOUND  # |goal_i| <= 1e4 (targets, velocities, obstacles; arm_env.tasks)
 
@@ -66,72 +73,11 @@ _TASK_KEYS = _GEOMETRY_KEYS + _WEIGHT_KEYS
 _RESET_KEYS = ("task",) + _TASK_KEYS
 _PARAM_KEYS = ("lengths", "masses", "g", "inertia", "dt", "horizon")
 
-# status codes of the guarded step kernel
-_OK, _ACTION_NONFINITE, _ACTION_BOUND, _DIVERGED = 0, 1, 2, 3
-
-
-# ---------------------------------------------------------------------------- kernels
-_KERNELS: dict[str, Any] = {}
-
-
-def compiled_step_kernel() -> Any:
-    """The numba-compiled Euler step (3.4) ``(x, u, k, dt, out) -> out``, or ``None``."""
-    return dynamics._step_nb if HAVE_NUMBA else None
-
-
-def _guarded_step_factory(step_kernel: Any) -> Any:
-    """Compile ``guarded(x, u, k, dt, bound, limit, out) -> status`` around ``step_kernel``.
-
-    Checks the action (finite, ``|u_i| <= bound``) before the step and the new state (finite,
-    ``|x_i| <= limit``) after it, in one compiled call; ``out`` is written only when the action
-    is valid.
-    """
-    import numba
-
-    @numba.njit
-    def guarded(x, u, k, dt, bound, limit, out):  # pragma: no cover - compiled
-        for i in range(3):
-            v = u[i]
-            if not math.isfinite(v):
-                return 1
-            if abs(v) > bound:
-                return 2
-        step_kernel(x, u, k, dt, out)
-        for i in range(9):
-            if not abs(out[i]) <= limit:  # also catches NaN
-                return 3
-        return 0
-
-    return guarded
-
-
-def guarded_step_kernel() -> Any:
-    """Compiled guarded step (see :func:`_guarded_step_factory`), or ``None`` without numba."""
-    if not HAVE_NUMBA:
-        return None
-    if "guarded" not in _KERNELS:
-        _KERNELS["guarded"] = _guarded_step_factory(compiled_step_kernel())
-    return _KERNELS["guarded"]
-
-
-def _guarded_step_numpy(x: np.ndarray, u: np.ndarray, k: np.ndarray, dt: float, bound: float,
-                        limit: float, out: np.ndarray) -> int:
-    """Pure-numpy twin of the compiled guarded step (same checks, same kernel)."""
-    if not np.all(np.isfinite(u)):
-        return _ACTION_NONFINITE
-    if np.abs(u).max() > bound:
-        return _ACTION_BOUND
-    dynamics._step_kernel(x, u, k, dt, out)
-    if not np.abs(out).max() <= limit:
-        return _DIVERGED
-    return _OK
 
 
 def gripper_xy(params: ArmParams, x: np.ndarray) -> tuple[float, float]:
-    """Gripper ``e^3`` (2.1) of one state as two floats (the kernel of
-    ``dynamics.gripper_position``, compiled when numba is installed)."""
-    kernel = dynamics._gripper_nb if HAVE_NUMBA else dynamics._gripper_kernel
-    gx, gy = kernel(x, params.constants)
+    """Gripper ``e^3`` (2.1) of one state as two floats (:func:`arm_env.kernels.gripper_one`)."""
+    gx, gy = gripper_one(x, params.constants)
     return float(gx), float(gy)
 
 
@@ -315,7 +261,7 @@ def _rearm_passive_checker(env: gym.Env) -> None:
 
 
 def _raise_bad_action(status: int, action: np.ndarray, bound: float) -> None:
-    if status == _ACTION_NONFINITE:
+    if status == ACTION_NONFINITE:
         raise ValueError(f"action must be finite (torque rates in N m/s), got {action.tolist()}")
     raise ValueError(f"action {action.tolist()} out of bounds: each torque rate must satisfy "
                      f"|u_i| <= action_bound = {bound} N m/s")
@@ -530,20 +476,15 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
                 and action.shape == (CONTROL_DIM,)):
             action = self._as_action(action)
         params, x, nxt = self.params, self._x, self._x_next
-        guarded = guarded_step_kernel()
-        if guarded is not None:
-            status = guarded(x, action, params.constants, params.dt, self.action_bound,
-                             self.divergence_limit, nxt)
-        else:
-            status = _guarded_step_numpy(x, action, params.constants, params.dt,
-                                         self.action_bound, self.divergence_limit, nxt)
-        if status == _ACTION_NONFINITE or status == _ACTION_BOUND:
+        status = guarded_step(x, action, params.constants, params.dt, self.action_bound,
+                              self.divergence_limit, nxt)
+        if status == ACTION_NONFINITE or status == ACTION_BOUND:
             _raise_bad_action(status, action, self.action_bound)
         dt = params.dt
         running, effort = stage_cost(x, action, self._run_spec, params.constants)
         running, effort = float(running) * dt, float(effort) * dt
         self._k += 1
-        diverged = status == _DIVERGED
+        diverged = status == DIVERGED
         terminal = 0.0
         if diverged:
             terminal = float(cost_value(x, self._term_spec, params.constants)) + \

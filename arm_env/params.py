@@ -33,7 +33,8 @@ class ArmParams:
         masses: segment masses ``m_i`` [kg], three real numbers in ``[1e-3, 1e3]``.
         g: gravitational acceleration [m/s^2], acting along ``-y``, in ``[0, 100]``.
         inertia: ``"physical"`` (rotational energy ``I_i dth_i^2 / 2``) or ``"thesis"``
-            (the thesis's ``w_i = 2 dth_i``, four times the rotational inertia; docs/model.md#inertia-convention).
+            (the thesis's ``w_i = 2 dth_i``, four times the rotational inertia;
+            docs/model.md#inertia-convention).
         dt: time step of the explicit Euler discretization (3.4) [s], in ``[1e-6, 1]``.
         horizon: duration ``t_final - t_start`` of a movement [s], in ``(0, 1e4]``, an
             integer multiple ``N`` of ``dt`` with ``1 <= N <= 1e6``.

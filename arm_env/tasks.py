@@ -41,7 +41,7 @@ from arm_env.costs import (
     effort_derivatives,
     pack,
 )
-from arm_env.dynamics import gripper_position, gripper_velocity
+from arm_env.dynamics import DIVERGENCE_LIMIT, gripper_position, gripper_velocity
 from arm_env.params import ArmParams
 from arm_env.validation import (
     ArgumentTypeError,
@@ -65,7 +65,7 @@ PRESETS = ("default", "thesis")
 # w_final |x - x_final|^2 <= 1e12 * 9 * (2e8)^2 ~ 4e29, the gripper speed is <= 3e10 m/s,
 # w_final |de/dt - v|^2 <= 2e33, the barrier w1 beta(s) <= 1e12 * 6 delta^-4 (r^2 + delta)^2
 # <= 1e53 and w2 |u|^2 <= 1e12 * 3 * 1e12 (action_bound <= 1e6): all far below 1.8e308.
-STATE_BOUND = 1e8  # |x_i| of a start or target state [rad, rad/s, N m]
+STATE_BOUND = DIVERGENCE_LIMIT  # |x_i| of a start or target state [rad, rad/s, N m]: 1e8
 POINT_BOUND = 1e3  # |e_i| of a gripper target [m] (the workspace is within 300 m)
 VELOCITY_BOUND = 1e3  # |v_i| of a gripper velocity target [m/s]
 OBSTACLE_BOUND = 1e4  # |c_i| of an obstacle's centre and its radius r [m]

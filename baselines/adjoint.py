@@ -12,7 +12,7 @@ with ``l = w1 q + w_twist <x, Qhat x>`` (Remark 6). Differentiating the Lagrangi
     lambda^k     = l_x(x^k) dt + f_x^k' lambda^{k+1},        k = N .. 2,
     dJ/du^k      = 2 w2 dt u^k + f_u^k' lambda^{k+1},         k = 1 .. N,
 
-with the exact Jacobians ``f_x, f_u`` of :func:`arm_env.dynamics.step_jacobians`
+with the exact Jacobians ``f_x, f_u`` of :func:`arm_env.kernels.step_jacobians`
 (``f_u = dt [0; 0; I]``). One rollout, one batched Jacobian call and one backward sweep:
 the gradient costs about two rollouts, whatever ``N``. This is the first-order optimality
 test of the expert (``dJ/du = 0`` at a stationary point of (3.5)) and the gradient that
@@ -23,9 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from arm_env._jit import HAVE_NUMBA, njit
 from arm_env.baselines.ilqr import open_loop_rollout
-from arm_env.dynamics import CONTROL_DIM, STATE_DIM, rollout, step_jacobians
+from arm_env.kernels import CONTROL_DIM, STATE_DIM, njit, step_jacobians
 from arm_env.params import ArmParams
 from arm_env.tasks import Task
 
@@ -62,11 +61,10 @@ def _check(task: Task, params: ArmParams, controls: np.ndarray) -> np.ndarray:
 def simulate(task: Task, params: ArmParams, controls: np.ndarray) -> np.ndarray:
     """States ``x^1..x^{N+1}`` (N+1, 9) of (3.4) from ``task.x_start`` (compiled if possible).
 
-    A rollout that diverges (a state beyond ``1e8`` or non-finite) comes back non-finite."""
+    A rollout that diverges (a state beyond :data:`~arm_env.kernels.DIVERGENCE_LIMIT` or
+    non-finite) comes back non-finite."""
     u = _check(task, params, controls)
     x0 = np.asarray(task.x_start, dtype=np.float64)
-    if not HAVE_NUMBA:
-        return rollout(params, x0, u)
     return open_loop_rollout(params, x0[None], u[None])[0]
 
 
@@ -102,8 +100,9 @@ def cost_and_gradient(task: Task, params: ArmParams, controls: np.ndarray
             return float("inf"), np.full_like(u, np.nan)
         J = float(task.total_cost(params, states, u))
         lam = costate(task, params, states)
-    # f_u^k' lambda^{k+1} = dt * lambda^{k+1}[6:9]  (f_u = dt [0; 0; I])
-    grad = 2.0 * task.w2 * params.dt * u + params.dt * lam[:, 6:9]
+    # r_u = 2 w2 dt u from the running cost vector; f_u^k' lambda^{k+1} = dt lambda^{k+1}[6:9]
+    # (f_u = dt [0; 0; I])
+    grad = task.effort_derivatives(u, order=1, scale=params.dt)[1] + params.dt * lam[:, 6:9]
     return J, grad
 
 

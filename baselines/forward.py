@@ -1,26 +1,38 @@
-r"""Forward pass of iLQR on the nonlinear dynamics (thesis §4, step 3).
+r"""The solver's forward pass on the nonlinear dynamics (thesis §4, step 3).
 
-``u^k = ubar^k + eta d^k + K^k (x^k - xbar^k)``, ``x^{k+1} = f(x^k, u^k)`` (3.4), from ``x^1``.
-The compiled version loops over problems in parallel; the numpy version runs the same
-kernel (:func:`arm_env.dynamics._step_kernel`) one step at a time.
+``u^k = ubar^k + eta d^k + K^k (x^k - xbar^k)``, ``x^{k+1} = f(x^k, u^k)`` (3.4), from ``x^1``;
+a state with an entry beyond :data:`arm_env.kernels.DIVERGENCE_LIMIT` (or not finite) ends
+the rollout as diverged. :func:`forward_pass_arm` is the solver's (one problem, the cost ``J``
+(3.5) summed from the task's cost vectors); :func:`forward_pass` runs a batch of problems (in
+parallel threads). Both are compiled with numba; without it, or with ``backend="numpy"``
+(``compiled=False``), the same code runs in the interpreter.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from arm_env._jit import HAVE_NUMBA, njit, prange
 from arm_env.arrays import as_float_array
-from arm_env.costs import SPEC_SIZE, _trajectory_cost_kernel
-from arm_env.dynamics import _step_kernel, _step_nb
+from arm_env.kernels import (
+    DIVERGENCE_LIMIT,
+    SPEC_SIZE,
+    jitable,
+    njit,
+    prange,
+    step,
+    trajectory_cost,
+    uncompiled,
+    within_limit,
+)
 
 PARALLEL_MIN_BATCH = 4
 """Batches smaller than this run serially: numba's thread pool costs more than it saves on
 one or two problems (and much more on a busy machine)."""
 
 
-@njit
+@jitable
 def _forward_one(x0, xbar, ubar, K, d, eta, k, dt, X, U):
+    """The closed-loop rollout of one problem into ``X``, ``U``; False where it diverged."""
     n_steps, nu = ubar.shape
     nx = x0.shape[0]
     for i in range(nx):
@@ -34,10 +46,9 @@ def _forward_one(x0, xbar, ubar, K, d, eta, k, dt, X, U):
             for j in range(nx):
                 acc += K[t, i, j] * dx[j]
             U[t, i] = acc
-        _step_nb(X[t], U[t], k, dt, X[t + 1])
-        for i in range(nx):
-            if not np.isfinite(X[t + 1, i]) or abs(X[t + 1, i]) > 1e8:
-                return False
+        step(X[t], U[t], k, dt, X[t + 1])
+        if not within_limit(X[t + 1], DIVERGENCE_LIMIT):
+            return False
     return True
 
 
@@ -45,15 +56,15 @@ def _forward_one(x0, xbar, ubar, K, d, eta, k, dt, X, U):
 def _forward_cost(x0, xbar, ubar, K, d, eta, kc, dt, run_spec, term_spec, X, U):
     if not _forward_one(x0, xbar, ubar, K, d, eta, kc, dt, X, U):
         return False, np.inf
-    return True, _trajectory_cost_kernel(X, U, run_spec, term_spec, kc, dt)
+    return True, trajectory_cost(X, U, run_spec, term_spec, kc, dt)
 
 
-def forward_pass_arm(x0, xbar, ubar, K, d, eta, run_spec, term_spec, params):
-    """Compiled forward pass of one problem and the cost ``J`` of its new trajectory.
+def forward_pass_arm(x0, xbar, ubar, K, d, eta, run_spec, term_spec, params, compiled=True):
+    """The solver's forward pass of one problem and the cost ``J`` of its new trajectory.
 
     Shapes as :func:`forward_pass` without the problem axis. Returns ``X``, ``U``, ``ok`` and
-    ``J`` (``inf`` where the state left ``|x| < 1e8``). Compiled with numba (then it releases
-    the GIL); pure Python without it.
+    ``J`` (``inf`` where the rollout diverged). Compiled with numba (then it releases the
+    GIL); the same code in the interpreter without it or with ``compiled=False``.
     """
     N = int(params.n_steps)
     x0 = as_float_array(x0, (9,), "x0")
@@ -65,8 +76,10 @@ def forward_pass_arm(x0, xbar, ubar, K, d, eta, run_spec, term_spec, params):
     term_spec = as_float_array(term_spec, (SPEC_SIZE,), "term_spec")
     X = np.empty((N + 1, 9))
     U = np.empty((N, 3))
-    ok, J = _forward_cost(x0, xbar, ubar, K, d, float(eta), params.constants, float(params.dt),
-                          run_spec, term_spec, X, U)
+    fn = _forward_cost if compiled else uncompiled(_forward_cost)
+    with np.errstate(all="ignore"):  # uncompiled: numpy scalars warn where numba does not
+        ok, J = fn(x0, xbar, ubar, K, d, float(eta), params.constants, float(params.dt),
+                   run_spec, term_spec, X, U)
     return X, U, bool(ok), float(J)
 
 
@@ -87,22 +100,18 @@ def forward_pass(x0, xbar, ubar, K, d, eta, constants, dt, backend="auto", paral
 
     Shapes: ``x0 (B,9)``, ``xbar (B,N+1,9)``, ``ubar (B,N,3)``, ``K (B,N,3,9)``, ``d (B,N,3)``,
     ``eta (B,)``. Returns ``X (B,N+1,9)``, ``U (B,N,3)`` and ``ok (B,)`` (False where the
-    state left ``|x| < 1e8`` or became non-finite).
+    rollout diverged; its later states are unwritten). ``backend="numpy"`` runs the same code
+    uncompiled (as without numba).
     """
     B, N, nu = ubar.shape
     X = np.empty((B, N + 1, x0.shape[-1]))
     U = np.empty((B, N, nu))
     ok = np.ones(B, dtype=np.bool_)
     eta = np.asarray(eta, dtype=np.float64)
-    if backend == "numba" or (backend == "auto" and HAVE_NUMBA):
-        kernel = _forward_batch if parallel and B >= PARALLEL_MIN_BATCH else _forward_serial
-        kernel(x0, xbar, ubar, K, d, eta, constants, dt, X, U, ok)
-        return X, U, ok
-    X[:, 0] = x0
+    kernel = _forward_batch if parallel and B >= PARALLEL_MIN_BATCH else _forward_serial
+    if backend == "numpy":
+        kernel = uncompiled(_forward_serial)
+    args = [np.ascontiguousarray(a, dtype=np.float64) for a in (x0, xbar, ubar, K, d, eta)]
     with np.errstate(all="ignore"):
-        for t in range(N):
-            U[:, t] = ubar[:, t] + eta[:, None] * d[:, t] + np.einsum(
-                "bij,bj->bi", K[:, t], X[:, t] - xbar[:, t])
-            _step_kernel(X[:, t], U[:, t], constants, dt, X[:, t + 1])
-    ok = np.all(np.isfinite(X) & (np.abs(X) <= 1e8), axis=(1, 2))
+        kernel(*args, constants, dt, X, U, ok)
     return X, U, ok

@@ -18,11 +18,13 @@ Where ``Q_uu + mu I`` is not positive definite (the obstacle barrier's Hessian a
 are indefinite) or the line search fails, ``mu`` grows (``ILQRConfig.mu_growth``) and the pass
 is repeated; after an accepted step it shrinks back towards ``config.mu``.
 
-With numba, steps 1-2 are one compiled pass (:func:`~arm_env.baselines.riccati.backward_pass_arm`:
+Steps 1-2 are one compiled pass (:func:`~arm_env.baselines.riccati.backward_pass_arm`:
 Jacobians, cost expansion and Riccati recursion per time step, nothing stored) and step 3 one
-compiled rollout that also sums the cost; both release the GIL, so :func:`solve_batch` solves
-problems on parallel threads, each at its own pace. ``backend="numpy"`` runs the same
-iteration with batched numpy kernels and a per-step numpy Riccati recursion.
+compiled rollout that also sums the cost (:func:`~arm_env.baselines.forward.forward_pass_arm`);
+:func:`line_search` is the step acceptance (4.13). Both passes release the GIL, so
+:func:`solve_batch` solves problems on parallel threads, each at its own pace. Without numba,
+or with ``backend="numpy"``, the same passes run uncompiled. ``tests/reference_ilqr.py``
+holds independent numpy passes that the solver is tested against.
 """
 
 from __future__ import annotations
@@ -36,10 +38,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from arm_env._jit import HAVE_NUMBA
 from arm_env.baselines.forward import forward_pass, forward_pass_arm
-from arm_env.baselines.riccati import backward_pass_arm, backward_pass_numpy
-from arm_env.dynamics import acceleration_hessian, step_jacobians
+from arm_env.baselines.riccati import backward_pass_arm
+from arm_env.kernels import HAVE_NUMBA, effort_hessian
 from arm_env.params import ArmParams
 from arm_env.tasks import Task
 from arm_env.validation import (
@@ -86,7 +87,9 @@ class ILQRConfig:
         eta_min: smallest step tried before the line search counts as failed.
         max_iter: limit on the iterations attempted (an iteration whose line search fails
             counts too, so ``stop_reason="max_iter"`` can come with fewer accepted ones).
-        backend: ``"auto"`` (numba if installed), ``"numba"`` or ``"numpy"``.
+        backend: ``"auto"`` (compiled if numba is installed), ``"numba"`` (compiled; an error
+            without numba) or ``"numpy"`` (the same passes uncompiled, run by the interpreter
+            on numpy arrays, as without numba: slow, for checks).
         second_order: add DDP's second-order dynamics term ``sum_i v'_i f_i,xx`` to ``Q_xx``
             (default). Far from a minimum the term can make ``Q_uu`` indefinite (large
             costates); an iteration whose DDP pass fails then takes the iLQR pass (no
@@ -229,34 +232,6 @@ class ILQRSolution:
                 f"{self.time_s * 1e3:.1f} ms")
 
 
-# ----------------------------------------------------------------------- building blocks
-def linearize(params: ArmParams, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Exact ``f_x (..., N, 9, 9)`` and ``f_u (..., N, 9, 3)`` along ``x^1..x^N`` (4.2)."""
-    return step_jacobians(params, states[..., :-1, :])
-
-
-def quadratize(task: Task, params: ArmParams, states: np.ndarray, controls: np.ndarray,
-               gauss_newton: bool = False):
-    """Second-order expansion of (3.5) along a trajectory (4.3).
-
-    Returns ``l_x (N,9)``, ``l_xx (N,9,9)``, ``l_u (N,3)``, ``l_uu (N,3,3)`` of the running
-    terms (each multiplied by ``dt``) and ``v = q_x``, ``S = q_xx`` of ``w_final q_final`` at
-    ``x^{N+1}``.
-    """
-    dt = params.dt
-    _, lx, lxx = task.running_derivatives(params, states[:-1], gauss_newton=gauss_newton,
-                                          scale=dt)
-    _, vN, SN = task.terminal_derivatives(params, states[-1], gauss_newton=gauss_newton)
-    lu = 2.0 * task.w2 * dt * controls
-    luu = np.broadcast_to(2.0 * task.w2 * dt * np.eye(3), controls.shape + (3,))
-    return lx, lxx, lu, luu, vN, SN
-
-
-def evaluate(task: Task, params: ArmParams, states: np.ndarray, controls: np.ndarray) -> float:
-    """``J`` (3.5)."""
-    return float(task.total_cost(params, states, controls))
-
-
 def _check_controls(controls: np.ndarray, n_steps: int, name: str) -> np.ndarray:
     u = real_array(controls, name)
     if u.shape != (n_steps, 3):
@@ -266,7 +241,6 @@ def _check_controls(controls: np.ndarray, n_steps: int, name: str) -> np.ndarray
     return u
 
 
-# ----------------------------------------------------------------------- solver
 def solve(task: Task, params: ArmParams | None = None, initial_controls: np.ndarray | None = None,
           config: ILQRConfig | None = None, start: str | None = None) -> ILQRSolution:
     """Solve one problem from ``initial_controls`` (default: zeros, (4.15)) with iLQR (§4),
@@ -327,7 +301,8 @@ def solve_batch(tasks: Sequence[Task], params: ArmParams | None = None,
                                  "solve one task instance per problem")
 
     def one(b: int) -> ILQRSolution:
-        return _solve_one(tasks[b], params, inits[b], config, names[b], compiled)
+        passes = _Passes(tasks[b], params, config, compiled)
+        return _solve_one(tasks[b], params, inits[b], config, names[b], passes)
 
     threads = _thread_count(config) if compiled and config.parallel else 1
     if threads <= 1 or B == 1:
@@ -354,9 +329,12 @@ def _thread_count(config: ILQRConfig) -> int:
 
 
 class _Passes:
-    """Backward and forward passes of one problem, compiled or in numpy."""
+    """The backward and forward passes of one problem (compiled, or the same code uncompiled).
 
-    def __init__(self, task: Task, params: ArmParams, config: ILQRConfig, compiled: bool):
+    The interface :func:`_solve_one` iterates with (``tests/reference_ilqr.py`` gives an
+    independent numpy implementation of it)."""
+
+    def __init__(self, task: Task, params: ArmParams, config: ILQRConfig, compiled: bool = True):
         self.task, self.params, self.config, self.compiled = task, params, config, compiled
         self.gn = config.hessian == "gauss_newton"
         self.reg_state = config.regularization == "state"
@@ -364,32 +342,16 @@ class _Passes:
 
     def backward(self, X: np.ndarray, U: np.ndarray, mu: float, second_order: bool):
         """``K, d, fail (-1: success), dv1, dv2`` along ``(X, U)``."""
-        t, p = self.task, self.params
-        if self.compiled:
-            return backward_pass_arm(X, U, t.running_spec, t.terminal_spec, p, self.gn,
-                                     second_order, mu, self.reg_state)
-        fx, fu = linearize(p, X)
-        q = quadratize(t, p, X, U, self.gn)
-        hess = None
-        if second_order:
-            eye = np.eye(3)
-            hess = np.stack([acceleration_hessian(p, X[:-1], eye[r]) for r in range(3)],
-                            axis=1)[None]
-        K, d, fail, dv1, dv2 = backward_pass_numpy(
-            fx[None], fu[None], *(np.asarray(a)[None] for a in q), np.array([mu]),
-            reg_state=self.reg_state, accel_hessians=hess, dt=p.dt)
-        return K[0], d[0], int(fail[0]), float(dv1[0]), float(dv2[0])
+        t = self.task
+        return backward_pass_arm(X, U, t.running_spec, t.terminal_spec, self.params, self.gn,
+                                 second_order, mu, self.reg_state, self.compiled)
 
     def forward(self, X: np.ndarray, U: np.ndarray, K: np.ndarray, d: np.ndarray, eta: float):
         """New trajectory ``(X, U)`` for step ``eta`` and its cost (``inf`` if it diverged)."""
-        t, p = self.task, self.params
-        if self.compiled:
-            Xn, Un, _, Jn = forward_pass_arm(self.x0, X, U, K, d, eta, t.running_spec,
-                                             t.terminal_spec, p)
-            return Xn, Un, Jn
-        Xn, Un, ok = forward_pass(self.x0[None], X[None], U[None], K[None], d[None],
-                                  np.array([eta]), p.constants, p.dt, backend="numpy")
-        return Xn[0], Un[0], (evaluate(t, p, Xn[0], Un[0]) if ok[0] else np.inf)
+        t = self.task
+        Xn, Un, _, Jn = forward_pass_arm(self.x0, X, U, K, d, eta, t.running_spec,
+                                         t.terminal_spec, self.params, self.compiled)
+        return Xn, Un, Jn
 
 
 def _regularized_backward(passes: _Passes, X: np.ndarray, U: np.ndarray, mu: float,
@@ -422,15 +384,42 @@ def _raise_mu(mu: float, delta: float, mu_jump: float, config: ILQRConfig) -> tu
 def _mu_jump(task: Task, params: ArmParams, config: ILQRConfig) -> float:
     """The first raised ``mu``: ``r_uu = 2 w2 dt``, where it starts to change ``Q_uu``
     (``S + mu I`` adds ``mu dt^2`` to ``Q_uu``, so ``r_uu / dt^2`` for state regularization)."""
-    r_uu = 2.0 * task.w2 * params.dt
+    r_uu = float(effort_hessian(task.running_spec, params.dt))
     return r_uu / params.dt**2 if config.regularization == "state" else r_uu
 
 
+def line_search(forward, X: np.ndarray, U: np.ndarray, J: float, K: np.ndarray,
+                d: np.ndarray, dv1: float, dv2: float, config: ILQRConfig):
+    """Backtracking line search with the acceptance test (4.13) of the thesis.
+
+    Tries ``eta = 1, gamma, gamma^2, ...`` on the nonlinear model,
+    ``forward(X, U, K, d, eta) -> (X_new, U_new, J_new)`` (``J_new = inf`` for a rollout that
+    diverged), and accepts the first finite ``J_new`` with
+    ``xi1 <= (J - J_new) / -(eta dv1 + eta^2 dv2) <= xi2``, the actual over the decrease that
+    the backward pass predicts (``dJ(eta) = eta dv1 + eta^2 dv2``); where that prediction is
+    not a decrease the ratio counts as 1 if ``J`` did not increase. Gives up when ``eta``
+    would drop below ``eta_min`` (at most :attr:`ILQRConfig.max_line_search_steps` tries).
+
+    Returns ``(X_new, U_new, J_new, J - J_new)`` of the accepted step, or ``None``.
+    """
+    eta = 1.0
+    for _ in range(config.max_line_search_steps):
+        Xn, Un, Jn = forward(X, U, K, d, eta)
+        exp_dec = -(eta * dv1 + eta**2 * dv2)
+        actual = J - Jn
+        ratio = actual / exp_dec if exp_dec > 0 else (1.0 if actual >= 0 else -np.inf)
+        if np.isfinite(Jn) and config.xi1 <= ratio <= config.xi2:
+            return Xn, Un, Jn, actual
+        if eta * config.gamma < config.eta_min:
+            return None
+        eta *= config.gamma
+    return None
+
+
 def _solve_one(task: Task, params: ArmParams, U: np.ndarray, config: ILQRConfig, name: str,
-               compiled: bool) -> ILQRSolution:
-    """iLQR (§4) on one problem; see the module docstring."""
+               passes: _Passes) -> ILQRSolution:
+    """iLQR (§4) on one problem with ``passes`` (:class:`_Passes`); see the module docstring."""
     t0 = time.perf_counter()
-    passes = _Passes(task, params, config, compiled)
     N = params.n_steps
     # the initial trajectory: the forward pass with no feedback and no step (K = 0, eta = 0)
     X, U, J = passes.forward(np.zeros((N + 1, 9)), U, np.zeros((N, 3, 9)), np.zeros((N, 3)),
@@ -456,25 +445,14 @@ def _solve_one(task: Task, params: ArmParams, U: np.ndarray, config: ILQRConfig,
         if config.stop == "expected" and expected <= config.expected_tol * max(1.0, abs(J)):
             K, reason = Kb, "expected_decrease"
             break
-        # line search (4.13)
-        eta, accepted = 1.0, False
-        for _ls in range(config.max_line_search_steps):
-            Xn, Un, Jn = passes.forward(X, U, Kb, db, eta)
-            exp_dec = -(eta * dv1 + eta**2 * dv2)
-            actual = J - Jn
-            ratio = actual / exp_dec if exp_dec > 0 else (1.0 if actual >= 0 else -np.inf)
-            if np.isfinite(Jn) and config.xi1 <= ratio <= config.xi2:
-                accepted = True
-                break
-            if eta * config.gamma < config.eta_min:
-                break
-            eta *= config.gamma
-        if not accepted:  # line search failed: regularize and retry
+        step = line_search(passes.forward, X, U, J, Kb, db, dv1, dv2, config)
+        if step is None:  # line search failed: regularize and retry
             mu, delta = _raise_mu(mu, delta, mu_jump, config)
             if not mu <= config.mu_max:
                 reason = "line_search"
                 break
             continue
+        Xn, Un, Jn, actual = step
         X, U, K, J = Xn, Un, Kb, Jn
         iterations += 1
         n_second += second_order

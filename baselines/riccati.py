@@ -1,4 +1,4 @@
-r"""Backward pass of iLQR: the Riccati recursion (4.9)-(4.10) in Q-function form.
+r"""The solver's backward pass: the Riccati recursion (4.9)-(4.10) in Q-function form.
 
 For each step ``k = N .. 1`` (0-based ``N-1 .. 0`` here), with ``A = f_x``, ``B = f_u``:
 
@@ -14,32 +14,38 @@ regularization (4.12), docs/expert.md#regularization. The thesis's Phi-form equa
 without second-order dynamics terms. Returns the expected change of the cost along
 ``du(eta) = K dx + eta d``: ``dJ(eta) = eta * dv1 + eta^2 * dv2``.
 
-Implementations: :func:`backward_pass_arm`, the solver's (compiled; computes the Jacobians,
-the cost expansion and, optionally, DDP's second-order term ``Q_xx += sum_i v'_i f_i,xx`` per
-step, and uses the structure of the arm's ``f_x, f_u``); :func:`backward_pass_numpy` (per-step
-numpy products on precomputed expansions, DDP's term from ``accel_hessians``: the solver's
-``backend="numpy"``); and :func:`backward_pass_numba` (the generic dense recursion compiled, a
-reference for the benchmark). All return ``-1`` on success or the step index where ``Q_uu``
-was not positive definite.
+One implementation, :func:`backward_pass_arm`: a compiled pass that computes, per step, the
+Jacobians, the cost expansion from the task's cost vectors and, optionally, DDP's
+second-order term ``Q_xx += sum_i v'_i f_i,xx``, and uses the structure of the arm's
+``f_x, f_u`` (the kernels of :mod:`arm_env.kernels`). Without numba (or uncompiled,
+``ILQRConfig(backend="numpy")``) the same code runs in the interpreter. It returns ``-1`` on
+success or the step index where ``Q_uu`` was not positive definite. The generic dense
+recursion on precomputed expansions is ``tests/reference_ilqr.py`` (numpy, the reference the
+solver is tested against) and ``benchmarks/generic_riccati.py`` (compiled, for timings).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from arm_env._jit import HAVE_NUMBA, njit, prange
 from arm_env.arrays import as_float_array
-from arm_env.costs import (
+from arm_env.kernels import (
     SPEC_SIZE,
     STATE_WEIGHT_SLOTS,
-    _cost_kernel,
-    _effort_hessian,
-    _effort_kernel,
+    accel_from_trig,
+    accel_hessian_from,
+    accel_jacobian_from,
+    cost,
+    effort,
+    effort_hessian,
+    inline_jitable,
+    njit,
+    trig,
+    uncompiled,
 )
-from arm_env.dynamics import _accel_from_trig, _accel_hessian_from, _accel_jacobian_from, _trig
 
 
-@njit(inline="always")
+@inline_jitable
 def _cholesky_solve3(Q, rhs, out):
     """Solve ``Q X = rhs`` for a 3x3 SPD ``Q`` (Cholesky); ``rhs`` is (3, m). False if not PD."""
     a00 = Q[0, 0]
@@ -70,7 +76,7 @@ def _cholesky_solve3(Q, rhs, out):
     return True
 
 
-@njit(inline="always")  # inlined into the passes: ~10 % (no call with 15 array arguments)
+@inline_jitable  # inlined into the pass: ~10 % (no call with 15 array arguments)
 def _gains_and_value(k, Qx, Qu, Qxx, Quu, Qux, Qreg, rhs, sol, K, d, v, S, mu, reg_state):
     """Step ``k`` of (4.8)-(4.10) from its Q-function: gains ``K^k, d^k`` (from the regularized
     ``Qreg`` and ``rhs = [Q_ux | Q_u]``), the expected-decrease terms, and ``v, S`` in place.
@@ -131,189 +137,6 @@ def _gains_and_value(k, Qx, Qu, Qxx, Quu, Qux, Qreg, rhs, sol, K, d, v, S, mu, r
     return True, dv1, dv2
 
 
-@njit
-def _backward_one(fx, fu, lx, lxx, lu, luu, vN, SN, mu, reg_state, K, d):
-    n_steps = fx.shape[0]
-    nx, nu = fx.shape[1], fu.shape[2]
-    v = vN.copy()
-    S = SN.copy()
-    SA = np.empty((nx, nx))
-    SB = np.empty((nx, nu))
-    Qx = np.empty(nx)
-    Qu = np.empty(nu)
-    Qxx = np.empty((nx, nx))
-    Quu = np.empty((nu, nu))
-    Qux = np.empty((nu, nx))
-    Qreg = np.empty((nu, nu))
-    rhs = np.empty((nu, nx + 1))
-    sol = np.empty((nu, nx + 1))
-    dv1 = 0.0
-    dv2 = 0.0
-    for k in range(n_steps - 1, -1, -1):
-        A = fx[k]
-        B = fu[k]
-        for i in range(nx):
-            for j in range(nx):
-                acc = 0.0
-                for m in range(nx):
-                    acc += S[i, m] * A[m, j]
-                SA[i, j] = acc
-            for j in range(nu):
-                acc = 0.0
-                for m in range(nx):
-                    acc += S[i, m] * B[m, j]
-                SB[i, j] = acc
-        for i in range(nx):
-            acc = lx[k, i]
-            for m in range(nx):
-                acc += A[m, i] * v[m]
-            Qx[i] = acc
-            for j in range(i, nx):
-                acc = lxx[k, i, j]
-                for m in range(nx):
-                    acc += A[m, i] * SA[m, j]
-                Qxx[i, j] = acc
-                Qxx[j, i] = acc
-        for i in range(nu):
-            acc = lu[k, i]
-            for m in range(nx):
-                acc += B[m, i] * v[m]
-            Qu[i] = acc
-            for j in range(nu):
-                acc = luu[k, i, j]
-                for m in range(nx):
-                    acc += B[m, i] * SB[m, j]
-                Quu[i, j] = acc
-            for j in range(nx):
-                acc = 0.0
-                for m in range(nx):
-                    acc += B[m, i] * SA[m, j]
-                Qux[i, j] = acc
-        # regularization (4.12): Q_uu + mu I, or (reg_state) the Q of S + mu I:
-        # Q_uu + mu B'B and Q_ux + mu B'A
-        for i in range(nu):
-            for j in range(nx):
-                acc = Qux[i, j]
-                if reg_state:
-                    for m in range(nx):
-                        acc += mu * B[m, i] * A[m, j]
-                rhs[i, j] = acc
-            rhs[i, nx] = Qu[i]
-            for j in range(nu):
-                acc = Quu[i, j]
-                if reg_state:
-                    for m in range(nx):
-                        acc += mu * B[m, i] * B[m, j]
-                elif i == j:
-                    acc += mu
-                Qreg[i, j] = acc
-        ok, ddv1, ddv2 = _gains_and_value(k, Qx, Qu, Qxx, Quu, Qux, Qreg, rhs, sol, K, d, v, S,
-                                          mu, reg_state)
-        if not ok:
-            return k, dv1, dv2
-        dv1 += ddv1
-        dv2 += ddv2
-    return -1, dv1, dv2
-
-
-@njit(parallel=True)
-def _backward_batch(fx, fu, lx, lxx, lu, luu, vN, SN, mu, reg_state, K, d, fail, dv1, dv2):
-    for b in prange(fx.shape[0]):
-        fail[b], dv1[b], dv2[b] = _backward_one(fx[b], fu[b], lx[b], lxx[b], lu[b], luu[b],
-                                                vN[b], SN[b], mu[b], reg_state, K[b], d[b])
-
-
-def backward_pass_numba(fx, fu, lx, lxx, lu, luu, vN, SN, mu, reg_state=False):
-    """Batched backward pass, compiled; arrays carry a leading problem axis ``B``.
-
-    Shapes: ``fx (B,N,9,9)``, ``fu (B,N,9,3)``, ``lx (B,N,9)``, ``lxx (B,N,9,9)``,
-    ``lu (B,N,3)``, ``luu (B,N,3,3)``, ``vN (B,9)``, ``SN (B,9,9)``, ``mu (B,)``.
-    Returns ``K (B,N,3,9)``, ``d (B,N,3)``, ``fail (B,)``, ``dv1 (B,)``, ``dv2 (B,)``.
-    """
-    B, N = fx.shape[:2]
-    nu = fu.shape[-1]
-    K = np.zeros((B, N, nu, fx.shape[-1]))
-    d = np.zeros((B, N, nu))
-    fail = np.empty(B, dtype=np.int64)
-    dv1 = np.empty(B)
-    dv2 = np.empty(B)
-    _backward_batch(fx, fu, lx, lxx, lu, luu, vN, SN, np.asarray(mu, dtype=np.float64),
-                    bool(reg_state), K, d, fail, dv1, dv2)
-    return K, d, fail, dv1, dv2
-
-
-def backward_pass_numpy(fx, fu, lx, lxx, lu, luu, vN, SN, mu, reg_state=False,
-                        accel_hessians=None, dt=None):
-    """Pure-numpy backward pass with the arithmetic of the compiled ones (the signature of
-    :func:`backward_pass_numba`, plus DDP's term).
-
-    ``accel_hessians`` (B, N, 3, 9, 9), ``d2 ddtheta_r / dx2`` along the reference, adds DDP's
-    second-order term ``dt sum_r v'_{3+r} d2 ddtheta_r / dx2`` to ``Q_xx`` (as
-    :func:`backward_pass_arm` with ``second_order``).
-    """
-    B, N, nx, _ = fx.shape
-    nu = fu.shape[-1]
-    if accel_hessians is not None and dt is None:
-        raise ValueError("accel_hessians needs the step dt (f_i,xx = dt d2 ddtheta / dx2)")
-    step_dt = 0.0 if dt is None else float(dt)
-    K = np.zeros((B, N, nu, nx))
-    d = np.zeros((B, N, nu))
-    fail = np.full(B, -1, dtype=np.int64)
-    dv1 = np.zeros(B)
-    dv2 = np.zeros(B)
-    eye = np.eye(nu)
-    for b in range(B):
-        v, S = vN[b].copy(), SN[b].copy()
-        for k in range(N - 1, -1, -1):
-            A, Bk = fx[b, k], fu[b, k]
-            SA, SB = S @ A, S @ Bk
-            Qx, Qu = lx[b, k] + A.T @ v, lu[b, k] + Bk.T @ v
-            Qxx = lxx[b, k] + A.T @ SA
-            if accel_hessians is not None:
-                Qxx = Qxx + np.tensordot(step_dt * v[3:6], accel_hessians[b, k], 1)
-            Quu = luu[b, k] + Bk.T @ SB
-            Qux = Bk.T @ SA
-            if reg_state:
-                Qreg, Qux_reg = Quu + mu[b] * Bk.T @ Bk, Qux + mu[b] * Bk.T @ A
-            else:
-                Qreg, Qux_reg = Quu + mu[b] * eye, Qux
-            try:
-                L = np.linalg.cholesky(Qreg)
-            except np.linalg.LinAlgError:
-                fail[b] = k
-                break
-            sol = np.linalg.solve(L.T, np.linalg.solve(L, np.column_stack([Qux_reg, Qu])))
-            Kk, dk = -sol[:, :nx], -sol[:, nx]
-            K[b, k], d[b, k] = Kk, dk
-            dv1[b] += dk @ Qu
-            dv2[b] += 0.5 * dk @ Quu @ dk
-            if reg_state:
-                v = Qx + Kk.T @ (Quu @ dk + Qu) + Qux.T @ dk
-                S = Qxx + Kk.T @ (Quu @ Kk + Qux) + Qux.T @ Kk
-            else:  # Quu K = -Qux - mu K (as the compiled pass)
-                Z = Qux - mu[b] * Kk
-                v = Qx + Z.T @ dk
-                S = Qxx + Z.T @ Kk
-            S = np.triu(S) + np.triu(S, 1).T
-    return K, d, fail, dv1, dv2
-
-
-def backward_pass(*args, backend: str = "auto", reg_state: bool = False):
-    """Dispatch to the compiled (``"numba"``) or the pure-numpy (``"numpy"``) backward pass.
-
-    ``reg_state``: regularize the value function (``S + mu I``, Tassa et al. 2012) instead of
-    ``Q_uu + mu I`` (4.12).
-    """
-    if backend == "numba" or (backend == "auto" and HAVE_NUMBA):
-        if not HAVE_NUMBA:
-            raise ValueError("backend='numba' needs numba: pip install arm-holding-rod[fast]")
-        return backward_pass_numba(*args, reg_state=reg_state)
-    if backend not in ("numpy", "auto"):
-        raise ValueError(f"unknown backend {backend!r}; choose 'auto', 'numba' or 'numpy'")
-    return backward_pass_numpy(*args, reg_state=reg_state)
-
-
-# --------------------------------------------------------------------------- arm structure
 @njit(nogil=True)
 def _backward_arm(X, U, run_spec, term_spec, kc, dt, gn, second_order, mu, reg_state, K, d):
     """The solver's backward pass for the arm (3.4), fused with the expansion of §4.
@@ -324,13 +147,14 @@ def _backward_arm(X, U, run_spec, term_spec, kc, dt, gn, second_order, mu, reg_s
     ``second_order``, DDP's term ``sum_i v'_i f_i,xx = dt sum_r v'_{3+r} d2 ddtheta_r / dx2``
     (``f_ux = f_uu = 0`` here: ``u`` enters the step linearly and alone). The products with
     ``f_x, f_u`` use their structure (a third of the dense flops); the recursion is
-    :func:`_backward_one`'s. Returns ``(fail, dv1, dv2)``; ``fail = -1`` on success.
+    the generic one's (``tests/reference_ilqr.py``). Returns ``(fail, dv1, dv2)``;
+    ``fail = -1`` on success.
     """
     n_steps = U.shape[0]
     nx, nu = 9, 3
     v = np.zeros(nx)
     S = np.zeros((nx, nx))
-    _cost_kernel(X[n_steps], term_spec, 1.0, kc, 2, gn, v, S)
+    cost(X[n_steps], term_spec, 1.0, kc, 2, gn, v, S)
     J = np.empty((3, nx))
     lx = np.zeros(nx)
     lxx = np.zeros((nx, nx))
@@ -352,20 +176,20 @@ def _backward_arm(X, U, run_spec, term_spec, kc, dt, gn, second_order, mu, reg_s
     dv1 = 0.0
     dv2 = 0.0
     lu = np.empty(nu)
-    ruu = _effort_hessian(run_spec, dt)  # l_uu = ruu I, l_ux = 0
+    ruu = effort_hessian(run_spec, dt)  # l_uu = ruu I, l_ux = 0
     for k in range(n_steps - 1, -1, -1):
         x = X[k]
-        cs = _trig(x)
-        am = _accel_from_trig(x, kc, cs)
-        _accel_jacobian_from(x, kc, cs, am, J)
-        if has_running:
-            lx[:] = 0.0
-            lxx[:] = 0.0
-            _cost_kernel(x, run_spec, dt, kc, 2, gn, lx, lxx)
+        cs = trig(x)  # shared by the Jacobian and DDP's term
+        am = accel_from_trig(x, kc, cs)
+        accel_jacobian_from(x, kc, cs, am, J)
         if second_order:
             for r in range(3):
                 p[r] = dt * v[3 + r]
-            _accel_hessian_from(x, p, kc, J, cs, am, hess)
+            accel_hessian_from(x, p, kc, J, cs, am, hess)
+        if has_running:
+            lx[:] = 0.0
+            lxx[:] = 0.0
+            cost(x, run_spec, dt, kc, 2, gn, lx, lxx)
         # SA = S (I + dt E);  (S E)[:, j] = S[:, j-3] (3 <= j < 6) + sum_r S[:, 3+r] J[r, j]
         for i in range(nx):
             for j in range(nx):
@@ -390,7 +214,7 @@ def _backward_arm(X, U, run_spec, term_spec, kc, dt, gn, second_order, mu, reg_s
                 Qxx[i, j] = val
                 Qxx[j, i] = val
         lu[:] = 0.0
-        _effort_kernel(U[k], run_spec, dt, 1, lu)
+        effort(U[k], run_spec, dt, 1, lu)
         for i in range(nu):
             Qu[i] = lu[i] + dt * v[6 + i]
             for j in range(nu):
@@ -417,14 +241,15 @@ def _backward_arm(X, U, run_spec, term_spec, kc, dt, gn, second_order, mu, reg_s
 
 
 def backward_pass_arm(X, U, run_spec, term_spec, params, gauss_newton=False,
-                      second_order=True, mu=1e-8, reg_state=False):
+                      second_order=True, mu=1e-8, reg_state=False, compiled=True):
     """The solver's backward pass of one problem along ``X (N+1, 9)``, ``U (N, 3)``.
 
     The cost is given by its cost vectors (``Task.running_spec`` with the effort weight,
     ``Task.terminal_spec``, shape ``(SPEC_SIZE,)``); ``second_order`` adds DDP's term.
-    Returns ``K (N,3,9)``, ``d (N,3)``, ``fail``, ``dv1``, ``dv2`` as
-    :func:`backward_pass_numpy` does for one problem (``K``, ``d`` zero before a failed
-    step). Compiled with numba (then it releases the GIL); pure Python without it (slow).
+    Returns ``K (N,3,9)``, ``d (N,3)``, ``fail`` (``-1``, or the step whose ``Q_uu`` was not
+    positive definite), ``dv1``, ``dv2`` (``K``, ``d`` zero before a failed step). Compiled
+    with numba (then it releases the GIL); the same code in the interpreter without it or
+    with ``compiled=False`` (slow).
     """
     n = int(params.n_steps)
     X = as_float_array(X, (n + 1, 9), "X")
@@ -433,7 +258,9 @@ def backward_pass_arm(X, U, run_spec, term_spec, params, gauss_newton=False,
     term_spec = as_float_array(term_spec, (SPEC_SIZE,), "term_spec")
     K = np.zeros((n, 3, 9))
     d = np.zeros((n, 3))
-    fail, dv1, dv2 = _backward_arm(X, U, run_spec, term_spec, params.constants, float(params.dt),
-                                   bool(gauss_newton), bool(second_order), float(mu),
-                                   bool(reg_state), K, d)
+    backward = _backward_arm if compiled else uncompiled(_backward_arm)
+    with np.errstate(all="ignore"):  # uncompiled: numpy scalars warn where numba does not
+        fail, dv1, dv2 = backward(X, U, run_spec, term_spec, params.constants, float(params.dt),
+                                  bool(gauss_newton), bool(second_order), float(mu),
+                                  bool(reg_state), K, d)
     return K, d, int(fail), float(dv1), float(dv2)

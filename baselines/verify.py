@@ -34,14 +34,19 @@ from typing import Any
 import numpy as np
 
 from arm_env.baselines.adjoint import cost_and_gradient, relative_gradient_norm, simulate
-from arm_env.costs import (
-    CostTerm,
-    GripperPointError,
-    GripperVelocityError,
-    ObstacleBarrier,
-    StateError,
-    SumOfTerms,
-    TwistPenalty,
+from arm_env.kernels import (
+    CENTER,
+    DELTA,
+    POINT,
+    RADIUS,
+    STATE,
+    VELOCITY,
+    W_BARRIER,
+    W_EFFORT,
+    W_POINT,
+    W_STATE,
+    W_TWIST,
+    W_VELOCITY,
 )
 from arm_env.params import ArmParams
 from arm_env.tasks import Task
@@ -190,48 +195,45 @@ def _casadi_gripper(params: ArmParams, x: Any) -> tuple[Any, Any]:
     return pos, vel
 
 
-def _casadi_term(term: CostTerm | None, params: ArmParams, x: Any) -> Any:
-    """One cost term (docs/tasks.md#cost-terms) in CasADi operations (its formula, not the
-    package's code)."""
+def _casadi_cost(spec: np.ndarray, params: ArmParams, x: Any) -> Any:
+    """The state part of a cost vector (``Task.running_spec``, ``Task.terminal_spec``; the
+    terms of docs/tasks.md#cost-terms, each with its weight) in CasADi operations: their
+    formulas, not the package's kernels."""
     import casadi as ca
 
-    if term is None:
-        return ca.SX(0)
-    if isinstance(term, SumOfTerms):
-        return sum((_casadi_term(t, params, x) for t in term.terms), ca.SX(0))
-    if isinstance(term, StateError):  # (4.14)
-        return ca.sumsqr(x - ca.DM(term.target))
-    if isinstance(term, TwistPenalty):  # Remark 6
-        return x[0] ** 2 + (x[1] - x[0]) ** 2 + (x[2] - x[1]) ** 2
     pos, vel = _casadi_gripper(params, x)
-    if isinstance(term, GripperPointError):  # (6.1)
-        return ca.sumsqr(pos - ca.DM(term.target))
-    if isinstance(term, GripperVelocityError):  # §6.1, Fig. 7
-        return ca.sumsqr(vel - ca.DM(term.target))
-    if isinstance(term, ObstacleBarrier):
+    out = ca.SX(0)
+    if spec[W_STATE]:  # (4.14)
+        out += spec[W_STATE] * ca.sumsqr(x - ca.DM(spec[STATE]))
+    if spec[W_POINT]:  # (6.1)
+        out += spec[W_POINT] * ca.sumsqr(pos - ca.DM(spec[POINT]))
+    if spec[W_VELOCITY]:  # §6.1, Fig. 7
+        out += spec[W_VELOCITY] * ca.sumsqr(vel - ca.DM(spec[VELOCITY]))
+    if spec[W_TWIST]:  # Remark 6
+        out += spec[W_TWIST] * (x[0] ** 2 + (x[1] - x[0]) ** 2 + (x[2] - x[1]) ** 2)
+    if spec[W_BARRIER]:
         # §6.2 with r^2 (docs/decisions.md#d3-obstacle-barrier): s^-2 for s >= delta, below it
         # the quadratic with the same value, slope and curvature at delta (written as a Taylor
         # expansion about max(s, delta), which is exactly s^-2 above delta).
-        s = ca.sumsqr(pos - ca.DM(term.center)) - term.radius ** 2
-        sp = ca.fmax(s, term.delta)
-        ds = ca.fmin(s - term.delta, 0.0)
-        return sp ** -2 - 2.0 * sp ** -3 * ds + 3.0 * sp ** -4 * ds ** 2
-    raise NotImplementedError(f"no CasADi form of cost term {type(term).__name__}")
+        radius, delta = float(spec[RADIUS]), float(spec[DELTA])
+        s = ca.sumsqr(pos - ca.DM(spec[CENTER])) - radius ** 2
+        sp = ca.fmax(s, delta)
+        ds = ca.fmin(s - delta, 0.0)
+        out += spec[W_BARRIER] * (sp ** -2 - 2.0 * sp ** -3 * ds + 3.0 * sp ** -4 * ds ** 2)
+    return out
 
 
 def _casadi_problem(task: Task, params: ArmParams):
     """Functions ``step(x, u)``, ``stage(x, u) = (l(x) + w2 |u|^2) dt`` and
-    ``terminal(x) = w_final q_final(x)`` of (3.5)."""
+    ``terminal(x) = w_final q_final(x)`` of (3.5), from the task's cost vectors."""
     import casadi as ca
 
     x = ca.SX.sym("x", 9)
     u = ca.SX.sym("u", 3)
-    running = (task.w1 * _casadi_term(task.running, params, x) if task.w1 else 0.0)
-    if task.w_twist:
-        running = running + task.w_twist * _casadi_term(TwistPenalty(), params, x)
-    stage = ca.Function("stage", [x, u], [(running + task.w2 * ca.sumsqr(u)) * params.dt])
-    terminal = ca.Function("terminal", [x], [task.w_final * _casadi_term(task.terminal, params,
-                                                                           x)])
+    run, term = task.running_spec, task.terminal_spec
+    stage = ca.Function("stage", [x, u], [(_casadi_cost(run, params, x)
+                                           + run[W_EFFORT] * ca.sumsqr(u)) * params.dt])
+    terminal = ca.Function("terminal", [x], [_casadi_cost(term, params, x)])
     return _casadi_model(params), stage, terminal
 
 

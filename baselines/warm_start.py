@@ -52,9 +52,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from arm_env._jit import HAVE_NUMBA, njit
 from arm_env.baselines.kinematics import ELBOWS, ik_targets
-from arm_env.dynamics import bias_forces, mass_matrix
+from arm_env.kernels import HAVE_NUMBA, bias_forces, mass_matrix, njit
 from arm_env.params import ArmParams
 from arm_env.tasks import Task
 

@@ -9,7 +9,10 @@ timings are noisy):
   term; after a warm-up call that compiles numba), its time per iteration, and the thesis's
   iLQR (``second_order=False``); one backward pass
   (:func:`~arm_env.baselines.riccati.backward_pass_arm`) and one forward pass alone;
-* the same solver with ``backend="numpy"`` (per-step numpy, no numba);
+* the same solver with ``backend="numpy"`` (its passes uncompiled, as without numba);
+* the generic dense backward pass on precomputed expansions, compiled
+  (``benchmarks/generic_riccati.py``) and in numpy (``tests/reference_ilqr.py``, the tests'
+  reference), and that reference's linearization and cost expansion;
 * scipy L-BFGS-B on the exact adjoint gradient (:mod:`arm_env.baselines.adjoint`) from zero
   control, timed until it reaches ``J_ilqr (1 + 1e-6)`` (or its best within ``--lbfgs-limit``);
 * CasADi/IPOPT (if installed) on the multiple-shooting NLP (:mod:`arm_env.baselines.verify`)
@@ -30,19 +33,25 @@ import argparse
 import dataclasses
 import importlib.util
 import os
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from arm_env import ArmParams, make_task, sample_task
-from arm_env._jit import HAVE_NUMBA
 from arm_env.baselines.forward import forward_pass_arm
-from arm_env.baselines.ilqr import ILQRConfig, linearize, quadratize, solve, solve_batch
-from arm_env.baselines.riccati import backward_pass, backward_pass_arm
+from arm_env.baselines.ilqr import ILQRConfig, solve, solve_batch
+from arm_env.baselines.riccati import backward_pass_arm
 from arm_env.baselines.verify import run_ipopt, run_lbfgs
 from arm_env.baselines.warm_start import best_warm_start
+from arm_env.kernels import HAVE_NUMBA
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from generic_riccati import backward_pass_numba  # noqa: E402  (benchmarks/, beside this file)
+from reference_ilqr import backward_pass_numpy, linearize, quadratize  # noqa: E402
 
 FULL_SOLVE_TARGET_S = 0.1
 BATCH_TARGET_PER_S = 50.0
@@ -81,23 +90,24 @@ def bench_convention(inertia: str, args: argparse.Namespace) -> dict[str, Any]:
         for so in (True, False):
             r[f"t_backward_fused_{so}"] = best_of(
                 lambda so=so: backward_pass_arm(X, U, task.running_spec, task.terminal_spec,
-                                                params, task.w2, second_order=so),
+                                                params, second_order=so),
                 3 * args.repeat)[0]
         r["t_forward"] = best_of(
             lambda: forward_pass_arm(X[0], X, U, sol.gains, np.zeros((n, 3)), 1.0,
-                                     task.running_spec, task.terminal_spec, params, task.w2),
+                                     task.running_spec, task.terminal_spec, params),
             3 * args.repeat)[0]
     fx, fu = linearize(params, X)
     q = quadratize(task, params, X, U)
     arrays = [np.ascontiguousarray(a[None]) for a in (fx, fu, *q)]
     mu = np.full(1, ILQRConfig().mu)
+    passes = {"numba": backward_pass_numba, "numpy": backward_pass_numpy}
     for backend in ("numba", "numpy") if HAVE_NUMBA else ("numpy",):
-        backward_pass(*arrays, mu, backend=backend)
+        passes[backend](*arrays, mu)
         r[f"t_backward_{backend}"] = best_of(
-            lambda b=backend: backward_pass(*arrays, mu, backend=b), 3 * args.repeat)[0]
+            lambda b=backend: passes[b](*arrays, mu), 3 * args.repeat)[0]
     r["t_linearize"] = best_of(lambda: (linearize(params, X), quadratize(task, params, X, U)),
                                args.repeat)[0]
-    # pure-numpy backend of the same solver
+    # the same solver's passes uncompiled
     cfg_np = dataclasses.replace(ILQRConfig(), backend="numpy")
     t_np, sol_np = best_of(lambda: solve(task, params, config=cfg_np), args.numpy_repeat)
     r.update(t_numpy=t_np, J_numpy=sol_np.cost, it_numpy=sol_np.iterations)
@@ -129,7 +139,7 @@ def bench_convention(inertia: str, args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _rollout(params: ArmParams, task: Any, u: np.ndarray) -> np.ndarray:
-    from arm_env.dynamics import rollout
+    from arm_env.kernels import rollout
 
     return rollout(params, np.asarray(task.x_start), u)
 
@@ -233,11 +243,14 @@ def main(argv: list[str] | None = None) -> int:
                            ("t_forward", "forward pass alone (with the cost)"),
                            ("t_backward_numba", "backward pass alone (generic dense, numba, "
                             "arrays precomputed)"),
-                           ("t_backward_numpy", "backward pass alone (generic, numpy)"),
-                           ("t_linearize", "linearize + quadratize (numpy)")):
+                           ("t_backward_numpy", "backward pass alone (generic, numpy: the "
+                            "tests' reference)"),
+                           ("t_linearize", "linearize + quadratize (numpy, the tests' "
+                            "reference)")):
             if key in r:
                 print(f"| {label} | {r[key] * 1e3:.2f} ms | {r[key] / t:.3f} | | 1 | |")
-        print(f"| ours, backend numpy | {r['t_numpy'] * 1e3:.0f} ms | {r['t_numpy'] / t:.1f} | "
+        print(f"| ours, backend numpy (passes uncompiled) | {r['t_numpy'] * 1e3:.0f} ms | "
+              f"{r['t_numpy'] / t:.1f} | "
               f"{r['J_numpy']:.8g} | {r['it_numpy']} | "
               f"{r['t_numpy'] / max(1, r['it_numpy']) * 1e3:.1f} ms/iteration |")
         tl, Jl, nit, nfev, ok = r["lbfgs"]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from reference_ilqr import ReferencePasses, reference_solve
 
 from arm_env import TASK_NAMES, ArmParams, make_task, sample_task
 from arm_env._jit import HAVE_NUMBA
@@ -131,15 +132,16 @@ def test_cost_history_non_increasing(short_solutions, name: str) -> None:
 @pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed (or ARM_ROD_NUMBA=0)")
 @pytest.mark.parametrize("second_order", [True, False], ids=["ddp", "ilqr"])
 @pytest.mark.parametrize("name", ["reach_point", "obstacle", "reach_state"])
-def test_numba_and_numpy_backends_agree(name: str, second_order: bool) -> None:
-    """Same arithmetic, same path: identical iterations and final cost to 1e-9 relative.
+def test_solver_agrees_with_the_numpy_reference(name: str, second_order: bool) -> None:
+    """The solver's iteration on its compiled passes and on the independent numpy passes of
+    tests/reference_ilqr.py: identical iterations and final cost to 1e-9 relative.
 
     (Not ``reach_speed``: it creeps along a plateau for ~300 iterations, where rounding
     differences of 1e-16 change the iteration count by a few.)
     """
     task = make_task(name, SHORT)
     a = solve(task, SHORT, config=ILQRConfig(backend="numba", second_order=second_order))
-    b = solve(task, SHORT, config=ILQRConfig(backend="numpy", second_order=second_order))
+    b = reference_solve(task, SHORT, config=ILQRConfig(second_order=second_order))
     assert a.iterations == b.iterations
     assert a.stop_reason == b.stop_reason
     assert a.cost == pytest.approx(b.cost, rel=1e-9)
@@ -149,6 +151,21 @@ def test_numba_and_numpy_backends_agree(name: str, second_order: bool) -> None:
                                atol=1e-12 * a.cost_history[0])
     np.testing.assert_allclose(a.controls, b.controls, rtol=0,
                                atol=1e-6 * np.abs(a.controls).max())
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed (or ARM_ROD_NUMBA=0)")
+@pytest.mark.parametrize("name", ["reach_point", "obstacle"])
+def test_uncompiled_passes_are_the_compiled_ones(name: str) -> None:
+    """``backend="numpy"`` runs the same passes in the interpreter (what runs without numba):
+    the same iterations and costs (only the transcendental functions may round apart)."""
+    params = ArmParams(dt=1e-2, horizon=0.3)
+    task = make_task(name, params)
+    a = solve(task, params, config=ILQRConfig(backend="numba"))
+    b = solve(task, params, config=ILQRConfig(backend="numpy"))
+    assert (a.iterations, a.stop_reason) == (b.iterations, b.stop_reason)
+    assert a.second_order_iterations == b.second_order_iterations
+    np.testing.assert_allclose(a.cost_history, b.cost_history, rtol=1e-12)
+    np.testing.assert_allclose(a.gains, b.gains, rtol=0, atol=1e-9 * np.abs(a.gains).max())
 
 
 @pytest.mark.parametrize("name", ["reach_point", "obstacle"])
@@ -311,16 +328,17 @@ def _expansion_point(name: str, params: ArmParams):
 @pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
 @pytest.mark.parametrize("name", ["reach_point", "reach_speed", "obstacle", "reach_state"])
 def test_one_pass_agrees_between_backends_in_every_mode(name: str) -> None:
-    """The compiled fused pass and the numpy pass: same failure step, gains and expected
-    decrease to rounding, for both regularizations, both Hessians, with and without DDP's
-    term, at several mu (a single pass: no chaotic amplification over iterations)."""
+    """The compiled fused pass and the numpy pass of tests/reference_ilqr.py: same failure
+    step, gains and expected decrease to rounding, for both regularizations, both Hessians,
+    with and without DDP's term, at several mu (a single pass: no chaotic amplification over
+    iterations)."""
     from arm_env.baselines.ilqr import _Passes
 
     task, X, U = _expansion_point(name, SHORT)
     for reg in ("control", "state"):
         for hessian in ("exact", "gauss_newton"):
             cfg = ILQRConfig(regularization=reg, hessian=hessian)
-            fast, ref = _Passes(task, SHORT, cfg, True), _Passes(task, SHORT, cfg, False)
+            fast, ref = _Passes(task, SHORT, cfg, True), ReferencePasses(task, SHORT, cfg)
             for second_order in (True, False):
                 for mu in (1e-8, 1e-3, 10.0):
                     a = fast.backward(X, U, mu, second_order)
@@ -370,7 +388,7 @@ def test_failed_pass_returns_zero_gains_before_the_failing_step() -> None:
     task, X, U = _expansion_point("obstacle", SHORT)
     cfg = ILQRConfig()
     a = _Passes(task, SHORT, cfg, True).backward(X, U, -1.0, False)  # mu < 0: Q_uu + mu I fails
-    b = _Passes(task, SHORT, cfg, False).backward(X, U, -1.0, False)
+    b = ReferencePasses(task, SHORT, cfg).backward(X, U, -1.0, False)
     assert a[2] == b[2] >= 0
     np.testing.assert_array_equal(a[0][: a[2] + 1], 0.0)
     np.testing.assert_array_equal(a[1][: a[2] + 1], 0.0)
@@ -384,7 +402,7 @@ def test_gains_belong_to_the_returned_trajectory() -> None:
     for cfg in (ILQRConfig(stop="thesis"), ILQRConfig(stop="thesis", second_order=False)):
         sol = solve(task, SHORT, config=cfg)
         assert sol.stop_reason == "thesis_eps"
-        passes = _Passes(task, SHORT, cfg, HAVE_NUMBA)
+        passes = _Passes(task, SHORT, cfg)
         # DDP's pass at the floor mu (if configured), else the iLQR pass
         for second_order in (True, False) if cfg.second_order else (False,):
             fresh = passes.backward(sol.states, sol.controls, cfg.mu, second_order)
