@@ -103,6 +103,8 @@ class ArmHoldingRodVectorEnv(VectorEnv):
         self.tasks: list[Task] = []
         self._renderers: list[Any] | None = None
         self._shape = (n, CONTROL_DIM)
+        self._shapes = ((n, cfg.obs_dim), (bk.N_REAL, n), (bk.N_FLAGS, n), n,
+                        (len(INFO_KEYS), n))
         self._scratch = np.zeros((10, STATE_DIM))
         self._consts = (self.params.constants, self.params.dt, self.action_bound,
                         self.divergence_limit, self.divergence_penalty, self._n,
@@ -161,11 +163,12 @@ class ArmHoldingRodVectorEnv(VectorEnv):
                 self._renderers[i].reset()
 
     def _outputs(self) -> tuple[np.ndarray, ...]:
-        n = self.num_envs
-        return (np.empty((n, self.single_observation_space.shape[0])),
-                np.empty((bk.N_REAL, n)), np.empty((bk.N_FLAGS, n), dtype=np.bool_),
-                np.empty(n, dtype=np.int64), np.empty((n, 2)),
-                np.empty((len(INFO_KEYS), n), dtype=np.bool_))
+        """New arrays for one call's results (observations, reals, flags, steps, gripper,
+        info masks; batch_kernels' layout)."""
+        obs_shape, real_shape, flags_shape, n, masks_shape = self._shapes
+        empty, b = np.empty, np.bool_
+        return (empty(obs_shape), empty(real_shape), empty(flags_shape, b),
+                empty(n, np.int64), empty((n, 2)), empty(masks_shape, b))
 
     @staticmethod
     def _info(real: np.ndarray, flags: np.ndarray, steps: np.ndarray, gripper: np.ndarray,
