@@ -7,7 +7,7 @@ divergence check (docs/tasks.md#the-environments-reward), and the numbers of the
 and the infos: the gripper ``e^3`` (2.1) of the new state, its distance to the target,
 success, step and time.
 The costs are those of the tasks' cost vectors (:attr:`arm_env.tasks.Task.cost_spec`,
-evaluated by the kernels of :mod:`arm_env.costs`), stacked in a *task table*: one row per
+evaluated by the kernels of :mod:`arm_env.kernels`), stacked in a *task table*: one row per
 sub-environment, laid out as
 
 ====================  =====================================================
@@ -35,9 +35,8 @@ import math
 
 import numpy as np
 
-from arm_env import dynamics
-from arm_env._jit import HAVE_NUMBA, jitable, njit, prange
-from arm_env.costs import SPEC_SIZE, _cost_kernel, _effort_kernel
+from arm_env import kernels
+from arm_env.kernels import HAVE_NUMBA, SPEC_SIZE, inline_jitable, jitable, njit, prange
 from arm_env.tasks import GOAL_DIM, Task
 
 # ------------------------------------------------------------------ task table
@@ -86,10 +85,10 @@ def _observe(o, x, count, n_steps, rw, goal_obs):
             o[10 + j] = rw[GOAL0 + j]
 
 
-@njit(inline="always")
+@inline_jitable
 def _state_infos(i, x, count, rw, k, dt, obs, real, flags, steps, gripper, n_steps, goal_obs):
     """Gripper (2.1), distance, step, time and observation of row ``i`` at state ``x``."""
-    gx, gy = dynamics._gripper_kernel(x, k)
+    gx, gy = kernels.gripper(x, k)
     dx, dy = gx - rw[TARGET0], gy - rw[TARGET0 + 1]
     distance = math.sqrt(dx * dx + dy * dy)
     gripper[i, 0] = gx
@@ -113,21 +112,21 @@ def _first_bad_action(U, done, bound):
     return -1
 
 
-@njit(inline="always")
+@inline_jitable
 def _step_row(i, X, U, count, rows, k, dt, limit, penalty, n_steps, goal_obs, obs, real,
               flags, steps, gripper, g, H):
     """One sub-environment's step (3.4), reward (3.5) and infos; returns whether it ended."""
     x, u, rw = X[i], U[i], rows[i]
-    a0, a1, a2 = dynamics._accel_kernel(x, k)[:3]
-    # the Euler step of dynamics._step_kernel, with scalar stores
+    a0, a1, a2 = kernels.acceleration(x, k)[:3]
+    # the Euler step of kernels.step, with scalar stores
     n0, n1, n2 = x[0] + dt * x[3], x[1] + dt * x[4], x[2] + dt * x[5]
     n3, n4, n5 = x[3] + dt * a0, x[4] + dt * a1, x[5] + dt * a2
     n6, n7, n8 = x[6] + dt * u[0], x[7] + dt * u[1], x[8] + dt * u[2]
     ok = (abs(n0) <= limit) & (abs(n1) <= limit) & (abs(n2) <= limit) & \
         (abs(n3) <= limit) & (abs(n4) <= limit) & (abs(n5) <= limit) & \
         (abs(n6) <= limit) & (abs(n7) <= limit) & (abs(n8) <= limit)
-    running = _cost_kernel(x, rw[RUN0:RUN0 + SPEC_SIZE], 1.0, k, 0, False, g, H) * dt
-    effort = _effort_kernel(u, rw[RUN0:RUN0 + SPEC_SIZE], 1.0, 0, g) * dt
+    running = kernels.cost(x, rw[RUN0:RUN0 + SPEC_SIZE], 1.0, k, 0, False, g, H) * dt
+    effort = kernels.effort(u, rw[RUN0:RUN0 + SPEC_SIZE], 1.0, 0, g) * dt
     c = count[i] + 1
     count[i] = c
     final = False
@@ -137,9 +136,9 @@ def _step_row(i, X, U, count, rows, k, dt, limit, penalty, n_steps, goal_obs, ob
             n7, n8
         if c >= n_steps:
             final = True
-            terminal = _cost_kernel(x, rw[TERM0:TERM0 + SPEC_SIZE], 1.0, k, 0, False, g, H)
+            terminal = kernels.cost(x, rw[TERM0:TERM0 + SPEC_SIZE], 1.0, k, 0, False, g, H)
     else:  # diverged: the state stays, the episode ends with the penalty (docs/tasks.md)
-        terminal = _cost_kernel(x, rw[TERM0:TERM0 + SPEC_SIZE], 1.0, k, 0, False, g, H) + \
+        terminal = kernels.cost(x, rw[TERM0:TERM0 + SPEC_SIZE], 1.0, k, 0, False, g, H) + \
             penalty
     distance = _state_infos(i, x, c, rw, k, dt, obs, real, flags, steps, gripper, n_steps,
                             goal_obs)
@@ -237,10 +236,10 @@ def _step_numpy(X, U, count, rows, done, k, dt, bound, limit, penalty, n_steps, 
     x, u, rw = X[idx], U[idx], rows[idx]
     zeros = np.zeros(idx.size)
     with np.errstate(over="ignore", invalid="ignore"):
-        new = dynamics._step_kernel(x, u, k, dt, np.empty_like(x))
+        new = kernels.step(x, u, k, dt, np.empty_like(x))
         ok = (np.abs(new) <= limit).all(-1)
-        running = (_cost_kernel(x, rw[:, RUN], 1.0, k, 0, False, None, None) + zeros) * dt
-        effort = _effort_kernel(u, rw[:, RUN], 1.0, 0, None) * dt
+        running = (kernels.cost(x, rw[:, RUN], 1.0, k, 0, False, None, None) + zeros) * dt
+        effort = kernels.effort(u, rw[:, RUN], 1.0, 0, None) * dt
         c = count[idx] + 1
         count[idx] = c
         final = ok & (c >= n_steps)
@@ -248,7 +247,7 @@ def _step_numpy(X, U, count, rows, done, k, dt, bound, limit, penalty, n_steps, 
         terminal = zeros.copy()
         sel = final | ~ok
         if sel.any():
-            terminal[sel] = _cost_kernel(xt[sel], rw[sel, TERM], 1.0, k, 0, False, None,
+            terminal[sel] = kernels.cost(xt[sel], rw[sel, TERM], 1.0, k, 0, False, None,
                                          None) + zeros[sel]
         terminal[~ok] += penalty
     X[idx] = xt
@@ -270,7 +269,7 @@ def _fill_numpy(idx, X, count, rows, k, dt, bound, limit, penalty, n_steps, goal
                 real, flags, steps, gripper, clear_step):
     """Batched-numpy twin of the compiled fill (returns the distances)."""
     x, rw, c = X[idx], rows[idx], count[idx]
-    gx, gy = dynamics._gripper_kernel(x, k)
+    gx, gy = kernels.gripper(x, k)
     dx, dy = gx - rw[:, TARGET0], gy - rw[:, TARGET0 + 1]
     distance = np.sqrt(dx * dx + dy * dy)
     gripper[idx, 0], gripper[idx, 1] = gx, gy

@@ -13,8 +13,8 @@ prints only).
   transitions/s.
 * JAX peer (skipped when jax is not installed): ``jit(vmap(step))`` of the Euler step (3.4)
   and the reward of the running cost and effort (3.5), traced from the package's own kernels
-  (:func:`arm_env.dynamics._accel_kernel`, :func:`arm_env.costs._cost_kernel`) with
-  ``jax.numpy`` in place of numpy, float64, state kept on the device. Its numbers are checked
+  (``arm_env.kernels.acceleration``, ``cost`` and ``effort``, re-bound in their modules
+  to ``jax.numpy`` in place of numpy), float64, state kept on the device. Its numbers are checked
   against the vector env's rewards and states before it is timed. Target: the vector env >=
   1.5x at 64, 1024 and 4096 envs.
 * Compute bound: a compiled loop over 4096 states that does only the arithmetic of one
@@ -24,7 +24,8 @@ prints only).
 
 Everything runs on one thread: ``NUMBA_NUM_THREADS=1`` and XLA's CPU client without its
 thread pool are set before numba and jax are imported; the JAX column prints its CPU time
-over wall time to show it. Each repeat measures the vector env and its JAX peer side by side;
+over wall time to show it (and so does the vector env: below 1, the machine was shared).
+Each repeat measures the vector env and its JAX peer side by side;
 they run in alternating turns of 50 ms, so that both see the same load of a shared machine;
 ratios are formed within a repeat and reported as ranges over the repeats. A target is MET
 when every repeat meets it, "MET (median)" when the median repeat does.
@@ -50,8 +51,8 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 import arm_env  # noqa: E402,F401  (registers ArmHoldingRod-v0)
-from arm_env import costs, dynamics  # noqa: E402
-from arm_env._jit import HAVE_NUMBA, njit  # noqa: E402
+from arm_env import costs, dynamics, kernels  # noqa: E402
+from arm_env.kernels import HAVE_NUMBA, njit  # noqa: E402
 from arm_env.tasks import make_task  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -153,8 +154,9 @@ def jax_runner(num_envs: int) -> Callable[[], int] | str:
     task, params = make_task("reach_point", env.params), env.params
     dyn = _with_numpy(dynamics, jnp)
     cst = _with_numpy(costs, jnp)
-    accel, cost_kernel, effort_kernel = (dyn["_accel_kernel"], cst["_cost_kernel"],
-                                         cst["_effort_kernel"])
+    accel, cost_kernel, effort_kernel = (dyn[kernels.acceleration.__name__],
+                                         cst[kernels.cost.__name__],
+                                         cst[kernels.effort.__name__])
     k = tuple(float(v) for v in params.constants)
     dt = float(params.dt)
     spec = np.array(task.running_spec)
@@ -199,11 +201,11 @@ def _bound_kernel(X, U, k, dt, w2, w_twist, out, reps):  # pragma: no cover - co
     for _ in range(reps):
         for i in range(X.shape[0]):
             x, u, o = X[i], U[i], out[i]
-            a0, a1, a2 = dynamics._accel_kernel(x, k)[:3]
+            a0, a1, a2 = kernels.acceleration(x, k)[:3]
             o[0], o[1], o[2] = x[0] + dt * x[3], x[1] + dt * x[4], x[2] + dt * x[5]
             o[3], o[4], o[5] = x[3] + dt * a0, x[4] + dt * a1, x[5] + dt * a2
             o[6], o[7], o[8] = x[6] + dt * u[0], x[7] + dt * u[1], x[8] + dt * u[2]
-            gx, gy = dynamics._gripper_kernel(o, k)
+            gx, gy = kernels.gripper(o, k)
             t0, t1, t2 = x[0], x[1], x[2]
             twist = t0 * t0 + (t1 - t0) * (t1 - t0) + (t2 - t1) * (t2 - t1)
             acc += gx + gy + (w_twist * twist + w2 * (u[0] * u[0] + u[1] * u[1]
@@ -281,6 +283,7 @@ def run(seconds: float, repeats: int) -> None:
         jax_runs[n] = peer
     bound_run = bound_runner()
     ours_r: dict[int, list[float]] = {n: [] for n in SIZES}
+    ours_cpu: dict[int, list[float]] = {n: [] for n in SIZES}
     jax_r: dict[int, list[float]] = {n: [] for n in jax_runs}
     jax_cpu: dict[int, list[float]] = {n: [] for n in jax_runs}
     bound: list[float] = []
@@ -293,6 +296,7 @@ def run(seconds: float, repeats: int) -> None:
                 runners["bound"] = bound_run
             rates = interleaved(runners, seconds)
             ours_r[n].append(rates["ours"][0])
+            ours_cpu[n].append(rates["ours"][1])
             if "jax" in rates:
                 jax_r[n].append(rates["jax"][0])
                 jax_cpu[n].append(rates["jax"][1])
@@ -301,15 +305,16 @@ def run(seconds: float, repeats: int) -> None:
 
     print("## Vector env (1 thread)\n")
     print("```")
-    print(f"{'envs':>5s} {'us/step':>13s} {'transitions/s':>23s} {'ns/transition':>14s} "
-          f"{'JAX jit(vmap) /s':>23s} {'JAX cpu/wall':>12s} {'vs JAX':>11s}")
+    print(f"{'envs':>5s} {'us/step':>13s} {'cpu/wall':>9s} {'transitions/s':>23s} "
+          f"{'ns/transition':>14s} {'JAX jit(vmap) /s':>23s} {'JAX cpu/wall':>12s} "
+          f"{'vs JAX':>11s}")
     ratios: dict[int, list[float]] = {}
     for n in SIZES:
         rates = ours_r[n]
         us = [n / r * 1e6 for r in rates]
         ns = [1e9 / r for r in rates]
-        line = (f"{n:5d} {_range(us, '.1f'):>13s} {_range(rates, ',.0f'):>23s} "
-                f"{_range(ns, '.0f'):>14s}")
+        line = (f"{n:5d} {_range(us, '.1f'):>13s} {_range(ours_cpu[n], '.2f'):>9s} "
+                f"{_range(rates, ',.0f'):>23s} {_range(ns, '.0f'):>14s}")
         if n in jax_r:
             ratios[n] = [a / b for a, b in zip(rates, jax_r[n])]
             line += (f" {_range(jax_r[n], ',.0f'):>23s} {_range(jax_cpu[n], '.2f'):>12s} "
@@ -325,8 +330,9 @@ def run(seconds: float, repeats: int) -> None:
 
     print("## Targets\n")
     overhead = [1e6 / r for r in ours_r[1]]
+    overhead_cpu = [o * c for o, c in zip(overhead, ours_cpu[1])]
     rows = [(f"per-call overhead (1 env) <= {OVERHEAD_TARGET_US:g} us",
-             f"{_range(overhead, '.1f')} us",
+             f"{_range(overhead, '.1f')} us (CPU time {_range(overhead_cpu, '.1f')} us)",
              _verdict(overhead, lambda v: v <= OVERHEAD_TARGET_US))]
     for n in JAX_SIZES:
         if n in ratios:
