@@ -1,31 +1,35 @@
 """Do random obstacles change the optimum? The check of :mod:`arm_env.placement`.
 
-For each of ``--n`` random instances (start and target drawn as :func:`arm_env.tasks.sample_task`
-draws them, the obstacle by :func:`arm_env.placement.place_obstacle`; instance ``i`` uses
-``numpy.random.default_rng([seed, i])``) the expert (:func:`arm_env.baselines.expert.solve_expert`)
-solves
+For each of ``--n`` random instances (start and target drawn as
+:func:`arm_env.tasks.sample_task` draws them, the obstacle by
+:func:`arm_env.placement.place_obstacle`; instance ``i`` uses
+``numpy.random.default_rng([seed, i])``) the expert
+(:func:`arm_env.baselines.expert.solve_expert`) solves
 
 * the barrier-free problem: ``reach_point`` with the same start and target, which is exactly the
   obstacle task with ``w1 = 0`` (same terminal, twist and effort terms; checked on every
   instance);
 * ``obstacle`` (``w1 = 1e-2``) and ``obstacle_less`` (``w1 = 1e-4``) with the placed obstacle;
 
-then each problem again from the other two problems' optimal controls (cross-starts; the lowest
-``J`` is kept: the expert's own starts can miss a basin that another problem's optimum lies
-in). It records whether the barrier-free optimal gripper path enters the obstacle (its least
-clearance ``|e^3 - c| - r`` is negative), the relative increase of ``J*`` that each barrier
-causes, and the least clearance of each optimum. It also measures how far the point halfway
-along each cheap approximation of the barrier-free path (first crossing of the perpendicular
-at the segment's midpoint) lies from the true optimal path: the straight segment, the fitted
-bulge of :mod:`arm_env.placement`, the minimum-jerk joint interpolation to each IK branch, and
-the LQ warm start's path (``"tuned"``, each IK branch).
+then each problem again from the other two problems' optimal controls (cross-starts, repeated
+with each improved solution; the lowest ``J`` is kept: the expert's own starts can miss a basin
+that another problem's optimum lies in, and without this ``J*`` with a barrier could come out
+below ``J*`` without it). It records whether the barrier-free optimal gripper path enters the
+obstacle (its least clearance ``|e^3 - c| - r`` is negative), the relative increase of ``J*``
+that each barrier causes, and the least clearance of each optimum. It also measures how far the
+point halfway along each cheap approximation of the barrier-free path (first crossing of the
+perpendicular at the segment's midpoint) lies from the true optimal path: the straight segment,
+the fitted bulge of :mod:`arm_env.placement`, the minimum-jerk joint interpolation to each IK
+branch, and the LQ warm start's path (``"tuned"``, each IK branch).
 
-Writes ``--out`` (markdown, atomically) and a figure next to it (``.png``).
-``--fit`` instead solves the barrier-free optima and prints the least-squares bulge coefficients
-for :data:`arm_env.placement.BULGE_COEF`.
+Writes ``--out`` (markdown, atomically) and a figure next to it (``.png``); ``--save`` also
+the instances and optimal paths (``.npz``). ``--fit NPZ ...`` instead prints the least-squares
+bulge coefficients (:data:`arm_env.placement.BULGE_COEF`) fitted to the barrier-free optima of
+saved runs.
 
 Usage: ``NUMBA_NUM_THREADS=1 python scripts/obstacle_relevance.py [--n 100] [--seed 0]
-[--out results/obstacle_relevance.md] [--quick] [--no-cross-starts] [--no-figure] [--fit]``.
+[--out results/obstacle_relevance.md] [--quick] [--no-cross-starts] [--no-figure]
+[--save run.npz]``; ``python scripts/obstacle_relevance.py --fit run.npz [...]``.
 """
 
 from __future__ import annotations
@@ -220,6 +224,27 @@ def _cross_start(task: Task, params: ArmParams, best: ILQRSolution,
     return best, improved
 
 
+def _cross_starts(tasks: Sequence[Task], params: ArmParams, sols: list[ILQRSolution],
+                  max_rounds: int = 4) -> tuple[list[ILQRSolution], list[bool]]:
+    """Solve each problem from the others' optimal controls until no solution improves (each
+    new solution is tried once as a start for the others); which problems improved."""
+    sols = list(sols)
+    improved = [False] * len(sols)
+    fresh = set(range(len(sols)))  # solutions not yet tried as starts
+    for _ in range(max_rounds):
+        if not fresh:
+            break
+        changed = set()
+        for k, task in enumerate(tasks):
+            sols[k], imp = _cross_start(task, params, sols[k],
+                                        [sols[j] for j in sorted(fresh) if j != k])
+            if imp:
+                improved[k] = True
+                changed.add(k)
+        fresh = changed
+    return sols, improved
+
+
 def solve_instance(params: ArmParams, seed: int, i: int, cross_starts: bool = True,
                    quick: bool = False) -> Row:
     """Solve the three problems of instance ``i`` (module docstring); with ``cross_starts``
@@ -242,11 +267,10 @@ def solve_instance(params: ArmParams, seed: int, i: int, cross_starts: bool = Tr
     sol_less = solve_expert(less, params, cache=False, **expert)
     # each problem also from the other two optima: the expert's starts can miss a basin that
     # another problem's optimum lies in (then J* obstacle < J* free would be possible)
-    imp_free = imp_obs = imp_less = False
+    sols, improved = [sol_free, sol_obs, sol_less], [False, False, False]
     if cross_starts:
-        sol_free, imp_free = _cross_start(free, params, sol_free, (sol_obs, sol_less))
-        sol_obs, imp_obs = _cross_start(obs, params, sol_obs, (sol_free, sol_less))
-        sol_less, imp_less = _cross_start(less, params, sol_less, (sol_free, sol_obs))
+        sols, improved = _cross_starts((free, obs, less), params, sols)
+    sol_free, sol_obs, sol_less = sols
     paths = {k: gripper_position(params, s.states)
              for k, s in (("free", sol_free), ("obstacle", sol_obs), ("obstacle_less", sol_less))}
     start = placement.start_gripper(params, xs)
@@ -262,7 +286,7 @@ def solve_instance(params: ArmParams, seed: int, i: int, cross_starts: bool = Tr
                float(sol_less.cost),
                clearance(true, obstacle), clearance(paths["obstacle"], obstacle),
                clearance(paths["obstacle_less"], obstacle), err, paths,
-               (imp_free, imp_obs, imp_less), time.perf_counter() - t0)
+               tuple(improved), time.perf_counter() - t0)
 
 
 # ------------------------------------------------------------------ report
@@ -479,18 +503,35 @@ def _progress(iterable, total: int, desc: str):
     return tqdm(iterable, total=total, desc=desc, file=sys.stderr)
 
 
+def save_rows(rows: list[Row], path: Path) -> Path:
+    """The instances and the three optimal gripper paths, as ``.npz`` (for :func:`run_fit`)."""
+    from arm_env.atomic import atomic_path
+
+    arrays = {
+        "index": np.array([r.index for r in rows]),
+        "x_start": np.array([r.x_start for r in rows]),
+        "target": np.array([r.target for r in rows]),
+        "obstacle": np.array([r.obstacle for r in rows]),
+        "J": np.array([(r.J_free, r.J_obs, r.J_less) for r in rows]),
+        **{f"path_{k}": np.array([r.paths[k] for r in rows]).astype(np.float32)
+           for k in ("free", "obstacle", "obstacle_less")},
+    }
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+    return path
+
+
 def run_fit(params: ArmParams, args: argparse.Namespace) -> int:
-    """Solve the barrier-free optima of the instances and print the fitted coefficients."""
+    """Print the bulge coefficients fitted to the barrier-free optima saved by ``--save``."""
     x_starts, targets, paths = [], [], []
-    for i in _progress(range(args.n), args.n, "barrier-free optima"):
-        xs, target = draw_instance(params, np.random.default_rng([args.seed, i]))
-        sol = solve_expert(make_task("reach_point", params, x_start=xs, target=target), params,
-                           cache=False)
-        x_starts.append(xs)
-        targets.append(target)
-        paths.append(gripper_position(params, sol.states))
+    for name in args.fit:
+        with np.load(name) as data:
+            x_starts += list(data["x_start"])
+            targets += [tuple(t) for t in data["target"]]
+            paths += list(data["path_free"].astype(np.float64))
     coef = fit_bulge(params, x_starts, targets, paths)
-    print(f"# fitted by `{args.command}`")
+    print(f"# fitted by `{args.command}` ({len(paths)} instances)")
     print("BULGE_COEF = np.array([")
     for name, c in zip(placement.FEATURE_NAMES, coef):
         print(f"    {c:+.6e},  # {name}")
@@ -514,8 +555,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-cross-starts", action="store_true",
                         help="solve each problem with the expert only, not also from the other "
                              "two problems' optima")
-    parser.add_argument("--fit", action="store_true",
-                        help="print fitted bulge coefficients instead of the report")
+    parser.add_argument("--save", type=Path, default=None,
+                        help="also save the instances and optimal paths (.npz, for --fit)")
+    parser.add_argument("--fit", type=Path, nargs="+", default=None, metavar="NPZ",
+                        help="print the bulge coefficients fitted to the barrier-free optima "
+                             "of runs saved with --save (no solving, no report)")
     parser.add_argument("--no-figure", action="store_true", help="skip the figure")
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
@@ -535,6 +579,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     figure = None if args.no_figure else plot(rows, params, args.out.with_suffix(".png"))
     text = report(rows, args, elapsed, figure, git_state)
     write_text(args.out, text)
+    if args.save is not None:
+        save_rows(rows, args.save)
     print(text.split("## How well")[0])
     print(f"wrote {args.out}" + (f" and {figure}" if figure else ""))
     return 0

@@ -119,10 +119,15 @@ def test_fit_recovers_known_coefficients(script):
             placement.bulge(PARAMS, xs, t, true), abs=1e-6)
 
 
-def test_quick_run_writes_its_report(script, tmp_path):
-    out = tmp_path / "relevance.md"
-    assert script.main(["--quick", "--out", str(out)]) == 0
+def test_quick_run_writes_its_report(script, tmp_path, capsys):
+    out, saved = tmp_path / "relevance.md", tmp_path / "run.npz"
+    assert script.main(["--quick", "--out", str(out), "--save", str(saved)]) == 0
     text = out.read_text()
     assert "barrier-free optimum enters the obstacle" in text
     assert "--quick" in text and "| 3 |" in text  # the command and the 4th instance's row
     assert out.with_suffix(".png").stat().st_size > 10_000
+    with np.load(saved) as data:
+        assert data["path_free"].shape == (4, PARAMS.n_steps + 1, 2)
+    capsys.readouterr()
+    assert script.main(["--fit", str(saved)]) == 0
+    assert "BULGE_COEF = np.array([" in capsys.readouterr().out
