@@ -101,6 +101,16 @@ def _state_infos(i, x, count, rw, k, dt, obs, real, flags, steps, gripper, n_ste
 
 
 @jitable
+def _constant_outputs(flags, masks):
+    """Never truncated (docs/tasks.md#the-environments-reward); every info key valid."""
+    for i in range(flags.shape[1]):
+        flags[TRUNCATED, i] = False
+    for j in range(masks.shape[0]):
+        for i in range(masks.shape[1]):
+            masks[j, i] = True
+
+
+@jitable
 def _first_bad_action(U, done, bound):
     """First row not in ``done`` with an action entry non-finite or above ``bound``, or -1."""
     for i in range(U.shape[0]):
@@ -170,15 +180,11 @@ def _step_serial(X, U, count, rows, done, k, dt, bound, limit, penalty, n_steps,
     g, H = scratch[0], scratch[1:]  # unused at order 0
     ended = 0
     for i in range(X.shape[0]):
-        for j in range(masks.shape[0]):
-            masks[j, i] = True
-        flags[TRUNCATED, i] = False
-        if done[i]:
-            continue
-        if _step_row(i, X, U, count, rows, k, dt, limit, penalty, n_steps, goal_obs, obs,
-                     real, flags, steps, gripper, g, H):
+        if not done[i] and _step_row(i, X, U, count, rows, k, dt, limit, penalty, n_steps,
+                                     goal_obs, obs, real, flags, steps, gripper, g, H):
             done[i] = True
             ended += 1
+    _constant_outputs(flags, masks)
     return ended
 
 
@@ -191,14 +197,12 @@ def _step_parallel(X, U, count, rows, done, k, dt, bound, limit, penalty, n_step
     g, H = scratch[0], scratch[1:]  # never written at order 0: shared
     ended = 0
     for i in prange(X.shape[0]):
-        for j in range(masks.shape[0]):
-            masks[j, i] = True
-        flags[TRUNCATED, i] = False
         if not done[i]:
             if _step_row(i, X, U, count, rows, k, dt, limit, penalty, n_steps, goal_obs,
                          obs, real, flags, steps, gripper, g, H):
                 done[i] = True
                 ended += 1
+    _constant_outputs(flags, masks)
     return ended
 
 

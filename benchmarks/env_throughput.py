@@ -19,8 +19,9 @@ prints only).
   1.5x at 64, 1024 and 4096 envs.
 * Compute bound: a compiled loop over 4096 states that does only the arithmetic of one
   transition (the step (3.4), the gripper (2.1) of the new state for the infos, the twist and
-  effort terms of the reward: 12 sin/cos and ~130 flops), in ns per transition. Target: the
-  vector env at 4096 envs reaches at least half of it.
+  effort terms of the reward: 12 sin/cos and ~130 flops), in ns per transition, on the states
+  the vector env visits (same start, actions and horizon: sin and cos cost more at the larger
+  angles of late steps). Target: the vector env at 4096 envs reaches at least half of it.
 
 Everything runs on one thread: ``NUMBA_NUM_THREADS=1`` and XLA's CPU client without its
 thread pool are set before numba and jax are imported; the JAX column prints its CPU time
@@ -196,37 +197,50 @@ def jax_runner(num_envs: int) -> Callable[[], int] | str:
 
 # ---------------------------------------------------------------------------- compute bound
 @njit(cache=False, _nrt=False)  # no reference counting of the row views
-def _bound_kernel(X, U, k, dt, w2, w_twist, out, reps):  # pragma: no cover - compiled
+def _bound_kernel(X, X0, U, k, dt, w2, w_twist, t, n_steps):  # pragma: no cover - compiled
+    """The arithmetic of the vector env's transitions, on the same states: from ``X0``, one
+    Euler step (3.4) per action batch of ``U`` (in place), the gripper (2.1) of the new state
+    and the twist and effort terms of the reward; back to ``X0`` after ``n_steps``."""
     acc = 0.0
-    for _ in range(reps):
+    for b in range(U.shape[0]):
+        if t == n_steps:
+            for i in range(X.shape[0]):
+                for j in range(9):
+                    X[i, j] = X0[j]
+            t = 0
         for i in range(X.shape[0]):
-            x, u, o = X[i], U[i], out[i]
+            x, u = X[i], U[b, i]
             a0, a1, a2 = kernels.acceleration(x, k)[:3]
-            o[0], o[1], o[2] = x[0] + dt * x[3], x[1] + dt * x[4], x[2] + dt * x[5]
-            o[3], o[4], o[5] = x[3] + dt * a0, x[4] + dt * a1, x[5] + dt * a2
-            o[6], o[7], o[8] = x[6] + dt * u[0], x[7] + dt * u[1], x[8] + dt * u[2]
-            gx, gy = kernels.gripper(o, k)
             t0, t1, t2 = x[0], x[1], x[2]
             twist = t0 * t0 + (t1 - t0) * (t1 - t0) + (t2 - t1) * (t2 - t1)
-            acc += gx + gy + (w_twist * twist + w2 * (u[0] * u[0] + u[1] * u[1]
-                                                      + u[2] * u[2])) * dt
-    return acc
+            acc += (w_twist * twist + w2 * (u[0] * u[0] + u[1] * u[1] + u[2] * u[2])) * dt
+            x[0], x[1], x[2] = x[0] + dt * x[3], x[1] + dt * x[4], x[2] + dt * x[5]
+            x[3], x[4], x[5] = x[3] + dt * a0, x[4] + dt * a1, x[5] + dt * a2
+            x[6], x[7], x[8] = x[6] + dt * u[0], x[7] + dt * u[1], x[8] + dt * u[2]
+            gx, gy = kernels.gripper(x, k)
+            acc += gx + gy
+        t += 1
+    return acc, t
 
 
 def bound_runner() -> Callable[[], int]:
-    """16 passes of :func:`_bound_kernel` over :data:`BOUND_N` states; returns their count."""
-    rng = np.random.default_rng(0)
-    X = np.tile(np.array([-1.4, -1.4, -1.4, 0, 0, 0, 0, 0, 0.0]), (BOUND_N, 1))
-    X += rng.normal(0.0, 0.3, X.shape)
-    U = rng.uniform(-100.0, 100.0, (BOUND_N, 3))
-    out = np.empty_like(X)
-    k, dt = arm_env.ArmParams().constants, 1e-3
-    _bound_kernel(X, U, k, dt, 1e-2, 1e-5, out, 1)
+    """One pass of :func:`_bound_kernel` through the actions the vector env at
+    :data:`BOUND_N` envs gets (:func:`_actions`), on the trajectories it follows (default
+    task: the same start and horizon); returns the transitions."""
+    task = make_task("reach_point")
+    params = arm_env.ArmParams()
+    x0 = np.array(task.x_start)
+    X = np.tile(x0, (BOUND_N, 1))
+    U = _actions(BOUND_N)
+    k, dt, n_steps = params.constants, params.dt, params.n_steps
+    w2, w_twist = task.w2, task.w_twist
+    clock = [n_steps]  # start with a reset, as the env's first episode
 
     def run() -> int:
-        _bound_kernel(X, U, k, dt, 1e-2, 1e-5, out, 16)
-        return 16 * BOUND_N
+        clock[0] = _bound_kernel(X, x0, U, k, dt, w2, w_twist, clock[0], n_steps)[1]
+        return U.shape[0] * BOUND_N
 
+    run()
     return run
 
 
