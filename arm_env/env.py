@@ -34,6 +34,7 @@ from arm_env.kernels import (
     gripper_one,
     guarded_step,
     stage_cost,
+    zero_control_cost,
 )
 from arm_env.params import ArmParams
 from arm_env.tasks import (
@@ -92,7 +93,8 @@ class EnvConfig:
     a bool; ``params`` an :class:`~arm_env.params.ArmParams` or ``None`` (else the arm
     parameters as keywords, each in :class:`ArmParams`'s range); ``observation`` ``"state"``
     or ``"goal"``; ``action_bound`` in ``(0, 1e9]`` N·m/s; ``divergence_limit`` in
-    ``(0, 1e8]``; ``divergence_penalty`` in ``[0, 1e12]``; task options as
+    ``(0, 1e8]``; ``divergence_penalty`` in ``[0, 1e12]``; ``normalized_actions`` a bool;
+    task options as
     :func:`~arm_env.tasks.make_task` takes them.
     """
 
@@ -105,6 +107,7 @@ class EnvConfig:
     action_bound: float
     divergence_limit: float
     divergence_penalty: float
+    normalized_actions: bool = False
     default_task: Task | None = field(default=None)
 
     @classmethod
@@ -113,7 +116,7 @@ class EnvConfig:
                     observation: str = "state", action_bound: float = DEFAULT_ACTION_BOUND,
                     divergence_limit: float = DEFAULT_DIVERGENCE_LIMIT,
                     divergence_penalty: float = DEFAULT_DIVERGENCE_PENALTY,
-                    **kwargs: Any) -> EnvConfig:
+                    normalized_actions: bool = False, **kwargs: Any) -> EnvConfig:
         unknown = set(kwargs) - set(_TASK_KEYS) - set(_PARAM_KEYS)
         if unknown:
             raise TypeError(
@@ -135,6 +138,7 @@ class EnvConfig:
                                       DIVERGENCE_LIMIT_MAX, lo_open=True)
         divergence_penalty = check_real(divergence_penalty, "divergence_penalty", 0.0,
                                         DIVERGENCE_PENALTY_MAX)
+        normalized_actions = check_bool(normalized_actions, "normalized_actions")
         options = {k: v for k, v in kwargs.items() if v is not None}
         default_task = None
         if isinstance(task, Task):
@@ -154,7 +158,7 @@ class EnvConfig:
             else:
                 default_task = make_task(name, params, preset=preset, **options)
         cfg = cls(params, name, preset, random_task, options, observation, action_bound,
-                  divergence_limit, divergence_penalty, default_task)
+                  divergence_limit, divergence_penalty, normalized_actions, default_task)
         if default_task is not None:
             cfg.check_start(default_task.x_start)
         return cfg
@@ -174,8 +178,24 @@ class EnvConfig:
         return spaces.Box(low, high, dtype=np.float64)
 
     def action_space(self) -> spaces.Box:
+        """``Box(-action_bound, action_bound)`` float64 [N·m/s], or with
+        ``normalized_actions`` ``Box(-1, 1)`` float32 (scaled by ``action_bound``)."""
+        if self.normalized_actions:
+            return spaces.Box(-1.0, 1.0, shape=(CONTROL_DIM,), dtype=np.float32)
         b = self.action_bound
         return spaces.Box(-b, b, shape=(CONTROL_DIM,), dtype=np.float64)
+
+    def divergence_cost(self, task: Task) -> float:
+        """What a diverging episode is charged on top of its costs so far and the terminal
+        cost at its last finite state: ``divergence_penalty`` plus ``J`` of doing nothing
+        (the ``u = 0`` rollout of this instance, :func:`arm_env.kernels.zero_control_cost`).
+        Costs are non-negative, so diverging always costs more than doing nothing
+        (docs/tasks.md#divergence)."""
+        p = self.params
+        j_zero = zero_control_cost(np.asarray(task.x_start, dtype=np.float64),
+                                   task.running_spec, task.terminal_spec, p.constants, p.dt,
+                                   p.n_steps, self.divergence_limit)
+        return self.divergence_penalty + min(float(j_zero), DIVERGENCE_PENALTY_MAX)
 
     def check_start(self, x_start: Any) -> tuple[float, ...]:
         """``x_start`` as 9 floats: real numbers, finite, ``|x_i| <= divergence_limit``."""
@@ -297,6 +317,10 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
     ``ValueError`` naming the problem (actions are not clipped). Any float dtype is accepted
     and used in float64.
 
+    ``normalized_actions=True`` (the RL-ready ids, docs/benchmark.md#rl-ready-ids):
+    ``Box(-1, 1, (3,), float32)``, scaled by ``action_bound``; actions outside ``[-1, 1]`` are
+    clipped to it (as Gymnasium's Pendulum does), NaN or inf still raises.
+
     ## Observation Space
 
     ``observation="state"`` (default): ``Box(-divergence_limit, divergence_limit, (9,),
@@ -336,14 +360,19 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Episode End
 
     * Termination: after step ``N`` (the horizon is part of the problem): ``terminated=True``
-      with the terminal cost in the reward. There is no truncation and no ``TimeLimit``.
+      with the terminal cost in the reward. ``ArmHoldingRod-v0`` registers no
+      ``max_episode_steps`` (``N`` follows ``dt`` and ``horizon``; pass
+      ``max_episode_steps=N`` to ``gym.make`` where a tool needs one); the RL-ready ids set it
+      to their ``N``, where the ``TimeLimit`` fires together with the termination.
     * Divergence: if the new state has a non-finite entry or one with
       ``|x_i| > divergence_limit`` (1e6 by default; e.g. with a coarse ``dt``), the episode
       ends (``terminated=True``) with ``info["diverged"] = True``. The state and the observation
       stay at the last finite state ``x^k``, and the reward is
-      ``-(running + effort) * dt - task.terminal_cost(x^k) - divergence_penalty``
-      (``divergence_penalty`` = 1e4 by default; the last two in ``info["cost_terminal"]``), so a
-      reward or observation is never NaN.
+      ``-(running + effort) * dt - task.terminal_cost(x^k) - divergence_penalty - J_0``
+      (``divergence_penalty`` = 1e4 by default, ``J_0`` the cost of doing nothing on this
+      instance: the ``u = 0`` rollout; the last three in ``info["cost_terminal"]``), so
+      diverging always costs more than the zero policy, and a reward or observation is never
+      NaN.
     * Calling ``step`` after the episode ended raises ``RuntimeError``.
 
     ``info`` at every step: ``cost_running``, ``cost_effort``, ``cost_terminal``,
@@ -374,6 +403,7 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
     * ``observation``: ``"state"`` or ``"goal"``.
     * ``action_bound``: torque-rate bound [N·m/s] (default 1000).
     * ``divergence_limit``, ``divergence_penalty``: see Episode End.
+    * ``normalized_actions``: actions in ``[-1, 1]`` (float32) scaled by ``action_bound``.
     * ``render_mode``: ``None``, ``"rgb_array"`` or ``"human"`` (needs
       ``pip install arm-holding-rod[render]``). ``render_fps`` is ``1 / dt`` (real time).
 
@@ -401,6 +431,7 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_bound = cfg.action_bound
         self.divergence_limit = cfg.divergence_limit
         self.divergence_penalty = cfg.divergence_penalty
+        self._normalized = cfg.normalized_actions
         self.observation_space = cfg.observation_space()
         self.action_space = cfg.action_space()
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -475,6 +506,8 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
         if not (type(action) is np.ndarray and action.dtype == np.float64
                 and action.shape == (CONTROL_DIM,)):
             action = self._as_action(action)
+        if self._normalized:  # [-1, 1] -> +-action_bound; NaN stays NaN and is refused below
+            action = np.clip(action, -1.0, 1.0) * self.action_bound
         params, x, nxt = self.params, self._x, self._x_next
         status = guarded_step(x, action, params.constants, params.dt, self.action_bound,
                               self.divergence_limit, nxt)
@@ -488,7 +521,7 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
         terminal = 0.0
         if diverged:
             terminal = float(cost_value(x, self._term_spec, params.constants)) + \
-                self.divergence_penalty
+                self._cfg.divergence_cost(self.task)
             terminated = True
         else:
             self._x, self._x_next = nxt, x

@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from arm_env import costs, dynamics
 from arm_env._jit import HAVE_NUMBA, jitable, njit, prange
 from arm_env.costs import (  # the cost-vector layout: weight and parameter slots per kind
@@ -54,7 +56,7 @@ __all__ = [  # the toolchain, the layout, and the kernels below
     "accel_from_trig", "accel_jacobian_from", "accel_hessian_from", "gripper", "cost",
     "effort", "effort_hessian", "trajectory_cost",
     "step_one", "gripper_one", "cost_value", "stage_cost", "guarded_step", "OK",
-    "ACTION_NONFINITE", "ACTION_BOUND", "DIVERGED",
+    "ACTION_NONFINITE", "ACTION_BOUND", "DIVERGED", "zero_control_cost",
     "step_jacobians", "rollout", "mass_matrix", "bias_forces", "gripper_position",
     "gripper_velocity", "joint_positions", "energy", "cost_derivatives", "effort_derivatives",
 ]
@@ -125,6 +127,29 @@ def guarded_step(x, u, k, dt, bound, limit, out):
             return ACTION_BOUND
     step(x, u, k, dt, out)
     return OK if within_limit(out, limit) else DIVERGED
+
+
+@njit
+def zero_control_cost(x0, run_spec, term_spec, k, dt, n_steps, limit):
+    """``J`` (3.5) of doing nothing: the rollout of ``u = 0`` from ``x0`` for ``n_steps`` Euler
+    steps (3.4), costed by the task's running and terminal cost vectors.
+
+    The environment adds it to the penalty of a diverging episode, so that diverging always
+    costs more than doing nothing (docs/tasks.md#divergence). Returns ``inf`` where the
+    rollout leaves ``|x_i| <= limit``. Compiled; the same code without numba."""
+    x = x0.copy()
+    nxt = np.empty(9)
+    u = np.zeros(3)
+    g = np.empty(9)
+    H = np.empty((9, 9))
+    running = 0.0
+    for _ in range(n_steps):
+        running += cost(x, run_spec, 1.0, k, 0, False, g, H)
+        step(x, u, k, dt, nxt)
+        if not within_limit(nxt, limit):
+            return math.inf
+        x, nxt = nxt, x
+    return cost(x, term_spec, 1.0, k, 0, False, g, H) + running * dt
 
 
 def inline_jitable(fn):

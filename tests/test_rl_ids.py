@@ -1,0 +1,81 @@
+"""The RL-ready ids: registered, checked by Gymnasium's and SB3's checkers, scaled actions,
+time limit in the spec, real-time rendering; divergence always costs more than doing nothing."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import arm_env  # noqa: F401
+from arm_env.registration import RL_ACTION_BOUNDS, RL_IDS, RL_STEPS
+
+IDS = sorted(RL_IDS.values())
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_rl_id_passes_the_checkers(env_id: str) -> None:
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make(env_id)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped, skip_render_check=True)
+    assert not [str(w.message) for w in caught]
+    sb3 = pytest.importorskip("stable_baselines3.common.env_checker")
+    sb3.check_env(env.unwrapped, warn=True)
+
+
+@pytest.mark.parametrize("task", sorted(RL_IDS))
+def test_rl_id_spec(task: str) -> None:
+    env = gym.make(RL_IDS[task], render_mode="rgb_array")
+    assert env.spec.max_episode_steps == RL_STEPS == env.unwrapped.n_steps
+    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+    assert env.observation_space.shape == (17,)
+    assert env.unwrapped.metadata["render_fps"] == 100  # 1 / dt: videos play in real time
+    assert env.unwrapped.action_bound == RL_ACTION_BOUNDS[task]
+    starts = set()
+    for seed in range(3):  # a random instance each episode
+        obs, _ = env.reset(seed=seed)
+        starts.add(tuple(obs[:3]))
+    assert len(starts) == 3
+    steps, done = 0, False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(env.action_space.sample())
+        steps, done = steps + 1, terminated or truncated
+    assert steps == RL_STEPS and terminated and obs[9] == 1.0  # the horizon terminates it
+
+
+def test_unit_actions_scale_and_clip_to_the_bound() -> None:
+    kwargs = {"task": "reach_point", "dt": 1e-2, "action_bound": 150.0}
+    unit = gym.make("ArmHoldingRod-v0", normalized_actions=True, **kwargs)
+    raw = gym.make("ArmHoldingRod-v0", **kwargs)
+    unit.reset(seed=0)
+    raw.reset(seed=0)
+    for a in (np.array([0.5, -0.25, 1.0], np.float32), np.array([3.0, -7.0, 0.1], np.float32)):
+        obs_u, r_u = unit.step(a)[:2]
+        obs_r, r_r = raw.step(np.clip(a.astype(np.float64), -1, 1) * 150.0)[:2]
+        np.testing.assert_array_equal(obs_u, obs_r)
+        assert r_u == r_r
+    with pytest.raises(ValueError, match="finite"):
+        unit.step(np.array([np.nan, 0.0, 0.0], np.float32))
+
+
+def test_divergence_costs_more_than_doing_nothing() -> None:
+    """At dt = 1e-2 a constant large torque rate diverges; its return is below the zero
+    policy's, whatever the penalty."""
+    for penalty in (0.0, 1e4):
+        env = gym.make("ArmHoldingRod-v0", task="reach_point", dt=1e-2, action_bound=1e5,
+                       divergence_penalty=penalty)
+        returns = {}
+        for name, action in (("zero", np.zeros(3)), ("push", np.array([1e5, -1e5, 1e5]))):
+            env.reset(seed=0)
+            total, done, info = 0.0, False, {}
+            while not done:
+                _, reward, terminated, truncated, info = env.step(action)
+                total, done = total + reward, terminated or truncated
+            returns[name] = (total, info["diverged"])
+        assert returns["push"][1] and not returns["zero"][1]
+        assert returns["push"][0] < returns["zero"][0] - penalty
