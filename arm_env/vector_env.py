@@ -9,9 +9,10 @@ A step is one compiled call over the batch (:mod:`arm_env.batch_kernels`): for e
 sub-environment the action check, the Euler step (3.4), the reward (3.5) from its task's cost
 vectors, the divergence check and the numbers of the observation and the infos, written into
 arrays allocated once per step. The tasks enter as a table with one row per sub-environment
-(the running and terminal cost vectors of :mod:`arm_env.costs` side by side with the effort
-weight, target, goal and start), rewritten only where a sub-environment resets. Without numba
-the same step runs in batched numpy over the same kernels.
+(its task's cost vectors :attr:`arm_env.tasks.Task.cost_spec`, running with the effort and
+terminal, side by side with the target, success radius, goal and start; ``cost_specs`` shows
+them stacked), rewritten only where a sub-environment resets. Without numba the same step runs
+in batched numpy over the same kernels.
 """
 
 from __future__ import annotations

@@ -23,13 +23,14 @@ prints only).
   the vector env visits (same start, actions and horizon: sin and cos cost more at the larger
   angles of late steps). Target: the vector env at 4096 envs reaches at least half of it.
 
-Everything runs on one thread: ``NUMBA_NUM_THREADS=1`` and XLA's CPU client without its
-thread pool are set before numba and jax are imported; the JAX column prints its CPU time
-over wall time to show it (and so does the vector env: below 1, the machine was shared).
-Each repeat measures the vector env and its JAX peer side by side;
-they run in alternating turns of 50 ms, so that both see the same load of a shared machine;
-ratios are formed within a repeat and reported as ranges over the repeats. A target is MET
-when every repeat meets it, "MET (median)" when the median repeat does.
+Everything runs on one thread of one CPU: the process is pinned to one CPU (Linux), and
+``NUMBA_NUM_THREADS=1`` and XLA's CPU client without Eigen's thread pool are set before numba
+and jax are imported. The CPU time over wall time of each column shows it (below 1: the CPU
+was shared with other processes). Each repeat measures the vector env, its JAX peer (and at
+4096 envs the compute bound) side by side, in alternating turns of 50 ms, so that all see the
+same load of a shared machine; ratios are formed within a repeat and reported as ranges over
+the repeats. A target is MET when every repeat meets it, "MET (median)" when the median
+repeat does.
 """
 
 from __future__ import annotations
@@ -42,11 +43,11 @@ import types
 from collections.abc import Callable
 from pathlib import Path
 
-# one thread, before numba and jax are imported
+# one thread, before numba and jax are imported (main() pins the process to one CPU, for
+# whatever threads XLA starts)
 os.environ["NUMBA_NUM_THREADS"] = "1"
 os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
-                           " --xla_cpu_multi_thread_eigen=false"
-                           " intra_op_parallelism_threads=1").strip()
+                           " --xla_cpu_multi_thread_eigen=false").strip()
 
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
@@ -267,13 +268,17 @@ def main() -> None:
     parser.add_argument("--out", default="results/env_throughput.md",
                         help="Markdown report ('' to print only)")
     args = parser.parse_args()
+    cpu = None
+    if hasattr(os, "sched_setaffinity"):
+        cpu = min(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cpu})
     with tee_report(args.out or None, "Environment throughput"):
-        run(args.seconds, args.repeats)
+        run(args.seconds, args.repeats, cpu)
 
 
-def run(seconds: float, repeats: int) -> None:
-    print(f"numba: {HAVE_NUMBA}, cpus: {os.cpu_count()}, NUMBA_NUM_THREADS=1, "
-          f"{repeats} repeats of {seconds:g} s per measurement\n")
+def run(seconds: float, repeats: int, cpu: int | None) -> None:
+    print(f"numba: {HAVE_NUMBA}, cpus: {os.cpu_count()}, pinned to CPU {cpu}, "
+          f"NUMBA_NUM_THREADS=1, {repeats} repeats of {seconds:g} s per measurement\n")
     print("## Single environment\n")
     acro = single_env_steps_per_s("Acrobot-v1", 2 * seconds)
     ours = single_env_steps_per_s("ArmHoldingRod-v0", 2 * seconds)
