@@ -185,17 +185,18 @@ class EnvConfig:
         b = self.action_bound
         return spaces.Box(-b, b, shape=(CONTROL_DIM,), dtype=np.float64)
 
-    def divergence_cost(self, task: Task) -> float:
-        """What a diverging episode is charged on top of its costs so far and the terminal
-        cost at its last finite state: ``divergence_penalty`` plus ``J`` of doing nothing
-        (the ``u = 0`` rollout of this instance, :func:`arm_env.kernels.zero_control_cost`).
-        Costs are non-negative, so diverging always costs more than doing nothing
-        (docs/tasks.md#divergence)."""
+    def zero_control_cost(self, task: Task) -> float:
+        """``J`` of doing nothing on ``task``: the ``u = 0`` rollout
+        (:func:`arm_env.kernels.zero_control_cost`), at most ``1e12``.
+
+        A diverging episode is charged it on top of its costs so far, the terminal cost at
+        its last finite state and ``divergence_penalty``; costs are non-negative, so
+        diverging always costs more than doing nothing (docs/tasks.md#divergence)."""
         p = self.params
         j_zero = zero_control_cost(np.asarray(task.x_start, dtype=np.float64),
                                    task.running_spec, task.terminal_spec, p.constants, p.dt,
                                    p.n_steps, self.divergence_limit)
-        return self.divergence_penalty + min(float(j_zero), DIVERGENCE_PENALTY_MAX)
+        return min(float(j_zero), DIVERGENCE_PENALTY_MAX)
 
     def check_start(self, x_start: Any) -> tuple[float, ...]:
         """``x_start`` as 9 floats: real numbers, finite, ``|x_i| <= divergence_limit``."""
@@ -521,7 +522,8 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
         terminal = 0.0
         if diverged:
             terminal = float(cost_value(x, self._term_spec, params.constants)) + \
-                self._cfg.divergence_cost(self.task)
+                self.divergence_penalty
+            terminal += self._cfg.zero_control_cost(self.task)
             terminated = True
         else:
             self._x, self._x_next = nxt, x

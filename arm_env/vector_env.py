@@ -47,6 +47,9 @@ class ArmHoldingRodVectorEnv(VectorEnv):
             sub-environments with ``reset(options={"reset_mask": mask})``).
         parallel: use numba's ``prange`` threads over the batch (default False: on a busy
             2-core machine the threads' barrier cost ~10 ms per step, 100x slower than serial).
+        max_episode_steps: what ``gym.make_vec`` passes from the spec (the RL-ready ids set
+            it to ``N``): accepted when it is at least the horizon's ``N`` (episodes end at
+            ``N`` with ``terminated=True``), refused below it (no truncation here).
         **kwargs: as :class:`arm_env.env.ArmHoldingRodEnv` (``task``, ``preset``,
             ``random_task``, task options, arm parameters, ``observation``,
             ``action_bound``, ...). With ``random_task=True`` each sub-environment draws its
@@ -66,11 +69,19 @@ class ArmHoldingRodVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 1, *, render_mode: str | None = None,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-                 parallel: bool = False, **kwargs: Any) -> None:
+                 parallel: bool = False, max_episode_steps: int | None = None,
+                 **kwargs: Any) -> None:
         self.num_envs = check_real(num_envs, "num_envs", 1, MAX_NUM_ENVS, integer=True)
         parallel = check_bool(parallel, "parallel")
         self._cfg = EnvConfig.from_kwargs(**kwargs)
         cfg = self._cfg
+        if max_episode_steps is not None:
+            limit = check_real(max_episode_steps, "max_episode_steps", 1, MAX_NUM_ENVS * 1e6,
+                               integer=True)
+            if limit < cfg.params.n_steps:
+                raise ValueError(f"max_episode_steps={limit} is below the horizon's "
+                                 f"N = {cfg.params.n_steps} steps; the vector env ends "
+                                 f"episodes at N (terminated=True) and does not truncate")
         self.params = cfg.params
         self.observation_mode = cfg.observation
         self.action_bound = cfg.action_bound
@@ -91,6 +102,7 @@ class ArmHoldingRodVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._parallel = bool(parallel)
+        self._normalized = cfg.normalized_actions
         n = self.num_envs
         self._n = self.params.n_steps
         self._X = np.zeros((n, STATE_DIM))
@@ -249,6 +261,8 @@ class ArmHoldingRodVectorEnv(VectorEnv):
             raise RuntimeError("call reset() before step() (the vector env has not been reset, "
                                "or its last reset raised)")
         U = as_float_array(actions, self._shape, "actions (torque rates [N m/s])")
+        if self._normalized:  # [-1, 1] -> +-action_bound; NaN stays NaN and is refused below
+            U = np.clip(U, -1.0, 1.0) * self.action_bound
         mode = self.autoreset_mode
         autoreset = None
         if self._n_done:
@@ -264,6 +278,8 @@ class ArmHoldingRodVectorEnv(VectorEnv):
                         self._scratch)
         if status < 0:
             self._raise_bad_action(U, -status - 1)
+        if status and flags[bk.DIVERGED].any():
+            self._charge_divergence(flags, real, autoreset)
         if autoreset is not None:
             self._reset_envs(autoreset, None)
             self._done[autoreset] = False
@@ -303,6 +319,20 @@ class ArmHoldingRodVectorEnv(VectorEnv):
                 r.close()
 
     # ------------------------------------------------------------------ rare paths
+    def _charge_divergence(self, flags: np.ndarray, real: np.ndarray,
+                           skipped: np.ndarray | None) -> None:
+        """Add the instance's zero-control cost to the penalty of each sub-environment that
+        diverged in this step, as the single environment does
+        (:meth:`arm_env.env.EnvConfig.zero_control_cost`, on top of ``divergence_penalty``,
+        which the compiled step has charged)."""
+        rows = np.flatnonzero(flags[bk.DIVERGED])
+        if skipped is not None:
+            rows = np.setdiff1d(rows, skipped)
+        for i in rows:
+            real[bk.COST_TERMINAL, i] += self._cfg.zero_control_cost(self.tasks[i])
+            real[bk.REWARD, i] = -(real[bk.COST_RUNNING, i] + real[bk.COST_EFFORT, i]
+                                   + real[bk.COST_TERMINAL, i])
+
     def _raise_bad_action(self, U: np.ndarray, i: int) -> None:
         if not np.all(np.isfinite(U[i])):
             raise ValueError(f"actions must be finite (torque rates in N m/s); "

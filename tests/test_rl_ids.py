@@ -79,3 +79,53 @@ def test_divergence_costs_more_than_doing_nothing() -> None:
             returns[name] = (total, info["diverged"])
         assert returns["push"][1] and not returns["zero"][1]
         assert returns["push"][0] < returns["zero"][0] - penalty
+
+
+@pytest.mark.parametrize("env_id", ["ArmRod-ReachPoint-v0", "ArmRod-ReachState-v0"])
+def test_native_vector_env_of_an_rl_id_matches_single_envs(env_id: str) -> None:
+    """make_vec passes the spec's max_episode_steps; the vector env takes it and its
+    sub-environments step as the single envs do (unit actions included)."""
+    n = 3
+    vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
+    singles = [gym.make(env_id) for _ in range(n)]
+    assert vec.single_action_space == singles[0].action_space
+    obs_v, _ = vec.reset(seed=5)
+    obs_s = [e.reset(seed=5 + i)[0] for i, e in enumerate(singles)]
+    np.testing.assert_allclose(obs_v, np.stack(obs_s), rtol=1e-12)
+    rng = np.random.default_rng(0)
+    for _ in range(RL_STEPS):
+        actions = rng.uniform(-1.2, 1.2, (n, 3)).astype(np.float32)  # clipped to [-1, 1]
+        obs_v, rew_v, term_v = vec.step(actions)[:3]
+        for i, e in enumerate(singles):
+            obs, rew, term = e.step(actions[i])[:3]
+            np.testing.assert_allclose(obs_v[i], obs, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(rew_v[i], rew, rtol=1e-12)
+            assert term_v[i] == term
+    assert term_v.all()
+
+
+def test_vector_env_refuses_a_time_limit_below_the_horizon() -> None:
+    from arm_env.vector_env import ArmHoldingRodVectorEnv
+
+    with pytest.raises(ValueError, match="max_episode_steps=50 is below the horizon's N = 100"):
+        ArmHoldingRodVectorEnv(2, dt=1e-2, max_episode_steps=50)
+    ArmHoldingRodVectorEnv(2, dt=1e-2, max_episode_steps=100)
+
+
+def test_vector_env_charges_divergence_as_the_single_env() -> None:
+    kwargs = {"task": "reach_point", "dt": 1e-2, "action_bound": 1e5}
+    vec = gym.make_vec("ArmHoldingRod-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                       **kwargs)
+    single = gym.make("ArmHoldingRod-v0", **kwargs)
+    vec.reset(seed=0)
+    single.reset(seed=0)
+    push = np.array([1e5, -1e5, 1e5])
+    for _ in range(200):
+        _, rew_v, term_v, _, info_v = vec.step(np.stack([push, np.zeros(3)]))
+        _, rew, term, _, info = single.step(push)
+        assert rew_v[0] == rew and term_v[0] == term
+        if term:
+            break
+    assert info["diverged"] and info_v["diverged"][0] and not info_v["diverged"][1]
+    assert info_v["cost_terminal"][0] == info["cost_terminal"]
+    assert info["cost_terminal"] > single.unwrapped.divergence_penalty + 1e3  # J_0 included
