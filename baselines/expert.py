@@ -67,7 +67,7 @@ class WideSearch:
 
     descent_iters: tuple[int, ...] = (20, 50)
     top_k: int = 3
-    perturb_rounds: int = 2
+    perturb_rounds: int = 4
     perturb_sigmas: tuple[float, ...] = (0.1, 0.3, 1.0)
     perturb_per_sigma: int = 2
     seed: int = 0

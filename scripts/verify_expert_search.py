@@ -21,8 +21,9 @@ relative. The table (per instance and in aggregate, with the time per instance o
 is written atomically to ``--out``.
 
 Usage: ``python scripts/verify_expert_search.py [--n-per-task 8] [--seed 7000000] [--quick]
-[--tasks reach_state ...] [--cache DIR] [--out results/expert_search.md]``; ``--quick`` solves
-on ``dt = 1e-2`` (``N = 100``) with 2 instances per task. ``--cache DIR`` keeps the independent
+[--tasks reach_state ...] [--max-instances K] [--cache DIR] [--out results/expert_search.md]``;
+``--quick`` solves on ``dt = 1e-2`` (``N = 100``) with 2 instances per task (unless
+``--n-per-task`` says otherwise). ``--cache DIR`` keeps the independent
 optimizers' results (keyed by task, parameters, start controls and options) between runs.
 """
 
@@ -157,10 +158,10 @@ def check_instance(label: str, task: Task, params: ArmParams, cache: Cache, *,
         starts = {"zeros": zeros}
         starts.update({k: u for k, u in initial_guesses(task, params, ("tuned",)).items()
                        if u is not None})
-        starts.update(expert=today.controls, wide=wide.controls)
+        starts.update(standard=today.controls, wide=wide.controls)
         for name, u0 in starts.items():
             runs.append(independent(task, params, "ipopt", name, u0, cache, ip))
-    for name, u0 in (("zeros", zeros), ("expert", today.controls), ("wide", wide.controls)):
+    for name, u0 in (("zeros", zeros), ("standard", today.controls), ("wide", wide.controls)):
         runs.append(independent(task, params, "lbfgs", name, u0, cache, lb))
     if use_ipopt:
         best_ip = min((r for r in runs if r.label.startswith("ipopt")), key=lambda r: r.J)
@@ -240,9 +241,11 @@ def report(rows: list[Row], args: argparse.Namespace, params: ArmParams, use_ipo
         "",
         f"Problem (3.4)-(3.5): dt = {params.dt:g}, N = {params.n_steps}; {len(rows)} instances "
         f"`sample_task(name, numpy.random.default_rng([{args.seed}, t, i]))` (t = the task's "
-        f"index in TASK_NAMES, i < {args.n_per_task}). Today's expert: `solve_expert` "
-        "with `search=\"standard\"` (the search before issue 8.4: zero control, thesis and "
-        "tuned warm starts per IK branch, DDP and Gauss-Newton, the best polished). Widened: "
+        f"index in TASK_NAMES, i < {args.n_per_task}; in the order i, then t"
+        + (f", the first {len(rows)}" if args.max_instances else "")
+        + "). Standard: `solve_expert` with `search=\"standard\"` (the search before issue "
+        "8.4: zero control, thesis and tuned warm starts per IK branch, DDP and "
+        "Gauss-Newton, the best polished). Wide: "
         f"`solve_expert(search=\"wide\")`, the default ({_wide_settings()}). Independent: "
         + ("IPOPT (CasADi, multiple shooting, separate model) from the zero-control rollout, "
            "every tuned warm start and both experts' plans; " if use_ipopt else
@@ -260,22 +263,22 @@ def report(rows: list[Row], args: argparse.Namespace, params: ArmParams, use_ipo
         "| expert | beaten by an independent optimizer | beaten by anything | largest gap | "
         "mean gap | time per instance: mean (median, max) s |",
         "|---|---|---|---|---|---|",
-        f"| today's `solve_expert` | {int(np.sum(ind_today > tol))} / {len(rows)} | "
+        f"| `search=\"standard\"` (before) | {int(np.sum(ind_today > tol))} / {len(rows)} | "
         f"{int(np.sum(gap_today > tol))} / {len(rows)} | {gap_today.max():+.2e} | "
         f"{gap_today.mean():+.2e} | {t_today.mean():.2f} ({np.median(t_today):.2f}, "
         f"{t_today.max():.2f}) |",
-        f"| widened | {int(np.sum(ind_wide > tol))} / {len(rows)} | "
+        f"| `search=\"wide\"` (default) | {int(np.sum(ind_wide > tol))} / {len(rows)} | "
         f"{int(np.sum(gap_wide > tol))} / {len(rows)} | {gap_wide.max():+.2e} | "
         f"{gap_wide.mean():+.2e} | {t_wide.mean():.2f} ({np.median(t_wide):.2f}, "
         f"{t_wide.max():.2f}) |",
         "",
-        f"Time per instance, widened / today: {t_wide.mean() / t_today.mean():.1f}x (means). "
+        f"Time per instance, wide / standard: {t_wide.mean() / t_today.mean():.1f}x (means). "
         f"Wall time of the whole run: {wall_s / 60:.1f} min.",
         "",
         "## Per instance",
         "",
-        "| instance | J today | start today | s | J widened | start widened | s | "
-        "best independent J (by) | gap today | gap widened |",
+        "| instance | J standard | start standard | s | J wide | start wide | s | "
+        "best independent J (by) | gap standard | gap wide |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r, g1, g2 in zip(rows, gap_today, gap_wide):
@@ -285,7 +288,8 @@ def report(rows: list[Row], args: argparse.Namespace, params: ArmParams, use_ipo
             f"(`{r.best_run.label}`) | {g1:+.2e}{' **beaten**' if g1 > tol else ''} | "
             f"{g2:+.2e}{' **beaten**' if g2 > tol else ''} |")
     lines += ["", "## Independent runs", "",
-              "Relative gap of each run's J to the widened expert's (> 0: lower than it).", "",
+              "Relative gap of each run's J to the wide search's (> 0: lower than it); "
+              "`standard` = the standard search's plan, `wide` = the wide search's.", "",
               "| instance | " + " | ".join(r.label for r in rows[0].runs) + " |",
               "|---|" + "---|" * len(rows[0].runs)]
     for r in rows:
@@ -310,6 +314,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-ipopt", action="store_true", help="skip CasADi/IPOPT")
     ap.add_argument("--ipopt-iter", type=int, default=300)
     ap.add_argument("--lbfgs-iter", type=int, default=5000)
+    ap.add_argument("--max-instances", type=int, default=None,
+                    help="only the first K instances (the order interleaves the tasks)")
     ap.add_argument("--cache", type=Path, default=None,
                     help="folder keeping the independent optimizers' results between runs")
     ap.add_argument("--out", type=Path, default=Path("results/expert_search.md"))
@@ -321,14 +327,14 @@ def main(argv: list[str] | None = None) -> int:
     params = ArmParams(dt=dt)
     use_ipopt = not args.no_ipopt and importlib.util.find_spec("casadi") is not None
     cache = Cache(args.cache)
-    todo = instances(args.tasks, args.n_per_task, args.seed, params)
+    todo = instances(args.tasks, args.n_per_task, args.seed, params)[:args.max_instances]
     t0 = time.perf_counter()
     rows = []
     for label, task in _progress(todo, "instances"):
         row = check_instance(label, task, params, cache, use_ipopt=use_ipopt,
                              ipopt_iter=args.ipopt_iter, lbfgs_iter=args.lbfgs_iter)
         rows.append(row)
-        print(f"{label}: today {row.j_today:.10g} ({row.t_today:.1f} s, {row.start_today}) "
+        print(f"{label}: standard {row.j_today:.10g} ({row.t_today:.1f} s, {row.start_today}) "
               f"wide {row.j_wide:.10g} ({row.t_wide:.1f} s, {row.start_wide}) indep "
               f"{row.j_indep:.10g} ({row.best_run.label}) gaps "
               f"{rel_gap(row.j_today, min(row.j_indep, row.j_wide)):+.2e} "
