@@ -43,6 +43,7 @@ from arm_env.costs import (
 )
 from arm_env.dynamics import DIVERGENCE_LIMIT, gripper_position, gripper_velocity
 from arm_env.params import ArmParams
+from arm_env.placement import place_obstacle
 from arm_env.validation import (
     ArgumentTypeError,
     check_choice,
@@ -57,6 +58,7 @@ FIG3_DTHETA_FINAL = (-5.0, -5.0, -5.0)
 TWIST_WEIGHT = 1e-5  # Remark 6
 TASK_NAMES = ("reach_state", "reach_point", "reach_speed", "obstacle", "obstacle_less")
 PRESETS = ("default", "thesis")
+OBSTACLE_PLACEMENTS = ("path", "segment")  # sample_task: suite v2 and later / suite v1
 
 # ---------------------------------------------------------------------- accepted ranges
 # Chosen so that no accepted combination can overflow float64 anywhere in the cost (3.5)
@@ -514,8 +516,9 @@ def _check_params(params: Any) -> ArmParams:
 
 # ---------------------------------------------------------------------- random tasks
 def sample_task(name: str, rng: np.random.Generator, params: ArmParams | None = None,
-                preset: str = "default", **overrides: Any) -> Task:
-    """Draw a task instance from the documented distribution (README, "Random tasks").
+                preset: str = "default", *, obstacle_placement: str = "path",
+                **overrides: Any) -> Task:
+    """Draw a task instance from the documented distribution (docs/tasks.md#random-tasks).
 
     * start: ``theta_i = -1.4 + U(-0.2, 0.2)``, ``dtheta = tau = 0``;
     * ``reach_state``: ``theta_final = Fig. 3 + U(-0.3, 0.3)``,
@@ -524,14 +527,20 @@ def sample_task(name: str, rng: np.random.Generator, params: ArmParams | None = 
       the default arm; at least 5 % of the reach outside the inner workspace radius), angle
       ``U(-pi/3, pi/2)`` from ``+x``;
     * ``reach_speed``: velocity of norm ``U(0, 2)`` m/s in a uniform direction;
-    * obstacles: centre on the straight segment from the start gripper to the target at a
-      fraction ``U(0.35, 0.65)`` of it, radius ``U(0.05, 0.1)`` times the reach
-      (``U(0.15, 0.3)`` m), redrawn until the start and the target are at least
-      ``r + reach / 30`` (``r + 0.1`` m) outside it.
+    * obstacles (``obstacle_placement="path"``, the default): on a cheap approximation of the
+      barrier-free optimal path, where the obstacle changes the optimum
+      (:func:`arm_env.placement.place_obstacle`: centre at ``u ~ U(0.4, 0.5)`` of the way,
+      radius ``U(1/15, 1/10)`` times the reach, start and target at least ``r + reach / 30``
+      outside; ``results/obstacle_relevance.md``). ``"segment"`` is the placement of suite
+      v1: centre on the straight segment from the start gripper to the target at a fraction
+      ``U(0.35, 0.65)`` of it, radius ``U(0.05, 0.1)`` times the reach (``U(0.15, 0.3)`` m),
+      redrawn until the start and the target are at least ``r + reach / 30`` (``r + 0.1`` m)
+      outside it; the optimum often passes it by.
 
     Keyword ``overrides`` (e.g. ``w_final``) are passed to :func:`make_task`.
     """
     check_choice(name, "task", TASK_NAMES)
+    check_choice(obstacle_placement, "obstacle_placement", OBSTACLE_PLACEMENTS)
     if not isinstance(rng, np.random.Generator):
         raise ArgumentTypeError(f"rng must be a numpy.random.Generator, got {rng!r}")
     params = _check_params(params)
@@ -549,7 +558,9 @@ def sample_task(name: str, rng: np.random.Generator, params: ArmParams | None = 
     if name == "reach_speed":
         speed, direction = rng.uniform(0.0, 2.0), rng.uniform(-np.pi, np.pi)
         kwargs["target_velocity"] = (speed * np.cos(direction), speed * np.sin(direction))
-    if name in ("obstacle", "obstacle_less"):
+    if name in ("obstacle", "obstacle_less") and obstacle_placement == "path":
+        kwargs["obstacle"] = place_obstacle(params, xs, target, rng)
+    elif name in ("obstacle", "obstacle_less"):
         start = gripper_position(params, xs)
         margin = outer / 30  # 0.1 m for the default arm
         for _ in range(1000):

@@ -131,12 +131,15 @@ def test_sample_task_deterministic(name):
     assert a.x_start != c.x_start
 
 
+@pytest.mark.parametrize("placement", tasks.OBSTACLE_PLACEMENTS)
 @pytest.mark.parametrize("name", TASK_NAMES)
-def test_sampled_tasks_are_valid(name):
+def test_sampled_tasks_are_valid(name, placement):
+    from arm_env.placement import approximate_path
+
     rng = np.random.default_rng(2024)
     inner, outer = tasks.workspace_radii(PARAMS)
     for _ in range(60):
-        task = sample_task(name, rng)
+        task = sample_task(name, rng, obstacle_placement=placement)
         xs = np.asarray(task.x_start)
         assert np.all(np.abs(xs[:3] + 1.4) <= 0.2) and np.all(xs[3:] == 0)
         if name == "reach_state":
@@ -153,10 +156,15 @@ def test_sampled_tasks_are_valid(name):
             start = gripper_position(PARAMS, xs)
             target = np.asarray(task.target_point)
             c, rad = np.asarray(task.obstacle[:2]), task.obstacle[2]
-            assert 0.15 <= rad <= 0.3
+            assert (0.15 if placement == "segment" else 0.2) <= rad <= 0.3
             # neither the start gripper nor the target is inside (documented margin 0.1 m)
             assert np.hypot(*(start - c)) > rad + 0.1
             assert np.hypot(*(target - c)) > rad + 0.1
+            assert task.running == costs.ObstacleBarrier(tuple(c), rad, tasks.OBSTACLE_DELTA)
+            if placement == "path":  # on the approximate optimal path, u in [0.4, 0.5]
+                path = approximate_path(PARAMS, xs, task.target_point, np.linspace(0.4, 0.5, 2001))
+                assert np.min(np.hypot(*(path - c).T)) < 1e-3
+                continue
             # the centre is on the segment start -> target, at a fraction in [0.35, 0.65]
             d = target - start
             frac = (c - start) @ d / (d @ d)

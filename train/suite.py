@@ -32,7 +32,8 @@ def generate_suite(version: int = 1, per_task: int = 4, seed: int = 20_240_601) 
     for t, name in enumerate(TASK_NAMES):
         for i in range(per_task):
             rng = np.random.default_rng([seed, t, i])
-            task = sample_task(name, rng)
+            task = sample_task(name, rng,
+                               obstacle_placement="segment" if version == 1 else "path")
             episodes.append({"id": f"{name}-{i}", "task": task.to_dict(),
                              "seed": episode_seed(seed, 1000 * t + i)})
     return {"name": "ArmHoldingRod evaluation suite", "version": version,
