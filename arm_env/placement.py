@@ -20,16 +20,21 @@ a parabola over the segment whose bulge ``c`` (the offset at ``u = 1/2`` in unit
 negative: to the right) is a polynomial in the target's polar angle ``phi``, its distance
 ``rho`` from the shoulder in units of the reach, and the start angles ``theta_i``
 (:func:`bulge_features`, 16 terms), least-squares fitted (3-MAD trimmed, weighted by ``L``) to
-the barrier-free optima of 200 random instances (``scripts/obstacle_relevance.py --fit
---seed 10 --n 200``; coefficients :data:`BULGE_COEF`). The features are clipped to the domain
-the fit saw (:data:`FEATURE_DOMAIN`), so other targets or starts get the nearest calibrated
-bulge; the fit is for the default arm (``ArmParams()``), for other arms it is a heuristic.
+the barrier-free optima of 200 random instances (coefficients :data:`BULGE_COEF`: ``python
+scripts/obstacle_relevance.py --n 200 --seed 10 --save fit10.npz``, whose obstacles were placed
+with a first fit to the expert's optima of the same instances, then ``--fit fit10.npz``). The
+features are clipped to the domain the fit saw (:data:`FEATURE_DOMAIN`), so other targets or
+starts get the nearest calibrated bulge; the fit is for the default arm (``ArmParams()``), for
+other arms it is a heuristic.
+
 On held-out instances the point at ``u = 1/2`` lies a median 4 cm from the true optimal path.
-What it cannot predict are paths of another family, near-equal in cost: for targets above the
-shoulder (``phi > 55 deg``, ``rho < 0.67``) the optimum passes the shoulder on its left on
-about a quarter of the instances (some 5 % of all), and for some targets near the full reach
-at ``phi ~ -20 deg`` it first swings back to the left (about 2 %); there the obstacle on the
-predicted path is missed.
+What no single predicted path catches are optima of another family, near-equal in cost and not
+predictable from the start or the target: for targets at ``phi > 55 deg`` the optimum passes
+the shoulder on its left on about a quarter of the instances (some 6 % of all), at
+``phi > 30 deg`` a straighter path wins on a few more, and for some targets near the full reach
+at ``phi ~ -20 deg`` it first swings back to the left (about 2 %). So the barrier-free optimum
+enters about 90 % of the obstacles placed here (``results/obstacle_relevance.md``), 95 % of
+those of targets at ``phi < 55 deg``.
 
 **The distribution** (:func:`place_obstacle`): fraction ``u ~ U(0.4, 0.5)``
 (:data:`FRACTION`), radius ``r ~ U(1/15, 1/10)`` times the reach (:data:`RADIUS`, 0.2-0.3 m for
@@ -61,24 +66,25 @@ FEATURE_DOMAIN = ((-math.pi / 3, math.pi / 2), (0.4, 0.9), (-1.6, -1.2), (-1.6, 
                   (-1.6, -1.2))
 FEATURE_NAMES = ("1", "phi", "rho", "phi^2", "phi rho", "rho^2", "phi^3", "phi^2 rho",
                  "phi rho^2", "rho^3", "th1", "th2", "th3", "phi th1", "phi th2", "phi th3")
-# Fitted by `python scripts/obstacle_relevance.py --fit --seed 10 --n 200`.
+# Fitted by `python scripts/obstacle_relevance.py --fit fit10.npz` to the barrier-free optima
+# of `python scripts/obstacle_relevance.py --n 200 --seed 10 --save fit10.npz` (module docstring).
 BULGE_COEF = np.array([
-    +4.196391e-02,  # 1
-    -1.337376e-01,  # phi
-    +1.423734e+00,  # rho
-    +9.067023e-02,  # phi^2
-    +1.793576e-01,  # phi rho
-    -2.061626e+00,  # rho^2
-    -6.808721e-03,  # phi^3
-    -1.408730e-01,  # phi^2 rho
-    -1.700363e-01,  # phi rho^2
-    +1.091539e+00,  # rho^3
-    +1.559216e-01,  # th1
-    +8.496344e-02,  # th2
-    +1.260944e-01,  # th3
-    +1.651729e-02,  # phi th1
-    -3.588482e-02,  # phi th2
-    -1.100386e-06,  # phi th3
+    -2.947944e-02,  # 1
+    -2.259432e-01,  # phi
+    +1.630372e+00,  # rho
+    +9.518765e-02,  # phi^2
+    +3.166988e-01,  # phi rho
+    -2.329421e+00,  # rho^2
+    -9.138581e-03,  # phi^3
+    -1.434758e-01,  # phi^2 rho
+    -2.778525e-01,  # phi rho^2
+    +1.200895e+00,  # rho^3
+    +1.520789e-01,  # th1
+    +8.482318e-02,  # th2
+    +1.144292e-01,  # th3
+    -2.902860e-03,  # phi th1
+    -3.375984e-02,  # phi th2
+    -2.160700e-02,  # phi th3
 ])
 
 
