@@ -6,7 +6,7 @@ correction ``-(r_uu)^-1 (r_u + f_u' lambda)`` is then zero; the printed (4.5) su
 once more and proposes ``du = -ubar``: the optimum is not a fixed point of the literal iteration.
 Also prints the peak torque rate and torque of that optimum.
 
-Run from the repository root: ``python docs/evidence/literal_expansion.py``.
+Run from the repository root: ``python scripts/evidence/literal_expansion.py``.
 """
 
 from __future__ import annotations

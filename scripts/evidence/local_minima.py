@@ -4,7 +4,7 @@
 ``stop="expected"``) from the tuned warm start of each IK branch: the J reached and the
 first-order measure ``|dJ/du| / |dJ/du(0)|`` (``baselines/adjoint.py``) there.
 
-Run from the repository root: ``python docs/evidence/local_minima.py``.
+Run from the repository root: ``python scripts/evidence/local_minima.py``.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ The default solver (DDP) from zero control with ``stop="thesis"`` and with ``sto
 on three tasks at ``dt = 1e-3`` and ``1e-2``; the relative gap of J shows how far (4.1) stopped
 from the stationary point the ``expected`` rule reaches.
 
-Run from the repository root: ``python docs/evidence/stop_rules.py``.
+Run from the repository root: ``python scripts/evidence/stop_rules.py``.
 """
 
 from __future__ import annotations

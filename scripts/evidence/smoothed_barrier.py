@@ -6,7 +6,7 @@ control and from each warm start, with the package's barrier (``arm_env/costs.py
 package's (``6 / delta^2``). The smallest clearance of the gripper from the circle is printed
 (negative: inside the obstacle; the radius is 30 cm).
 
-Run from the repository root: ``python docs/evidence/smoothed_barrier.py`` (about a minute).
+Run from the repository root: ``python scripts/evidence/smoothed_barrier.py`` (about a minute).
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ The multi-start expert on the full problem (``dt = 1e-3``, physical inertia, def
 
 Also prints the peak torque rate and torque of each default task's optimum.
 
-Run from the repository root: ``python docs/evidence/weights.py``.
+Run from the repository root: ``python scripts/evidence/weights.py``.
 """
 
 from __future__ import annotations
