@@ -1,0 +1,321 @@
+"""Do SB3 defaults learn on the RL-ready ids? A cleanrl-style, top-to-bottom script.
+
+The environment is ``gym.make(env_id)`` and nothing else: no normalization or other wrapper
+(SB3 adds its own ``Monitor`` and ``DummyVecEnv``), and the model is
+``PPO("MlpPolicy", env, seed=seed)`` or ``SAC("MlpPolicy", env, seed=seed)`` with SB3's
+default hyperparameters. Every ``--eval-every`` steps (and at step 0) the deterministic policy
+is evaluated on a fixed set of eval instances: ``gym.make(env_id).reset(seed=EVAL_SEED0 + i)``,
+``i < --eval-episodes`` (training resets draw from the stream of ``--seed``, eval instances
+from their own seeds). Per point: mean and median return, the success rate
+(``info["is_success"]`` at the last step), the median of ``J / J*`` (``J = -return``, ``J*``
+the expert's optimum of that instance at the id's ``dt``) and the mean training-episode
+return of SB3's ``Monitor``. The zero policy's return on the same instances (``u = 0``: action
+0) and ``J*`` are the reference lines; ``J*`` is solved once per instance and cached in
+``<out>/expert/<env_id>.json``.
+
+Output per run: ``<out>/<env_id>-<algo>-s<seed>/curve.json`` (written atomically when the run
+has finished; ``curve.partial.json`` while it runs). A run whose ``curve.json`` exists is
+skipped, so the grid can be completed over several sessions. After every run the report
+``<out>.md`` and the figure ``<out>.png`` (``results/rl_defaults.md`` / ``.png`` for the default
+``--out``) are regenerated from all finished runs; ``--report-only`` regenerates them alone.
+
+    python benchmarks/rl_defaults.py --algo ppo --env-id ArmRod-ReachPoint-v0 \
+        --timesteps 200000 --seed 0
+    python benchmarks/rl_defaults.py --quick --out results/quick/rl_defaults
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+EVAL_SEED0 = 1_000_000  # eval instance i: reset(seed=EVAL_SEED0 + i)
+ALGOS = ("ppo", "sac")
+
+
+# ------------------------------------------------------------------------------ args
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--algo", choices=ALGOS, default="ppo")
+    p.add_argument("--env-id", default="ArmRod-ReachPoint-v0")
+    p.add_argument("--timesteps", type=int, default=200_000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--eval-every", type=int, default=10_000)
+    p.add_argument("--eval-episodes", type=int, default=10)
+    p.add_argument("--out", default=str(ROOT / "results" / "rl_defaults"))
+    p.add_argument("--no-expert", action="store_true", help="skip J* (no J/J* column)")
+    p.add_argument("--report-only", action="store_true",
+                   help="only regenerate <out>.md and <out>.png from finished runs")
+    p.add_argument("--quick", action="store_true",
+                   help="smoke test: 300 steps (PPO collects one 2048-step rollout), 2 eval "
+                        "episodes, eval every 1000 steps")
+    args = p.parse_args(argv)
+    if args.quick:
+        args.timesteps, args.eval_episodes, args.eval_every = 300, 2, 1000
+    if args.timesteps < 1 or args.eval_every < 1 or args.eval_episodes < 1:
+        p.error("--timesteps, --eval-every and --eval-episodes must be positive")
+    return args
+
+
+# ------------------------------------------------------------------------------ evaluation
+def run_episode(env: gym.Env, seed: int, act) -> tuple[float, bool]:
+    """Return and final ``is_success`` of one episode on instance ``seed``."""
+    obs, _ = env.reset(seed=seed)
+    ret, done, info = 0.0, False, {}
+    while not done:
+        obs, r, terminated, truncated, info = env.step(act(obs))
+        ret += float(r)
+        done = terminated or truncated
+    return ret, bool(info.get("is_success", False))
+
+
+def expert_costs(env_id: str, seeds: list[int], cache_path: Path) -> list[float]:
+    """``J*`` of each eval instance (the expert at the id's ``dt``), cached in a JSON file."""
+    from arm_env.atomic import write_text
+    from arm_env.baselines.expert import solve_expert
+
+    cache = json.loads(cache_path.read_text()) if cache_path.exists() else {}
+    missing = [s for s in seeds if str(s) not in cache]
+    if missing:
+        env = gym.make(env_id)
+        t0 = time.perf_counter()
+        for s in missing:
+            env.reset(seed=s)
+            cache[str(s)] = float(solve_expert(env.unwrapped.task, env.unwrapped.params).cost)
+        env.close()
+        print(f"expert J* of {len(missing)} eval instances: {time.perf_counter() - t0:.1f} s",
+              flush=True)
+        write_text(cache_path, json.dumps(cache, indent=1, sort_keys=True) + "\n")
+    return [cache[str(s)] for s in seeds]
+
+
+def metrics(returns: list[float], successes: list[bool], j_star: list[float] | None) -> dict:
+    r = np.asarray(returns, dtype=np.float64)
+    out = {"mean_return": float(r.mean()), "median_return": float(np.median(r)),
+           "success_rate": float(np.mean(successes)), "returns": [float(x) for x in r]}
+    if j_star is not None:
+        out["median_j_ratio"] = float(np.median(-r / np.asarray(j_star)))
+    return out
+
+
+# ------------------------------------------------------------------------------ one run
+def train(args: argparse.Namespace, run_dir: Path) -> dict:
+    import torch
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from arm_env.atomic import write_text
+
+    torch.set_num_threads(1)
+    env_id, seed, algo = args.env_id, args.seed, args.algo
+    eval_seeds = [EVAL_SEED0 + i for i in range(args.eval_episodes)]
+    eval_env = gym.make(env_id)
+
+    zero = np.zeros(eval_env.action_space.shape, dtype=eval_env.action_space.dtype)
+    zero_runs = [run_episode(eval_env, s, lambda _obs: zero) for s in eval_seeds]
+    j_star = None if args.no_expert else expert_costs(
+        env_id, eval_seeds, Path(args.out) / "expert" / f"{env_id}.json")
+    reference = {"zero": metrics([r for r, _ in zero_runs], [s for _, s in zero_runs], j_star),
+                 "j_star": j_star}
+    if j_star is not None:
+        reference["optimum"] = {"mean_return": -float(np.mean(j_star)),
+                                "median_return": -float(np.median(j_star))}
+
+    env = gym.make(env_id)
+    cls = {"ppo": PPO, "sac": SAC}[algo]
+    model = cls("MlpPolicy", env, seed=seed)  # SB3 defaults
+    curve: dict = {"env_id": env_id, "algo": algo, "seed": seed, "timesteps": args.timesteps,
+                   "eval_every": args.eval_every, "eval_seeds": eval_seeds,
+                   "hyperparameters": "SB3 defaults", "sb3": _version("stable_baselines3"),
+                   "reference": reference, "points": [], "finished": False}
+    partial = run_dir / "curve.partial.json"
+    clock = {"train": 0.0, "eval": 0.0, "mark": time.perf_counter()}
+
+    def evaluate(step: int) -> None:
+        now = time.perf_counter()
+        clock["train"] += now - clock["mark"]
+        runs = [run_episode(eval_env, s, lambda o: model.predict(o, deterministic=True)[0])
+                for s in eval_seeds]
+        point = {"timesteps": int(step), "train_wall_s": round(clock["train"], 2),
+                 **metrics([r for r, _ in runs], [s for _, s in runs], j_star)}
+        buf = model.ep_info_buffer
+        if buf:
+            point["train_return"] = float(np.mean([e["r"] for e in buf]))
+        curve["points"].append(point)
+        clock["eval"] += time.perf_counter() - now
+        point["eval_wall_s"] = round(clock["eval"], 2)
+        write_text(partial, json.dumps(curve, indent=1) + "\n")
+        ratio = point.get("median_j_ratio", float("nan"))
+        print(f"{env_id} {algo} s{seed} step {step:>8d} train {clock['train']:7.1f} s "
+              f"({step / max(clock['train'], 1e-9):6.0f} steps/s)  median return "
+              f"{point['median_return']:11.4g}  median J/J* {ratio:9.4g}  success "
+              f"{point['success_rate']:.0%}", flush=True)
+        clock["mark"] = time.perf_counter()
+
+    class EvalCallback(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps % args.eval_every == 0:
+                evaluate(self.num_timesteps)
+            return True
+
+    evaluate(0)
+    model.learn(total_timesteps=args.timesteps, callback=EvalCallback())
+    if not curve["points"] or curve["points"][-1]["timesteps"] != model.num_timesteps:
+        evaluate(model.num_timesteps)
+    curve["finished"] = True
+    curve["total_timesteps"] = int(model.num_timesteps)
+    curve["train_wall_s"] = round(clock["train"], 2)
+    curve["eval_wall_s"] = round(clock["eval"], 2)
+    curve["steps_per_s"] = round(model.num_timesteps / max(clock["train"], 1e-9), 1)
+    write_text(run_dir / "curve.json", json.dumps(curve, indent=1) + "\n")
+    partial.unlink(missing_ok=True)
+    return curve
+
+
+def _version(module: str) -> str:
+    import importlib.metadata as md
+
+    try:
+        return md.version(module.replace("_", "-"))
+    except md.PackageNotFoundError:
+        return "unknown"
+
+
+# ------------------------------------------------------------------------------ report
+def load_runs(out: Path) -> list[dict]:
+    runs = []
+    for path in sorted(out.glob("*/curve.json")):
+        curve = json.loads(path.read_text())
+        if curve.get("finished"):
+            runs.append(curve)
+    return runs
+
+
+def _fmt(x: float | None) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x:.3g}"
+
+
+def write_report(out: Path) -> None:
+    from arm_env.atomic import atomic_path, write_text
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from report import git_commit, machine
+
+    runs = load_runs(out)
+    md_path, png_path = out.with_suffix(".md"), out.with_suffix(".png")
+    lines = [
+        "# SB3 defaults on the RL-ready ids",
+        "",
+        f"- generated by: `python benchmarks/rl_defaults.py` (commit {git_commit()})",
+        f"- machine: {machine()}; torch 1 thread; the machine shared with other jobs, so "
+        "wall times are upper bounds",
+        "- setup: `env = gym.make(env_id)` only (no normalization), "
+        "`PPO|SAC(\"MlpPolicy\", env, seed=seed)` with SB3's default hyperparameters",
+        "- eval: deterministic policy on fixed instances `reset(seed=1000000 + i)`; "
+        "`J = -return`, `J*` = the expert's optimum of the instance at dt = 1e-2; "
+        "success = `info[\"is_success\"]` at the last step",
+        "- train wall = training time without the evaluations",
+        "",
+        "| id | algo | seed | steps | train wall [s] | steps/s | median return (final) "
+        "| zero policy | optimum | median J/J* (final) | best median J/J* | zero J0/J* "
+        "| success (final) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for c in runs:
+        last, ref = c["points"][-1], c["reference"]
+        ratios = [p["median_j_ratio"] for p in c["points"] if "median_j_ratio" in p]
+        opt = ref.get("optimum", {}).get("median_return")
+        lines.append(
+            f"| {c['env_id']} | {c['algo']} | {c['seed']} | {c['total_timesteps']} "
+            f"| {c['train_wall_s']:.0f} | {c['steps_per_s']:.0f} | {_fmt(last['median_return'])} "
+            f"| {_fmt(ref['zero']['median_return'])} | {_fmt(opt)} "
+            f"| {_fmt(last.get('median_j_ratio'))} | {_fmt(min(ratios) if ratios else None)} "
+            f"| {_fmt(ref['zero'].get('median_j_ratio'))} | {last['success_rate']:.0%} |")
+    if not runs:
+        lines.append("| (no finished runs) |||||||||||||")
+    lines.append("")
+    lines.append(f"![curves]({png_path.name})")
+    lines.append("")
+    _plot(runs, png_path, atomic_path)
+    write_text(md_path, "\n".join(lines) + "\n")
+    print(f"wrote {md_path} and {png_path} ({len(runs)} finished runs)")
+
+
+def _plot(runs: list[dict], png_path: Path, atomic_path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ids = sorted({c["env_id"] for c in runs}) or ["(none)"]
+    cols = min(3, len(ids))
+    rows = math.ceil(len(ids) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 3.8 * rows), squeeze=False)
+    colors = {"ppo": "tab:blue", "sac": "tab:orange"}
+    for ax, env_id in zip(axes.flat, ids):
+        ref_done = False
+        for c in (c for c in runs if c["env_id"] == env_id):
+            pts = [p for p in c["points"] if "median_j_ratio" in p]
+            key, label = ("median_j_ratio", "median J/J*") if pts else ("median_return",
+                                                                        "-median return")
+            pts = pts or c["points"]
+            x = [p["timesteps"] for p in pts]
+            y = [p[key] if key == "median_j_ratio" else -p[key] for p in pts]
+            ax.plot(x, y, color=colors[c["algo"]], marker=".", lw=1.2,
+                    label=f"{c['algo'].upper()} s{c['seed']} ({c['train_wall_s'] / 60:.0f} min)")
+            ref = c["reference"]["zero"]
+            if not ref_done:
+                zero = ref.get("median_j_ratio") if key == "median_j_ratio" else \
+                    -ref["median_return"]
+                ax.axhline(zero, color="gray", ls="--", lw=1, label="zero policy")
+                if key == "median_j_ratio":
+                    ax.axhline(1.0, color="tab:green", ls=":", lw=1.2, label="optimum (J*)")
+                ref_done = True
+            ax.set_ylabel(label)
+        ax.set_yscale("log")
+        ax.set_xlabel("environment steps")
+        ax.set_title(env_id, fontsize=10)
+        ax.grid(True, which="both", alpha=0.3)
+        if ref_done:
+            ax.legend(fontsize=7)
+    for ax in list(axes.flat)[len(ids):]:
+        ax.axis("off")
+    fig.suptitle("SB3 defaults on gym.make(id): deterministic eval, median over fixed instances",
+                 fontsize=10)
+    fig.tight_layout()
+    with atomic_path(png_path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+# ------------------------------------------------------------------------------ main
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    import arm_env  # noqa: F401  (registers the ids)
+
+    out = Path(args.out)
+    if not args.report_only:
+        run_dir = out / f"{args.env_id}-{args.algo}-s{args.seed}"
+        if (run_dir / "curve.json").exists():
+            print(f"{run_dir / 'curve.json'} exists: skipped")
+        else:
+            t0 = time.perf_counter()
+            curve = train(args, run_dir)
+            print(f"finished {run_dir.name}: {curve['total_timesteps']} steps, train "
+                  f"{curve['train_wall_s']:.0f} s, total {time.perf_counter() - t0:.0f} s")
+    write_report(out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
