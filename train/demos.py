@@ -21,6 +21,13 @@
    ``ref_max_score`` the expert's mean return over the dataset's own episodes (Minari 0.5.4
    takes both numbers and then rolls nothing out itself), so
    ``minari.get_normalized_score(dataset, returns)`` is 0 for doing nothing and 1 for iLQR.
+   The stored env spec has ``max_episode_steps = N`` (d3rlpy's ``get_minari`` needs it);
+   ``requirements`` are the package's runtime requirements (all on PyPI) and
+   ``code_permalink`` names the module, version and git commit that wrote the dataset.
+
+``--env-id ArmRod-ReachPoint-v0`` (any RL-ready id) collects in that id as registered
+(``dt = 1e-2``, goal observation): the dataset's actions are then the expert's torque rates
+over the id's ``action_bound``, float32 in ``[-1, 1]``, exactly the actions the id executed.
 
 Episodes run in parallel, one per task, on local processes (``--backend process``, the
 default; each worker with 1 thread) or on Ray (``--backend ray``); the dataset depends only on
@@ -118,6 +125,9 @@ class DemoConfig:
             the tuned warm start), as :class:`arm_env.baselines.policy.ILQRPolicy` plans.
         overwrite: replace an existing dataset with the same id.
         progress: show a tqdm progress bar.
+        env_id: ``ArmHoldingRod-v0`` (configured by the fields above), or an RL-ready id
+            (:data:`arm_env.registration.RL_IDS`) used as registered: its task, ``dt`` and
+            goal observation; the dataset's actions are then in its ``[-1, 1]`` space.
     """
 
     task: str = "reach_point"
@@ -132,13 +142,17 @@ class DemoConfig:
     search: str = "expert"
     overwrite: bool = False
     progress: bool = True
+    env_id: str = ENV_ID
 
     def resolved_id(self) -> str:
         """The dataset id (explicit or the default for the task)."""
         return self.dataset_id or default_dataset_id(self.task)
 
     def env_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of ``gym.make`` for the collecting environment."""
+        """Keyword arguments of ``gym.make(self.env_id)`` for the collecting environment (none
+        for an RL-ready id: it is used as registered)."""
+        if self.env_id != ENV_ID:
+            return {}
         kwargs: dict[str, Any] = {"task": self.task, "random_task": True,
                                   "observation": self.observation}
         if self.dt is not None:
@@ -146,6 +160,81 @@ class DemoConfig:
         if self.horizon is not None:
             kwargs["horizon"] = self.horizon
         return kwargs
+
+
+def rl_task(env_id: str) -> str | None:
+    """The task of the RL-ready id ``env_id`` (``None`` for any other id)."""
+    from arm_env.registration import RL_IDS
+
+    return next((task for task, rl_id in RL_IDS.items() if rl_id == env_id), None)
+
+
+def episode_steps(cfg: DemoConfig) -> int:
+    """``N = horizon / dt``: the steps of each episode of ``cfg``'s environment."""
+    import gymnasium as gym
+
+    from arm_env.params import ArmParams
+
+    kwargs = {**gym.spec(cfg.env_id).kwargs, **cfg.env_kwargs()}
+    return int(ArmParams(**{k: kwargs[k] for k in ("dt", "horizon") if k in kwargs}).n_steps)
+
+
+def dataset_spec(cfg: DemoConfig) -> Any:
+    """The env spec stored with the dataset: ``cfg.env_id``'s with the collecting keywords and
+    ``max_episode_steps = N`` (what offline-RL loaders such as d3rlpy's ``get_minari`` read;
+    the environment still terminates itself on step ``N``, the ``TimeLimit`` fires on the
+    same step)."""
+    import gymnasium as gym
+
+    import arm_env  # noqa: F401  (registers the ids)
+
+    base = gym.spec(cfg.env_id)
+    return dataclasses.replace(base, kwargs={**base.kwargs, **cfg.env_kwargs()},
+                               max_episode_steps=episode_steps(cfg))
+
+
+BASE_REQUIREMENTS = ("numpy>=1.24,<2.6", "gymnasium>=1.0,<2")
+"""The runtime requirements of ``arm-holding-rod`` (pyproject.toml), used when the installed
+package's metadata cannot be read."""
+
+
+def dataset_requirements() -> list[str]:
+    """Minari ``requirements``: the environment's runtime requirements, all on PyPI.
+
+    They are the installed ``arm-holding-rod``'s base dependencies (no extras), or
+    :data:`BASE_REQUIREMENTS`. ``arm-holding-rod`` itself is not listed: it is not on PyPI, so
+    ``pip install`` of it would not resolve (the dataset's ``code_permalink`` names the
+    package, version and commit instead). ``MinariDataset.recover_environment`` checks each
+    entry against the installed version and only warns.
+    """
+    import importlib.metadata
+
+    try:
+        reqs = importlib.metadata.requires("arm-holding-rod") or []
+    except importlib.metadata.PackageNotFoundError:
+        reqs = []
+    base = [r.replace(" ", "") for r in reqs if "extra" not in r]
+    return base or list(BASE_REQUIREMENTS)
+
+
+def code_permalink() -> str:
+    """Minari ``code_permalink``: what wrote the dataset, as far as this copy can tell: the
+    module, ``arm-holding-rod``'s version and, in a git checkout, its commit (``-dirty`` with
+    uncommitted changes). The project has no public URL to link to."""
+    import subprocess
+
+    import arm_env
+
+    text = f"arm_env.train.demos (arm-holding-rod {arm_env.__version__}"
+    root = Path(__file__).resolve().parent.parent
+    try:
+        out = subprocess.run(["git", "-C", str(root), "describe", "--always", "--dirty",
+                              "--abbrev=40"], capture_output=True, text=True, timeout=10)
+        if out.returncode == 0 and out.stdout.strip():
+            text += f", git {out.stdout.strip()}"
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return text + ")"
 
 
 def default_dataset_id(task: str) -> str:
@@ -184,8 +273,45 @@ def _stack_infos(infos: list[dict[str, Any]]) -> dict[str, np.ndarray]:
     return out
 
 
-def expert_episode(env_kwargs: dict[str, Any], seed: int, search: str = "expert"
-                   ) -> dict[str, Any]:
+class _ScaledExpert:
+    """:class:`~arm_env.baselines.policy.ILQRPolicy` for an env with ``[-1, 1]`` actions (the
+    RL-ready ids): the policy plans and acts in N·m/s on the env's own task and returns
+    ``u / action_bound`` in the env's dtype (float32), exactly the action the env then
+    executes. ILQRPolicy itself refuses a normalized action space, so it is given a view of
+    the env whose action space is the torque rate."""
+
+    def __init__(self, env: Any, **kwargs: Any) -> None:
+        import gymnasium as gym
+
+        from arm_env.baselines.policy import ILQRPolicy
+
+        base = env.unwrapped
+        self.bound = float(base.action_bound)
+        self.dtype = env.action_space.dtype
+        view = type("TorqueRateView", (), {})()
+        view.unwrapped = base
+        view.action_space = gym.spaces.Box(-self.bound, self.bound, (3,), np.float64)
+        self.policy = ILQRPolicy(view, **kwargs)
+
+    def plan_for(self, i: int = 0) -> Any:
+        return self.policy.plan_for(i)
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        u, state = self.policy.predict(observation, state, episode_start, deterministic)
+        return np.clip(np.asarray(u) / self.bound, -1.0, 1.0).astype(self.dtype), state
+
+
+def _is_normalized(env: Any) -> bool:
+    """Whether ``env``'s actions are ``[-1, 1]`` scaled by ``action_bound``."""
+    bound = getattr(env.unwrapped, "action_bound", None)
+    high = np.asarray(env.action_space.high, dtype=float)
+    return bound is not None and not np.allclose(high, bound) and np.allclose(high, 1.0)
+
+
+def expert_episode(env_kwargs: dict[str, Any], seed: int, search: str = "expert",
+                   env_id: str = ENV_ID) -> dict[str, Any]:
     """Run the iLQR expert (closed loop) and the zero policy on the task drawn by ``seed``.
 
     The expert is :class:`arm_env.baselines.policy.ILQRPolicy` in ``"closed_loop"`` mode: it
@@ -193,7 +319,9 @@ def expert_episode(env_kwargs: dict[str, Any], seed: int, search: str = "expert"
     :func:`arm_env.baselines.expert.solve_expert`; ``"single"``: one iLQR solve from the tuned
     warm start, faster, possibly a worse local minimum) and acts with the plan's feedback law
     ``u_k = u*_k + K_k (x_k - x*_k)`` (4.8). Both episodes run through
-    :func:`arm_env.rollout.rollout_episode` with the same reset seed.
+    :func:`arm_env.rollout.rollout_episode` with the same reset seed. The env is
+    ``gym.make(env_id, **env_kwargs)``; for an RL-ready id the recorded actions are the
+    expert's torque rates over ``action_bound``, in ``[-1, 1]``.
 
     Returns:
         dict with ``observations`` (N+1, d), ``actions`` (N, 3), ``rewards`` (N),
@@ -201,13 +329,16 @@ def expert_episode(env_kwargs: dict[str, Any], seed: int, search: str = "expert"
         ``expert_return``, ``zero_return``, ``solve_time`` (the plan's solver wall time [s])
         and ``ilqr_cost``.
     """
+    import gymnasium as gym
+
     from arm_env.baselines.policy import ILQRPolicy
 
     if search not in ("expert", "single"):
         raise ValueError(f"unknown search {search!r}; choose 'expert' or 'single'")
-    env = make_env(**env_kwargs)
+    env = make_env(**env_kwargs) if env_id == ENV_ID else gym.make(env_id, **env_kwargs)
     try:
-        expert = ILQRPolicy(env, mode="closed_loop", search=search)
+        cls = _ScaledExpert if _is_normalized(env) else ILQRPolicy
+        expert = cls(env, mode="closed_loop", search=search)
         episode = rollout_episode(env, expert, seed=seed, record=True)
         plan = expert.plan_for(0)
         zero = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
@@ -220,7 +351,9 @@ def expert_episode(env_kwargs: dict[str, Any], seed: int, search: str = "expert"
         "actions": episode.actions,
         "rewards": episode.rewards,
         "terminations": episode.terminations,
-        "truncations": episode.truncations,
+        # an RL-ready id's TimeLimit fires on the horizon's terminal step: recorded as the
+        # termination alone (offline-RL loaders such as d3rlpy refuse a step that is both)
+        "truncations": episode.truncations & ~episode.terminations,
         "infos": _stack_infos(episode.infos),
         "expert_return": float(np.sum(episode.rewards)),
         "zero_return": zero_return,
@@ -273,9 +406,9 @@ def _worker_init() -> None:
     limit_threads(1)
 
 
-def _job(args: tuple[dict[str, Any], int, int, str]) -> tuple[int, dict[str, Any]]:
-    env_kwargs, index, seed, search = args
-    return index, expert_episode(env_kwargs, seed, search)
+def _job(args: tuple[dict[str, Any], int, int, str, str]) -> tuple[int, dict[str, Any]]:
+    env_kwargs, index, seed, search, env_id = args
+    return index, expert_episode(env_kwargs, seed, search, env_id)
 
 
 # ---------------------------------------------------------------------- parallel backends
@@ -294,7 +427,7 @@ def _thread_env(n: int = 1) -> Iterator[None]:
                 os.environ[var] = val
 
 
-def _run_process(jobs: list[tuple[dict[str, Any], int, int, str]], workers: int,
+def _run_process(jobs: list[tuple[dict[str, Any], int, int, str, str]], workers: int,
                  bar: Any) -> list[dict[str, Any]]:
     results: dict[int, dict[str, Any]] = {}
     if workers <= 1:
@@ -321,7 +454,7 @@ def _run_process(jobs: list[tuple[dict[str, Any], int, int, str]], workers: int,
     return [results[i] for i in sorted(results)]
 
 
-def _run_ray(jobs: list[tuple[dict[str, Any], int, int, str]], workers: int,
+def _run_ray(jobs: list[tuple[dict[str, Any], int, int, str, str]], workers: int,
              bar: Any) -> list[dict[str, Any]]:
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     try:
@@ -477,7 +610,12 @@ def estimate_dataset_bytes(episodes: list[dict[str, Any]]) -> int:
 def estimate_config_bytes(cfg: DemoConfig) -> int:
     """Bytes the dataset of ``cfg`` will take, from one step of its environment (before any
     episode is computed; an episode that ends early takes less)."""
-    env = make_env(**cfg.env_kwargs())
+    if cfg.env_id == ENV_ID:
+        env = make_env(**cfg.env_kwargs())
+    else:
+        import gymnasium as gym
+
+        env = gym.make(cfg.env_id)
     try:
         obs, info0 = env.reset(seed=0)
         action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
@@ -537,18 +675,16 @@ def _write_files(tmp_root: Path, dataset_id: str, episodes: list[dict[str, Any]]
     """Write the Minari dataset under the datasets root ``tmp_root`` (in the writer process)."""
     from minari import create_dataset_from_buffers
 
-    import arm_env
-
     with _minari_root(tmp_root), warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         create_dataset_from_buffers(
             dataset_id, _episode_buffers(episodes), env=spec,
             algorithm_name="iLQR closed loop (arm_env.baselines.ilqr)",
             author="ArmHoldingRod contributors", author_email="n/a",
-            code_permalink="https://github.com/arm-holding-rod/arm-holding-rod",
+            code_permalink=code_permalink(),
             ref_min_score=ref_min_score, ref_max_score=ref_max_score,
             num_episodes_average_score=len(episodes), description=description,
-            requirements=[f"arm-holding-rod=={arm_env.__version__}"])
+            requirements=dataset_requirements())
 
 
 def _errno_of(exc: BaseException) -> int | None:
@@ -665,7 +801,6 @@ def write_dataset(cfg: DemoConfig, episodes: list[dict[str, Any]]) -> Path:
         FileExistsError: the dataset exists and ``cfg.overwrite`` is not set.
         DatasetWriteError: no room, or writing failed; the old dataset (if any) is unchanged.
     """
-    import gymnasium as gym
     from minari.dataset.minari_dataset import parse_dataset_id
 
     dataset_id = cfg.resolved_id()
@@ -679,12 +814,11 @@ def write_dataset(cfg: DemoConfig, episodes: list[dict[str, Any]]) -> Path:
     assert n_steps > 0
     need = estimate_dataset_bytes(episodes)
     check_space(root, need, dataset_id)
-    spec = dataclasses.replace(gym.spec(ENV_ID), kwargs={**gym.spec(ENV_ID).kwargs,
-                                                         **cfg.env_kwargs()})
+    spec = dataset_spec(cfg)
     expert = float(np.mean([ep["expert_return"] for ep in episodes]))
     zero = float(np.mean([ep["zero_return"] for ep in episodes]))
     description = (
-        f"{len(episodes)} iLQR expert episodes (closed loop) of ArmHoldingRod-v0, task "
+        f"{len(episodes)} iLQR expert episodes (closed loop) of {cfg.env_id}, task "
         f"{cfg.task!r}, random task instances (seed {cfg.seed}; episode i resets with "
         f"SeedSequence([seed, i])), {cfg.observation!r} observations. Reward = -(3.5) cost "
         f"per step. ref_min_score = zero policy mean return ({zero:.4g}), ref_max_score = "
@@ -746,6 +880,22 @@ def validate(cfg: DemoConfig) -> None:
 
     if cfg.task not in TASK_NAMES:
         raise ValueError(f"unknown task {cfg.task!r}; choose one of {list(TASK_NAMES)}")
+    if cfg.env_id != ENV_ID:
+        from arm_env.registration import RL_IDS
+
+        task = rl_task(cfg.env_id)
+        if task is None:
+            raise ValueError(f"unknown env id {cfg.env_id!r}; choose {ENV_ID} or one of "
+                             f"{list(RL_IDS.values())}")
+        if cfg.task != task:
+            raise ValueError(f"{cfg.env_id} is task {task!r}, not {cfg.task!r}")
+        fixed = [f"--{name}" for name, val in (("dt", cfg.dt), ("horizon", cfg.horizon))
+                 if val is not None]
+        if cfg.observation != "goal":
+            fixed.append("--observation state")
+        if fixed:
+            raise ValueError(f"{cfg.env_id} is used as registered (goal observation, dt = "
+                             f"1e-2, horizon 1 s); drop {', '.join(fixed)} or use {ENV_ID}")
     if cfg.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {cfg.episodes}")
     if cfg.workers is not None and cfg.workers < 1:
@@ -786,7 +936,8 @@ def generate(cfg: DemoConfig) -> dict[str, Any]:
     check_space(root, estimate_config_bytes(cfg), cfg.resolved_id())
     workers = max(1, min(cfg.workers or os.cpu_count() or 1, cfg.episodes))
     env_kwargs = cfg.env_kwargs()
-    jobs = [(env_kwargs, i, episode_seed(cfg.seed, i), cfg.search) for i in range(cfg.episodes)]
+    jobs = [(env_kwargs, i, episode_seed(cfg.seed, i), cfg.search, cfg.env_id)
+            for i in range(cfg.episodes)]
     from tqdm.auto import tqdm
 
     t0 = time.perf_counter()
@@ -813,7 +964,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     from arm_env.tasks import TASK_NAMES
 
     d = DemoConfig()
-    parser.add_argument("--task", default=d.task, help=f"task variant: {', '.join(TASK_NAMES)}")
+    parser.add_argument("--task", default=None,
+                        help=f"task variant: {', '.join(TASK_NAMES)} (default {d.task}, or "
+                             f"the task of --env-id)")
+    parser.add_argument("--env-id", default=ENV_ID,
+                        help=f"collecting env: {ENV_ID} (default; --task/--dt/--horizon/"
+                             f"--observation configure it) or an RL-ready id such as "
+                             f"ArmRod-ReachPoint-v0 (used as registered; actions in [-1, 1])")
     parser.add_argument("--episodes", "-n", type=int, default=d.episodes,
                         help="number of expert episodes (default %(default)s)")
     parser.add_argument("--seed", type=int, default=d.seed, help="base seed")
@@ -835,7 +992,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 def config_from_args(args: argparse.Namespace) -> DemoConfig:
     """Build a :class:`DemoConfig` from parsed arguments."""
-    return DemoConfig(task=args.task, episodes=args.episodes, seed=args.seed,
+    task = args.task or rl_task(args.env_id) or DemoConfig.task
+    return DemoConfig(task=task, env_id=args.env_id, episodes=args.episodes, seed=args.seed,
                       dataset_id=args.dataset_id, observation=args.observation, dt=args.dt,
                       horizon=args.horizon, workers=args.workers, backend=args.backend,
                       search=args.search, overwrite=args.overwrite,
