@@ -1,21 +1,35 @@
 """Obstacle barrier: a smoothed ``|s|^-2`` is a thin ridge that iLQR tunnels through.
 
-The obstacle task at ``dt = 1e-2`` solved by iLQR (DDP, default config, numpy backend) from zero
-control and from each warm start, with the package's barrier (``arm_env/costs.py``,
-``ObstacleBarrier``) and with ``1 / (s^2 + eps)``, whose height on the circle equals the
-package's (``6 / delta^2``). The smallest clearance of the gripper from the circle is printed
-(negative: inside the obstacle; the radius is 30 cm).
+The obstacle task at ``dt = 1e-2`` solved by iLQR (DDP, default config) from zero control and
+from each warm start, with the package's barrier (``arm_env/costs.py``, ``ObstacleBarrier``)
+and with ``1 / (s^2 + eps)``, whose height on the circle equals the package's
+(``6 / delta^2``). The smallest clearance of the gripper from the circle is printed (negative:
+inside the obstacle; the radius is 30 cm).
+
+A cost term needs a cost-vector form to enter a :class:`arm_env.tasks.Task` (the solver's
+compiled passes read only cost vectors), and ``1 / (s^2 + eps)`` has none. Both problems are
+therefore solved by the solver's iteration on the independent numpy passes of
+``tests/reference_ilqr.py`` (``reference_solve``, tested to agree with the solver), which
+evaluate the cost through the task's methods: the smoothed problem is the barrier-free
+``reach_point`` task (same target, weights and twist term) plus ``w1 / (s^2 + eps)`` in the
+running cost (:class:`WithTerm`).
 
 Run from the repository root: ``python scripts/evidence/smoothed_barrier.py`` (about a minute).
 """
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 
 from arm_env import ArmParams, costs, make_task
-from arm_env.baselines.ilqr import ILQRConfig, solve
+from arm_env.baselines.ilqr import ILQRConfig
 from arm_env.baselines.warm_start import warm_starts
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))
+from reference_ilqr import reference_solve  # noqa: E402
 
 
 class SmoothedBarrier(costs.CostTerm):
@@ -48,18 +62,51 @@ class SmoothedBarrier(costs.CostTerm):
         return 1.0 / den, (g if order >= 1 else None), (H if order >= 2 else None)
 
 
+class WithTerm:
+    """A task plus ``weight * term`` in its running cost, for ``reference_solve`` (which
+    evaluates costs through these methods); everything else is the task's."""
+
+    def __init__(self, task, term, weight):
+        self.task, self.term, self.weight = task, term, weight
+
+    def __getattr__(self, name):
+        return getattr(self.task, name)
+
+    def running_derivatives(self, params, x, order=2, gauss_newton=False, scale=1.0):
+        v, g, H = self.task.running_derivatives(params, x, order, gauss_newton, scale)
+        bv, bg, bH = self.term.derivatives(params, x, order, gauss_newton)
+        w = self.weight * scale
+        return (v + w * bv, None if g is None else g + w * bg, None if H is None else H + w * bH)
+
+    def running_cost(self, params, x):
+        return self.running_derivatives(params, x, order=0)[0]
+
+    def cost_terms(self, params, states, controls):
+        states = np.asarray(states, dtype=np.float64)
+        parts = self.task.cost_terms(params, states, controls)
+        parts["running"] = self.running_cost(params, states[..., :-1, :]).sum(-1) * params.dt
+        return parts
+
+    def total_cost(self, params, states, controls):
+        parts = self.cost_terms(params, states, controls)
+        return parts["terminal"] + parts["running"] + parts["effort"]
+
+
 params = ArmParams(dt=1e-2)
 base = make_task("obstacle", params)
 cx, cy, r = base.obstacle
 eps = base.running.delta**2 / 6.0
-smoothed = base.replace(running=SmoothedBarrier((cx, cy), r, eps))
-config = ILQRConfig(backend="numpy", max_iter=300)
+free = make_task("reach_point", params)
+assert free.target_point == base.target_point and free.w_twist == base.w_twist \
+    and free.w2 == base.w2 and free.w_final == base.w_final
+smoothed = WithTerm(free, SmoothedBarrier((cx, cy), r, eps), base.w1)
+config = ILQRConfig(max_iter=300)
 starts = {"zeros": None,
           **{f"tuned:{k}": u for k, u in warm_starts(base, params, "tuned").items()},
           **{f"thesis:{k}": u for k, u in warm_starts(base, params, "thesis").items()}}
 for label, task in (("package barrier", base), ("1/(s^2 + eps)", smoothed)):
     for name, u in starts.items():
-        sol = solve(task, params, u, config)
+        sol = reference_solve(task, params, u, config)
         clearance = base.obstacle_clearance(params, sol.states).min()
         print(f"{label:16s} from {name:17s} J = {sol.cost:8.4f}, {sol.iterations:3d} it, "
               f"min clearance {100 * clearance:7.2f} cm")
