@@ -46,15 +46,20 @@ WIDE_BOUND = 1e4  # N m/s: the env's bound while measuring, far above any plan
 
 
 def _git_state() -> str:
+    """The commit, and the uncommitted files of the code that the numbers depend on."""
     try:
         commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO,
                                 capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--",
+                                "arm_env", "baselines", "scripts/rl_action_bounds.py"],
                                cwd=REPO, capture_output=True, text=True,
-                               check=True).stdout.strip()
+                               check=True).stdout.split("\n")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
-    return commit + (" (with uncommitted changes)" if dirty else "")
+    dirty = [line[3:] for line in dirty if line.strip()]
+    if not dirty:
+        return commit + " (arm_env/, baselines/ and this script as committed)"
+    return commit + " (uncommitted changes in " + ", ".join(dirty) + ")"
 
 
 def closed_loop_peak(task: arm_env.tasks.Task, params: ArmParams) -> tuple[float, bool]:
