@@ -22,8 +22,21 @@ from typing import Any
 
 import numpy as np
 from gymnasium.utils import seeding
-from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector import VectorEnv
 from gymnasium.vector.utils import batch_space
+
+try:
+    from gymnasium.vector import AutoresetMode
+except ImportError:  # gymnasium 1.0 (d3rlpy 2.8 pins it): AutoresetMode came in 1.1
+    from enum import Enum
+
+    class AutoresetMode(Enum):  # type: ignore[no-redef]
+        """Gymnasium 1.1's modes (same values); this env implements all three itself. 1.0's
+        own vector wrappers assume ``NEXT_STEP``, the default."""
+
+        NEXT_STEP = "NextStep"
+        SAME_STEP = "SameStep"
+        DISABLED = "Disabled"
 
 from arm_env import batch_kernels as bk
 from arm_env.arrays import as_float_array

@@ -138,3 +138,37 @@ def test_env_id_sets_task() -> None:
     assert cfg.env_kwargs() == {}
     assert demos.config_from_args(parser.parse_args([])).task == "reach_point"
     assert demos.episode_steps(cfg) == 100
+
+
+def test_vector_env_without_autoreset_mode(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Under gymnasium 1.0 (no ``gymnasium.vector.AutoresetMode``) ``arm_env.vector_env``
+    defines the same enum itself and the native vector env works (run here by hiding the
+    name and reloading the module in a copy)."""
+    import importlib.util
+
+    import gymnasium.vector
+
+    import arm_env.vector_env as real
+
+    monkeypatch.delattr(gymnasium.vector, "AutoresetMode")
+    spec = importlib.util.spec_from_file_location("_vector_env_g10", real.__file__)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.AutoresetMode is not real.AutoresetMode
+    assert [(m.name, m.value) for m in module.AutoresetMode] == \
+        [(m.name, m.value) for m in real.AutoresetMode]
+    from arm_env.registration import rl_kwargs
+
+    venv = module.ArmHoldingRodVectorEnv(num_envs=2, max_episode_steps=100,
+                                         **rl_kwargs("reach_point"))
+    assert venv.autoreset_mode is module.AutoresetMode.NEXT_STEP
+    venv.reset(seed=0)
+    zero = np.zeros((2, 3), np.float32)
+    for _ in range(100):
+        _, _, term, trunc, _ = venv.step(zero)
+    assert (term | trunc).all()
+    _, reward, term, _, _ = venv.step(zero)  # next-step autoreset
+    assert not term.any() and not reward.any()
+    same = module.ArmHoldingRodVectorEnv(num_envs=1, autoreset_mode="SameStep",
+                                         **rl_kwargs("reach_point"))
+    assert same.autoreset_mode is module.AutoresetMode.SAME_STEP
