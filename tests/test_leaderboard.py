@@ -17,9 +17,9 @@ from arm_env.train import suite as suite_mod
 
 
 def test_suite_is_frozen_and_round_trips() -> None:
-    suite = suite_mod.load_suite()
+    suite = suite_mod.load_suite(suite_mod.SUITE_V1_PATH)
     assert suite["version"] == 1 and len(suite["episodes"]) == 20
-    regenerated = suite_mod.generate_suite()
+    regenerated = suite_mod.generate_suite(1)
     # The frozen file keeps the cost weights it was drawn with; the task defaults may move
     # since (obstacle_less's barrier weight did), so only the draws must regenerate.
     weights = ("w1", "w2", "w_final", "w_twist", "success_radius")
@@ -32,8 +32,50 @@ def test_suite_is_frozen_and_round_trips() -> None:
     assert all(set(ep["task"]) >= set(weights) for ep in suite["episodes"])
     for ep in suite["episodes"]:
         assert Task.from_dict(ep["task"]).to_dict() == ep["task"]
-    quick = suite_mod.load_suite(quick=True)
+    quick = suite_mod.load_suite(suite_mod.SUITE_V1_PATH, quick=True)
     assert [e["task"]["name"] for e in quick["episodes"]] == list(suite_mod.QUICK_TASKS)
+
+
+def test_suite_v2_regenerates_with_references() -> None:
+    """The default suite is v2: its draws regenerate, every instance stores a J* and a
+    zero-policy cost (not re-solved here: slow), and its seeds are not training seeds."""
+    from arm_env.tasks import TASK_NAMES
+    from arm_env.train.common import episode_seed
+
+    assert suite_mod.SUITE_PATH == suite_mod.SUITE_V2_PATH
+    suite = suite_mod.load_suite()
+    assert suite["version"] == 2
+    per_task = suite["per_task"]
+    assert len(suite["episodes"]) == per_task * len(TASK_NAMES)
+    regenerated = suite_mod.generate_suite(2, per_task)
+    assert [{k: ep[k] for k in ("id", "task", "seed")} for ep in suite["episodes"]] == \
+        regenerated["episodes"]
+    # The full 20-per-task suite starts with the same draws (a reduced file is its prefix).
+    full = {ep["id"]: ep for ep in suite_mod.generate_suite(2)["episodes"]}
+    assert all(full[ep["id"]]["task"] == ep["task"] for ep in suite["episodes"])
+    assert suite_mod.has_references(suite)
+    for ep in suite["episodes"]:
+        assert 0 < ep["optimal_cost"] < ep["zero_cost"]
+        assert Task.from_dict(ep["task"]).to_dict() == ep["task"]
+    refs = evaluation.references(suite)
+    assert all(r["source"] == "suite" for r in refs.values())
+    # The quick view is at another dt: its stored references are dropped (solved there).
+    quick = suite_mod.load_suite(quick=True)
+    assert not suite_mod.has_references(quick)
+    # Disjoint from training: no suite reset seed is a demonstration reset seed of training
+    # seeds 0-9 (demos seed s + 1, 1000 episodes each).
+    demo_seeds = {episode_seed(s + 1, i) for s in range(10) for i in range(1000)}
+    assert not demo_seeds & {ep["seed"] for ep in suite["episodes"]}
+    assert min(suite_mod.SUITE_SEEDS.values()) > 10**6
+
+
+def test_load_suite_rejects_bad_references(tmp_path) -> None:
+    suite = suite_mod.generate_suite(2, 1)
+    suite["episodes"][0]["optimal_cost"] = -1.0
+    path = tmp_path / "suite.json"
+    path.write_text(json.dumps(suite))
+    with pytest.raises(ValueError, match="optimal_cost"):
+        suite_mod.load_suite(path)
 
 
 def test_entry_point_policy(tmp_path, monkeypatch) -> None:
@@ -81,6 +123,19 @@ def test_quick_leaderboard(tmp_path, monkeypatch) -> None:
         assert score[("nominal", "ilqr-closed", task)] == pytest.approx(1.0, abs=1e-6)
     data = json.loads((out / "leaderboard.json").read_text())
     assert data["quick"] and np.isfinite([r["return_mean"] for r in data["rows"]]).all()
+    # the new metrics: J / J* per episode, aggregates with intervals, performance profiles
+    for ep in data["episodes"]:
+        assert ep["cost_ratio"] == pytest.approx(ep["cost"] / ep["optimal_cost"])
+        if ep["track"] == "nominal" and ep["policy"].startswith("ilqr-"):
+            assert ep["cost_ratio"] == pytest.approx(1.0, abs=1e-6)
+    agg = {(a["track"], a["policy"]): a for a in data["aggregates"]}
+    a = agg[("nominal", "ilqr-open")]
+    assert a["median_ratio"] == pytest.approx(1.0, abs=1e-6) and len(a["median_ratio_ci"]) == 2
+    assert agg[("nominal", "zero")]["iqm_ratio"] > 100
+    assert a["success_ci"][0] <= a["success"] <= a["success_ci"][1]
+    assert "median J/J*" in (out / "leaderboard.md").read_text()
+    for track in ("nominal", "motor_noise", "disturbance"):
+        assert (out / f"leaderboard_profile_{track}.png").exists()
     # the records to redraw from are JSON and arrays, not a pickle; a redraw reproduces the table
     assert (out / "models" / "records.npz").exists()
     assert not (out / "models" / "records.pkl").exists()

@@ -2,9 +2,14 @@
 scores are measured against (:func:`references`), every row on every episode and track
 (:func:`evaluate`) and the per-task aggregates (:func:`summarize`).
 
-Scores (docs/benchmark.md): return ``R = -J`` (3.5); normalized score ``(R - R_zero) /
-(R_ilqr - R_zero)`` per episode (zero policy = 0, the iLQR optimum of the nominal problem = 1);
-cost gap ``(J - J*) / J*``; success = final gripper within the task's radius.
+Scores (docs/benchmark.md): per episode the cost ``J = -R`` (return ``R``, (3.5)), the
+reference ``J*`` of the instance (stored in the suite, else solved here), the cost ratio
+``J / J*`` (:func:`arm_env.train.metrics.cost_ratio`; 1 = optimal), the normalized score
+``(J_zero - J) / (J_zero - J*)`` (zero policy = 0, the iLQR optimum of the nominal problem = 1),
+the cost gap ``(J - J*) / J*`` and success (final gripper within the task's radius).
+:func:`aggregate_policies` aggregates them per track and policy over runs x episodes
+(:func:`arm_env.train.metrics.aggregate`: geometric median and log-IQM of ``J / J*`` and the
+success rate with 95 % stratified bootstrap intervals, strata = tasks).
 """
 
 from __future__ import annotations
@@ -17,9 +22,10 @@ import numpy as np
 
 from arm_env.rollout import rollout_episode
 from arm_env.tasks import Task
+from arm_env.train import metrics
 from arm_env.train.common import make_env
 from arm_env.train.policies import NOMINAL_BOUND, PolicyEntry, builtin_entries
-from arm_env.train.suite import suite_params
+from arm_env.train.suite import has_references, suite_params
 from arm_env.train.wrappers import ROBUSTNESS_TRACKS
 
 PERTURBED_BOUND = 1e9
@@ -69,9 +75,16 @@ def run_episode(entry: PolicyEntry, task: Any, seed: int, track: str,
 def references(suite: dict[str, Any]) -> dict[str, dict[str, float]]:
     """Per suite episode: the nominal iLQR optimum ``-J*`` and the zero policy's return.
 
-    ``J*`` is the expert's (multi-start best, :func:`arm_env.baselines.expert.solve_expert`),
-    the same plan the iLQR rows act on, so the undisturbed iLQR rows score exactly 1.
+    ``J*`` is the expert's (wide multi-start search, :func:`arm_env.baselines.expert.
+    solve_expert`), the same plan the iLQR rows act on, so the undisturbed iLQR rows score 1.
+    A suite that stores ``optimal_cost`` and ``zero_cost`` (v2) is read, not solved
+    (``source``: ``"suite"``); otherwise (v1, the quick view at another ``dt``) both are
+    computed here (``"solved"``).
     """
+    if has_references(suite):
+        return {ep["id"]: {"optimal_return": -float(ep["optimal_cost"]),
+                           "zero_return": -float(ep["zero_cost"]), "source": "suite"}
+                for ep in suite["episodes"]}
     from arm_env.baselines.expert import solve_expert
 
     params = suite_params(suite)
@@ -81,8 +94,21 @@ def references(suite: dict[str, Any]) -> dict[str, dict[str, float]]:
         task = Task.from_dict(ep["task"], params)
         sol = solve_expert(task, params)
         z = run_episode(zero, task, ep["seed"], "nominal", suite["env"])
-        out[ep["id"]] = {"optimal_return": -float(sol.cost), "zero_return": z["return"]}
+        out[ep["id"]] = {"optimal_return": -float(sol.cost), "zero_return": z["return"],
+                         "source": "solved"}
     return out
+
+
+def score_episode(ret: float, ref: dict[str, Any]) -> dict[str, float]:
+    """The scores of one episode of return ``ret`` against its references ``ref``
+    (:func:`references`): ``cost`` ``J``, ``optimal_cost`` ``J*``, ``cost_ratio``,
+    ``normalized_score`` and ``cost_gap_pct``."""
+    opt, zero = float(ref["optimal_return"]), float(ref["zero_return"])
+    J, J_star = -float(ret), -opt
+    return {"cost": J, "optimal_cost": J_star,
+            "cost_ratio": float(metrics.cost_ratio(max(J, 0.0), J_star)),
+            "normalized_score": (float(ret) - zero) / (opt - zero),
+            "cost_gap_pct": 100.0 * (float(ret) - opt) / opt}
 
 
 def evaluate(entries: Sequence[PolicyEntry], suite: dict[str, Any],
@@ -104,12 +130,9 @@ def evaluate(entries: Sequence[PolicyEntry], suite: dict[str, Any],
                                  dynamic_ncols=True):
         task = Task.from_dict(ep["task"], params)
         res = run_episode(entry, task, ep["seed"], track, suite["env"])
-        ref = refs[ep["id"]]
-        opt, zero = ref["optimal_return"], ref["zero_return"]
         records.append({
             "track": track, "policy": entry.name, "task": task.name, "episode": ep["id"],
-            "return": res["return"], "normalized_score": (res["return"] - zero) / (opt - zero),
-            "cost_gap_pct": 100.0 * (res["return"] - opt) / opt,
+            "run": 0, "return": res["return"], **score_episode(res["return"], refs[ep["id"]]),
             "success": res["success"], "distance": res["distance"],
             "diverged": res["diverged"], "wall_s": res["wall_s"], "path": res["path"],
         })
@@ -130,7 +153,56 @@ def summarize(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "normalized_score": float(np.mean([r["normalized_score"] for r in rs])),
             "success_pct": 100.0 * float(np.mean([r["success"] for r in rs])),
             "cost_gap_pct": float(np.mean([r["cost_gap_pct"] for r in rs])),
+            "median_ratio": metrics.median_ratio([r["cost_ratio"] for r in rs]),
+            "iqm_ratio": metrics.iqm_ratio([r["cost_ratio"] for r in rs]),
             "wall_s_per_episode": float(np.mean([r["wall_s"] for r in rs])),
         })
     return rows
 
+
+
+def fill_scores(records: list[dict[str, Any]], refs: dict[str, Any]) -> list[dict[str, Any]]:
+    """Records of an older version (no ``cost_ratio``) with the scores of
+    :func:`score_episode` added (in place; also returned), so ``--redraw`` still works."""
+    for r in records:
+        if "cost_ratio" not in r:
+            r.update(score_episode(r["return"], refs[r["episode"]]))
+        r.setdefault("run", 0)
+    return records
+
+
+def ratio_matrix(records: list[dict[str, Any]]) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """The records of one track and policy as ``(runs, episodes)`` matrices of cost ratios
+    and successes (runs = training seeds, ``record["run"]``), and the task of each episode
+    column (the strata). Every run must have every episode."""
+    runs = sorted({int(r.get("run", 0)) for r in records})
+    episodes = list(dict.fromkeys(r["episode"] for r in records))
+    col = {e: j for j, e in enumerate(episodes)}
+    row = {k: i for i, k in enumerate(runs)}
+    ratios = np.full((len(runs), len(episodes)), np.nan)
+    succ = np.zeros((len(runs), len(episodes)), dtype=bool)
+    tasks = [""] * len(episodes)
+    for r in records:
+        i, j = row[int(r.get("run", 0))], col[r["episode"]]
+        ratios[i, j], succ[i, j], tasks[j] = r["cost_ratio"], bool(r["success"]), r["task"]
+    if np.isnan(ratios).any():
+        raise ValueError("every run of a row needs every episode for the aggregates")
+    return ratios, succ, tasks
+
+
+def aggregate_policies(records: list[dict[str, Any]], n_boot: int = metrics.DEFAULT_N_BOOT,
+                       seed: int = 0) -> list[dict[str, Any]]:
+    """Per (track, policy): :func:`arm_env.train.metrics.aggregate` of ``J / J*`` and success
+    over runs x episodes (strata = tasks, seeded bootstrap: the same records give the same
+    intervals), and the mean normalized score (the old headline, a secondary column)."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for r in records:
+        groups.setdefault((r["track"], r["policy"]), []).append(r)
+    out = []
+    for (track, policy), rs in groups.items():
+        ratios, succ, tasks = ratio_matrix(rs)
+        agg = metrics.aggregate(ratios, succ, tasks, rng=seed, n_boot=n_boot)
+        out.append({"track": track, "policy": policy, **agg,
+                    "normalized_score_mean": float(np.mean([r["normalized_score"]
+                                                            for r in rs]))})
+    return out

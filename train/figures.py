@@ -211,3 +211,24 @@ def plot_ppo_curves(work: Path, tasks: Sequence[str], path: Path) -> Path | None
     finally:
         plt.close(fig)
 
+
+
+def plot_profiles(records: list[dict[str, Any]], names: Sequence[str], track: str,
+                  path: Path) -> Path:
+    """Performance profiles of ``track``: per policy the fraction of episodes (runs x suite
+    instances) with ``J / J* <= tau`` against ``tau`` on a log axis, with a 95 % stratified
+    bootstrap band (strata = tasks; :func:`arm_env.train.metrics.plot_performance_profiles`,
+    drawn as rliable draws them)."""
+    from arm_env.train import metrics
+    from arm_env.train.evaluation import ratio_matrix
+
+    profiles, strata = {}, {}
+    for name in names:
+        rs = [r for r in records if r["track"] == track and r["policy"] == name]
+        if rs:
+            profiles[name], _, strata[name] = ratio_matrix(rs)
+    n_ep = next(iter(profiles.values())).shape[1] if profiles else 0
+    return metrics.plot_performance_profiles(
+        profiles, path, strata=strata, rng=0,
+        taus=np.logspace(0.0, 6.0, 241),
+        title=f"Performance profiles, {track} track ({n_ep} suite instances)")

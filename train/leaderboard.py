@@ -87,7 +87,7 @@ from arm_env.train.evaluation import evaluate
 from arm_env.train.policies import PolicyEntry, builtin_entries, entry_from_spec
 from arm_env.train.records import RECORDS_FILE, load_records, save_records
 from arm_env.train.reports import write_reports
-from arm_env.train.suite import SUITE_PATH, generate_suite, load_suite
+from arm_env.train.suite import SUITE_PATH, SUITE_SEEDS, generate_suite, load_suite, write_suite
 from arm_env.train.wrappers import ROBUSTNESS_TRACKS
 
 
@@ -198,7 +198,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--quick", action="store_true",
                         help="2 tasks at dt=1e-2, tiny training budgets (smoke test); "
                              "--bc-demos and --ppo-timesteps given explicitly still win")
-    parser.add_argument("--suite", default=str(SUITE_PATH), help="evaluation suite JSON")
+    parser.add_argument("--suite", default=None,
+                        help="evaluation suite JSON (default train/eval_suite_v2.json; with "
+                             "--generate-suite: train/eval_suite_vV.json of --suite-version)")
     parser.add_argument("--out", default="results", help="output folder")
     parser.add_argument("--work", default=None,
                         help="folder for trained models (default OUT/models), records.npz "
@@ -232,7 +234,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         choices=list(ROBUSTNESS_TRACKS))
     parser.add_argument("--seed", type=int_arg(0), default=0, help="training seed (>= 0)")
     parser.add_argument("--generate-suite", action="store_true",
-                        help="write a new suite to --suite (refuses to overwrite) and exit")
+                        help="write a new suite to --suite (refuses to overwrite) with its "
+                             "references J* and J_zero per instance (slow: one wide expert "
+                             "search per instance; checkpointed to SUITE.partial and resumed) "
+                             "and exit")
+    parser.add_argument("--suite-version", type=int, choices=sorted(SUITE_SEEDS), default=2,
+                        help="version drawn by --generate-suite (default 2)")
+    parser.add_argument("--suite-per-task", type=int_arg(1), default=None, metavar="N",
+                        help="instances per task for --generate-suite (default: the "
+                             "version's, 20 for v2)")
     parser.add_argument("--redraw", action="store_true",
                         help="rewrite the reports from WORK/records.npz of an earlier run "
                              "and exit (loads no model)")
@@ -280,12 +290,19 @@ def run_from_args(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     if args.generate_suite:
-        path = Path(args.suite)
+        path = Path(args.suite) if args.suite else SUITE_PATH.with_name(
+            f"eval_suite_v{args.suite_version}.json")
         if path.exists():
             raise FileExistsError(f"{path} exists; a new suite needs a new version file")
-        write_json(path, generate_suite())
+        if args.suite_version == 1:
+            write_json(path, generate_suite(1, args.suite_per_task))
+        else:
+            write_suite(path, args.suite_version, args.suite_per_task,
+                        progress=not args.no_progress)
         print(f"wrote {path}")
         return 0
+    if args.suite is None:
+        args.suite = str(SUITE_PATH)
     out = Path(args.out)
     work = Path(args.work) if args.work else out / "models"
     for folder, flag in ((out, "--out"), (work, "--work")):

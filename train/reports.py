@@ -17,14 +17,15 @@ from typing import Any
 import numpy as np
 
 from arm_env.atomic import write_text
-from arm_env.train import figures
+from arm_env.train import figures, metrics
 from arm_env.train.common import write_json
-from arm_env.train.evaluation import summarize
+from arm_env.train.evaluation import aggregate_policies, fill_scores, summarize
 from arm_env.train.policies import PolicyEntry
 
 REPORT_FILES = ("leaderboard.md", "leaderboard.csv", "leaderboard.json",
                 "leaderboard_paths.png", "leaderboard_scores.png",
-                "leaderboard_ppo_curves.png")
+                "leaderboard_ppo_curves.png", "leaderboard_profile_nominal.png",
+                "leaderboard_profile_motor_noise.png", "leaderboard_profile_disturbance.png")
 
 
 def _run_lines(run: dict[str, Any]) -> list[str]:
@@ -66,65 +67,64 @@ def _run_lines(run: dict[str, Any]) -> list[str]:
     return lines + [""]
 
 
-def _gap(v: float) -> str:
-    """A cost gap [%] for a table: 0 below round-off, thousands separated above 100."""
-    if not np.isfinite(v):
-        return "nan"
-    if abs(v) < 1e-6:
-        return "0"
-    return f"{v:,.0f}" if abs(v) >= 100 else f"{v:.2g}"
-
-
 def _markdown(rows: list[dict[str, Any]], entries: Sequence[PolicyEntry],
               suite: dict[str, Any], run: dict[str, Any] | None = None,
-              episodes: list[dict[str, Any]] | None = None) -> str:
+              aggregates: list[dict[str, Any]] | None = None) -> str:
     tracks = list(dict.fromkeys(r["track"] for r in rows))
     tasks = list(dict.fromkeys(r["task"] for r in rows))
     policies = [e.name for e in entries]
+    n_ep = len(suite["episodes"])
     lines = [f"# ArmHoldingRod leaderboard (suite v{suite['version']}"
              f"{', quick' if suite.get('quick') else ''})", "",
-             f"{len(suite['episodes'])} task instances, dt = {suite['env']['dt']:g} s, "
-             f"horizon {suite['env']['horizon']:g} s. Return = -J (3.5). Normalized score: "
-             "zero policy = 0, nominal iLQR optimum = 1 (per episode, then averaged). "
-             "Cost gap: (J - J*) / J*. Under a perturbation the reference stays the nominal "
-             "optimum, and a policy is charged only the effort it commanded, so a score "
-             "slightly above 1 there is possible.", ""]
+             f"{n_ep} task instances, dt = {suite['env']['dt']:g} s, "
+             f"horizon {suite['env']['horizon']:g} s. "
+             + (f"Suite note: {suite['note']}. " if suite.get("note") else "")
+             + "Per episode: cost J = -return (3.5) and the cost ratio J / J*, J* being the "
+             "instance's optimal cost (the wide multi-start iLQR expert; 1 = optimal). "
+             "Aggregates over runs (training seeds) x episodes: the geometric median and the "
+             "interquartile mean of log10(J / J*), back-transformed, and the success rate "
+             f"(final gripper within the task's radius), each with a "
+             f"{100 * metrics.DEFAULT_CONFIDENCE:.0f} % stratified bootstrap interval "
+             f"({metrics.DEFAULT_N_BOOT} resamples, strata = tasks; "
+             "arm_env.train.metrics). The mean normalized score (zero policy = 0, optimum = 1) "
+             "is kept as a secondary column: the zero policy costs 10^3 to 10^5 times the "
+             "optimum, so a score of 0.99 can still be a cost many times the optimal one. "
+             "Under a perturbation the reference stays the nominal optimum, and a policy is "
+             "charged only the effort it commanded, so a ratio slightly below 1 there is "
+             "possible.", ""]
     if run:
         lines += _run_lines(run)
+    aggs = aggregates if aggregates is not None else []
 
-    def mean_score(track: str, p: str) -> float:
-        vals = [r["normalized_score"] for r in rows if r["track"] == track and
-                r["policy"] == p]
-        return float(np.mean(vals)) if vals else float("nan")
+    def ci(a: dict[str, Any], key: str, scale: float = 1.0) -> str:
+        lo_hi = a.get(f"{key}_ci") or (None, None)
+        return metrics.format_interval(a.get(key), *lo_hi, scale=scale)
 
-    def success(track: str, p: str) -> float:
-        vals = [r["success_pct"] for r in rows if r["track"] == track and r["policy"] == p]
-        return float(np.mean(vals)) if vals else float("nan")
-
-    lines += ["## Summary: mean normalized score over tasks (success %)", "",
-              "| policy | " + " | ".join(tracks) + " |", "|---|" + "---:|" * len(tracks)]
-    for p in policies:
-        lines.append(f"| {p} | " + " | ".join(
-            f"{mean_score(t, p):.3f} ({success(t, p):.0f})" for t in tracks) + " |")
-    lines.append("")
-    if episodes:
-        def med(track: str, p: str, key: str) -> float:
-            vals = [e[key] for e in episodes if e["track"] == track and e["policy"] == p]
-            return float(np.median(vals)) if vals else float("nan")
-
-        lines += ["## Summary over episodes: median normalized score / median cost gap %", "",
-                  "The zero policy's cost is 10^3 to 10^5 times the optimum, so a normalized "
-                  "score of 0.99 can still be a cost several times the optimal one, and a "
-                  "few diverging episodes dominate a mean; medians over the "
-                  f"{len(suite['episodes'])} episodes and the cost gap show both.", "",
-                  "| policy | " + " | ".join(tracks) + " |", "|---|" + "---:|" * len(tracks)]
+    for track in tracks:
+        lines += [f"## {track}: J / J* and success (95 % CI)", "",
+                  "| policy | median J/J* | IQM J/J* | success % | mean normalized score | "
+                  "runs x episodes | J < J* |", "|---|---:|---:|---:|---:|---:|---:|"]
         for p in policies:
-            lines.append(f"| {p} | " + " | ".join(
-                f"{med(t, p, 'normalized_score'):.3f} / {_gap(med(t, p, 'cost_gap_pct'))}"
-                for t in tracks) + " |")
+            a = next((a for a in aggs if a["track"] == track and a["policy"] == p), None)
+            if a is None:
+                continue
+            lines.append(f"| {p} | {ci(a, 'median_ratio')} | {ci(a, 'iqm_ratio')} | "
+                         f"{ci(a, 'success', 100.0)} | {a['normalized_score_mean']:.3f} | "
+                         f"{a['n_runs']} x {a['n_episodes']} | {a['n_below_reference']} |")
+        lines += ["", f"Performance profile: `leaderboard_profile_{track}.png`.", ""]
+
+    for track in tracks:
+        lines += [f"## Median J / J* per task, {track}", "",
+                  "| policy | " + " | ".join(tasks) + " |",
+                  "|---|" + "---:|" * len(tasks)]
+        for p in policies:
+            vals = [next((r["median_ratio"] for r in rows if r["track"] == track and
+                          r["policy"] == p and r["task"] == t), np.nan) for t in tasks]
+            lines.append(f"| {p} | " + " | ".join(metrics.format_interval(v) for v in vals)
+                         + " |")
         lines.append("")
     for track in tracks:
-        lines += [f"## Normalized score, {track}", "",
+        lines += [f"## Normalized score per task (secondary), {track}", "",
                   "| policy | " + " | ".join(tasks) + " | mean |",
                   "|---|" + "---:|" * (len(tasks) + 1)]
         for p in policies:
@@ -133,12 +133,13 @@ def _markdown(rows: list[dict[str, Any]], entries: Sequence[PolicyEntry],
             lines.append(f"| {p} | " + " | ".join(f"{v:.3f}" for v in vals) +
                          f" | {np.nanmean(vals):.3f} |")
         lines.append("")
-    lines += ["## Details", "", "| track | policy | task | return (mean ± std) | normalized | "
-              "success % | cost gap % | wall s/episode |", "|---|---|---|---:|---:|---:|---:|"
-              "---:|"]
+    lines += ["## Details", "", "| track | policy | task | return (mean ± std) | median J/J* | "
+              "normalized | success % | cost gap % | wall s/episode |",
+              "|---|---|---|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         lines.append(f"| {r['track']} | {r['policy']} | {r['task']} | {r['return_mean']:.4g} "
-                     f"± {r['return_std']:.3g} | {r['normalized_score']:.3f} | "
+                     f"± {r['return_std']:.3g} | {metrics.format_interval(r['median_ratio'])} | "
+                     f"{r['normalized_score']:.3f} | "
                      f"{r['success_pct']:.0f} | {r['cost_gap_pct']:.3g} | "
                      f"{r['wall_s_per_episode']:.3f} |")
     lines += ["", "## Policies", ""] + [f"* **{e.name}**: {e.description}" for e in entries]
@@ -175,20 +176,27 @@ def write_reports(records: list[dict[str, Any]], refs: dict[str, Any],
     out.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(prefix=".leaderboard.new-", dir=out))
     try:
+        fill_scores(records, refs)
         rows = summarize(records)
+        aggs = aggregate_policies(records)
         paths = {
             "md": write_text(stage / "leaderboard.md", _markdown(rows, entries, suite, run,
-                                                                   records)),
+                                                                   aggs)),
             "csv": write_text(stage / "leaderboard.csv", _csv(rows)),
             "json": write_json(stage / "leaderboard.json", {
                 "suite_version": suite["version"], "quick": bool(suite.get("quick")),
-                "env": suite["env"], "run": run or {}, "references": refs, "rows": rows,
+                "env": suite["env"], "run": run or {}, "references": refs,
+                "aggregates": aggs, "rows": rows,
                 "episodes": [{k: v for k, v in r.items() if k != "path"} for r in records],
                 "policies": {e.name: e.description for e in entries}}),
             "paths_png": figures.plot_paths(records, suite, stage / "leaderboard_paths.png",
                                             [e.name for e in entries]),
             "scores_png": figures.plot_scores(rows, entries, stage / "leaderboard_scores.png"),
         }
+        for track in dict.fromkeys(r["track"] for r in records):
+            paths[f"profile_{track}_png"] = figures.plot_profiles(
+                records, [e.name for e in entries], track,
+                stage / f"leaderboard_profile_{track}.png")
         ppo = (run or {}).get("training", {}).get("ppo")
         if work is not None and ppo:
             curves = figures.plot_ppo_curves(Path(work), list(ppo["tasks"]),
