@@ -226,23 +226,30 @@ def write_report(out: Path) -> None:
         "success = `info[\"is_success\"]` at the last step",
         "- train wall = training time without the evaluations",
         "",
+        "- J0/J = the zero policy's cost over the policy's, per instance (median): above 1 "
+        "the policy beats doing nothing; J0/J* is the most it can reach",
+        "",
         "| id | algo | seed | steps | train wall [s] | steps/s | median return (final) "
-        "| zero policy | optimum | median J/J* (final) | best median J/J* | zero J0/J* "
-        "| success (final) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| zero policy | optimum | median J/J* (final) | best median J/J* (at step) "
+        "| zero J0/J* | J0/J (final) | success (final) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in runs:
         last, ref = c["points"][-1], c["reference"]
-        ratios = [p["median_j_ratio"] for p in c["points"] if "median_j_ratio" in p]
+        ratios = [(p["median_j_ratio"], p["timesteps"]) for p in c["points"]
+                  if "median_j_ratio" in p]
+        best = f"{_fmt(min(ratios)[0])} ({min(ratios)[1]})" if ratios else "-"
         opt = ref.get("optimum", {}).get("median_return")
+        gain = float(np.median(np.asarray(ref["zero"]["returns"]) / np.asarray(last["returns"])))
         lines.append(
             f"| {c['env_id']} | {c['algo']} | {c['seed']} | {c['total_timesteps']} "
             f"| {c['train_wall_s']:.0f} | {c['steps_per_s']:.0f} | {_fmt(last['median_return'])} "
             f"| {_fmt(ref['zero']['median_return'])} | {_fmt(opt)} "
-            f"| {_fmt(last.get('median_j_ratio'))} | {_fmt(min(ratios) if ratios else None)} "
-            f"| {_fmt(ref['zero'].get('median_j_ratio'))} | {last['success_rate']:.0%} |")
+            f"| {_fmt(last.get('median_j_ratio'))} | {best} "
+            f"| {_fmt(ref['zero'].get('median_j_ratio'))} | {_fmt(gain)} "
+            f"| {last['success_rate']:.0%} |")
     if not runs:
-        lines.append("| (no finished runs) |||||||||||||")
+        lines.append("| (no finished runs) ||||||||||||||")
     lines.append("")
     lines.append(f"![curves]({png_path.name})")
     lines.append("")
@@ -256,6 +263,7 @@ def _plot(runs: list[dict], png_path: Path, atomic_path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter
 
     ids = sorted({c["env_id"] for c in runs}) or ["(none)"]
     cols = min(3, len(ids))
@@ -284,14 +292,15 @@ def _plot(runs: list[dict], png_path: Path, atomic_path) -> None:
             ax.set_ylabel(label)
         ax.set_yscale("log")
         ax.set_xlabel("environment steps")
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v / 1000:g}k"))
         ax.set_title(env_id, fontsize=10)
         ax.grid(True, which="both", alpha=0.3)
         if ref_done:
             ax.legend(fontsize=7)
     for ax in list(axes.flat)[len(ids):]:
         ax.axis("off")
-    fig.suptitle("SB3 defaults on gym.make(id): deterministic eval, median over fixed instances",
-                 fontsize=10)
+    fig.suptitle("SB3 defaults on gym.make(id)\n(deterministic eval, median over fixed "
+                 "instances)", fontsize=9)
     fig.tight_layout()
     with atomic_path(png_path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
