@@ -97,6 +97,24 @@ def expert_costs(env_id: str, seeds: list[int], cache_path: Path) -> list[float]
     return [cache[str(s)] for s in seeds]
 
 
+def random_reference(env_id: str, seeds: list[int], cache_path: Path) -> dict:
+    """The uniform random policy's returns on the eval instances (actions drawn by
+    ``action_space.sample()`` seeded with 0 on each instance), cached in a JSON file."""
+    from arm_env.atomic import write_text
+
+    cache = json.loads(cache_path.read_text()) if cache_path.exists() else {}
+    missing = [s for s in seeds if str(s) not in cache]
+    if missing:
+        env = gym.make(env_id)
+        for s in missing:
+            env.action_space.seed(0)
+            cache[str(s)] = run_episode(env, s, lambda _obs: env.action_space.sample())[0]
+        env.close()
+        write_text(cache_path, json.dumps(cache, indent=1, sort_keys=True) + "\n")
+    return {"median_return": float(np.median([cache[str(s)] for s in seeds])),
+            "returns": [cache[str(s)] for s in seeds]}
+
+
 def metrics(returns: list[float], successes: list[bool], j_star: list[float] | None) -> dict:
     r = np.asarray(returns, dtype=np.float64)
     out = {"mean_return": float(r.mean()), "median_return": float(np.median(r)),
@@ -224,15 +242,17 @@ def write_report(out: Path) -> None:
         "- eval: deterministic policy on fixed instances `reset(seed=1000000 + i)`; "
         "`J = -return`, `J*` = the expert's optimum of the instance at dt = 1e-2; "
         "success = `info[\"is_success\"]` at the last step",
+        "- references on the same instances: the zero policy (action 0), the uniform random "
+        "policy (`action_space.sample()`, seeded) and the optimum (`-J*`)",
         "- train wall = training time without the evaluations",
         "",
         "- J0/J = the zero policy's cost over the policy's, per instance (median): above 1 "
         "the policy beats doing nothing; J0/J* is the most it can reach",
         "",
         "| id | algo | seed | steps | train wall [s] | steps/s | median return (final) "
-        "| zero policy | optimum | median J/J* (final) | best median J/J* (at step) "
-        "| zero J0/J* | J0/J (final) | success (final) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| zero policy | random policy | optimum | median J/J* (final) "
+        "| best median J/J* (at step) | zero J0/J* | J0/J (final) | success (final) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in runs:
         last, ref = c["points"][-1], c["reference"]
@@ -240,16 +260,20 @@ def write_report(out: Path) -> None:
                   if "median_j_ratio" in p]
         best = f"{_fmt(min(ratios)[0])} ({min(ratios)[1]})" if ratios else "-"
         opt = ref.get("optimum", {}).get("median_return")
+        rand = random_reference(c["env_id"], c["eval_seeds"],
+                                out / "reference" / f"{c['env_id']}-random.json")
+        c["reference"]["random"] = rand
         gain = float(np.median(np.asarray(ref["zero"]["returns"]) / np.asarray(last["returns"])))
         lines.append(
             f"| {c['env_id']} | {c['algo']} | {c['seed']} | {c['total_timesteps']} "
             f"| {c['train_wall_s']:.0f} | {c['steps_per_s']:.0f} | {_fmt(last['median_return'])} "
-            f"| {_fmt(ref['zero']['median_return'])} | {_fmt(opt)} "
+            f"| {_fmt(ref['zero']['median_return'])} | {_fmt(rand['median_return'])} "
+            f"| {_fmt(opt)} "
             f"| {_fmt(last.get('median_j_ratio'))} | {best} "
             f"| {_fmt(ref['zero'].get('median_j_ratio'))} | {_fmt(gain)} "
             f"| {last['success_rate']:.0%} |")
     if not runs:
-        lines.append("| (no finished runs) ||||||||||||||")
+        lines.append("| (no finished runs) |||||||||||||||")
     lines.append("")
     lines.append(f"![curves]({png_path.name})")
     lines.append("")
@@ -286,6 +310,11 @@ def _plot(runs: list[dict], png_path: Path, atomic_path) -> None:
                 zero = ref.get("median_j_ratio") if key == "median_j_ratio" else \
                     -ref["median_return"]
                 ax.axhline(zero, color="gray", ls="--", lw=1, label="zero policy")
+                rand = c["reference"].get("random")
+                if rand is not None and key == "median_j_ratio" and c["reference"]["j_star"]:
+                    ax.axhline(float(np.median(-np.asarray(rand["returns"])
+                                               / np.asarray(c["reference"]["j_star"]))),
+                               color="tab:red", ls="-.", lw=1, label="random policy")
                 if key == "median_j_ratio":
                     ax.axhline(1.0, color="tab:green", ls=":", lw=1.2, label="optimum (J*)")
                 ref_done = True
