@@ -226,12 +226,15 @@ def code_permalink() -> str:
     import arm_env
 
     text = f"arm_env.train.demos (arm-holding-rod {arm_env.__version__}"
-    root = Path(__file__).resolve().parent.parent
+    git = ["git", "-C", str(Path(__file__).resolve().parent.parent)]
+    env = {**os.environ, "GIT_OPTIONAL_LOCKS": "0"}  # read-only: never take the index lock
     try:
-        out = subprocess.run(["git", "-C", str(root), "describe", "--always", "--dirty",
-                              "--abbrev=40"], capture_output=True, text=True, timeout=10)
-        if out.returncode == 0 and out.stdout.strip():
-            text += f", git {out.stdout.strip()}"
+        head = subprocess.run([*git, "rev-parse", "HEAD"], capture_output=True, text=True,
+                              timeout=10, env=env)
+        if head.returncode == 0 and head.stdout.strip():
+            dirty = subprocess.run([*git, "diff", "--quiet", "HEAD", "--"],
+                                   capture_output=True, timeout=30, env=env).returncode
+            text += f", git {head.stdout.strip()}" + ("-dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         pass
     return text + ")"
