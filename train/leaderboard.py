@@ -2,10 +2,12 @@
 
 ``arm-rod leaderboard --quick`` (or ``python -m arm_env.train.leaderboard --quick``)
 
-1. **Suite.** ``train/eval_suite_v1.json`` lists task instances (all their parameters, so the
-   suite does not move when defaults change) and reset seeds. It was generated once by
-   :func:`arm_env.train.suite.generate_suite` (``--generate-suite``, which refuses to overwrite
-   a version) and is committed; a new suite is a new version file.
+1. **Suite.** ``train/eval_suite_v2.json`` (the default; ``--suite`` picks another, e.g.
+   ``train/eval_suite_v1.json``) lists task instances (all their parameters, so the suite does
+   not move when defaults change), reset seeds and, from v2 on, each instance's optimal cost
+   ``J*`` and zero-policy cost. It was generated once by :func:`arm_env.train.suite.
+   write_suite` (``--generate-suite --suite-version 2``, which refuses to overwrite a file)
+   and is committed; a new suite is a new version file.
 2. **Policies** (rows): ``zero`` (no torque change), ``random`` (uniform torque rates),
    ``ilqr-open`` / ``ilqr-closed`` / ``ilqr-receding`` (:class:`arm_env.baselines.policy.
    ILQRPolicy`), ``bc-N`` (behaviour cloning from ``N`` expert demonstrations per task,
@@ -40,13 +42,18 @@
    :class:`arm_env.train.wrappers.TorqueDisturbance`). Every policy acts at the suite's
    ``dt`` (a policy with a coarser ``control_dt`` holds each action), actions clipped to the
    nominal bound of 1000 N·m/s.
-4. **Metrics** per track, policy and task (over the task's suite episodes): mean return ± std
-   (return = ``-J`` (3.5)); normalized score ``(R - R_zero) / (R_ilqr - R_zero)`` per episode
-   (zero policy = 0, the iLQR optimum of the nominal problem = 1), success % (final gripper
-   within the task's radius), cost gap to iLQR ``(J - J*) / J*`` %, wall time per episode.
+4. **Metrics** (docs/benchmark.md#metrics): per episode the cost ``J = -return``, the cost
+   ratio ``J / J*`` (1 = optimal), the normalized score ``(R - R_zero) / (R* - R_zero)``,
+   success (final gripper within the task's radius) and the cost gap ``(J - J*) / J*``; per
+   track and policy over runs x episodes the geometric median and log-IQM of ``J / J*`` and
+   the success rate, each with a 95 % stratified bootstrap interval (strata = tasks,
+   :mod:`arm_env.train.metrics`), the mean normalized score as a secondary column; per task
+   the median ``J / J*``, mean return ± std, mean normalized score, success %, cost gap %,
+   wall time per episode.
 5. **Outputs** (``--out``, default ``results/``): ``leaderboard.md``, ``leaderboard.csv``,
    ``leaderboard.json``, ``leaderboard_paths.png`` (gripper paths of each policy on the same
-   tasks), ``leaderboard_scores.png`` (normalized scores per track, task and policy) and,
+   tasks), ``leaderboard_scores.png`` (normalized scores per track, task and policy),
+   ``leaderboard_profile_<track>.png`` (performance profiles of ``J / J*``) and,
    with a PPO row trained here, ``leaderboard_ppo_curves.png``. All are rendered into a
    hidden folder first and moved in together only when every one is complete, so a failed
    run leaves the previous reports as they were. The Markdown and JSON record the command,
