@@ -19,7 +19,8 @@ Checks, printing each result:
 3. ``d3rlpy.datasets.get_minari`` loads both (it needs ``spec.max_episode_steps``; it calls
    ``minari.load_dataset(id, download=True)``, which reads the local copy, and
    ``recover_environment()``).
-4. d3rlpy BC and TD3+BC train ``--steps`` gradient steps on the RL-id dataset; each policy,
+4. d3rlpy BC and TD3+BC (default ``alpha = 2.5`` and ``alpha = 0.1``) train ``--steps``
+   gradient steps on the RL-id dataset, both as ``get_minari`` loads it and aligned; each policy,
    the zero policy and the dataset's expert are evaluated on held-out seeds (returns and
    Minari's normalized score: 0 = zero policy, 1 = expert on the dataset's own tasks).
 
@@ -190,6 +191,10 @@ def train(args: argparse.Namespace, buffers: dict, env, ds) -> None:
         "BC": d3rlpy.algos.BCConfig(batch_size=256, learning_rate=1e-3),
         "TD3+BC": d3rlpy.algos.TD3PlusBCConfig(
             batch_size=256, observation_scaler=d3rlpy.preprocessing.StandardObservationScaler()),
+        # alpha weighs the Q term against BC (default 2.5): 0.1 stays closer to the data
+        "TD3+BC alpha=0.1": d3rlpy.algos.TD3PlusBCConfig(
+            batch_size=256, alpha=0.1,
+            observation_scaler=d3rlpy.preprocessing.StandardObservationScaler()),
     }
     trained = {}
     for (name, config), (source, dataset) in [(a, b) for b in buffers.items()
