@@ -289,7 +289,11 @@ def _plot(runs: list[dict], png_path: Path, atomic_path) -> None:
     import matplotlib.pyplot as plt
     from matplotlib.ticker import FuncFormatter
 
-    ids = sorted({c["env_id"] for c in runs}) or ["(none)"]
+    from arm_env.registration import RL_IDS
+
+    order = list(RL_IDS.values())
+    ids = sorted({c["env_id"] for c in runs},
+                 key=lambda i: (order.index(i) if i in order else len(order), i)) or ["(none)"]
     cols = min(3, len(ids))
     rows = math.ceil(len(ids) / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 3.8 * rows), squeeze=False)
@@ -303,7 +307,8 @@ def _plot(runs: list[dict], png_path: Path, atomic_path) -> None:
             pts = pts or c["points"]
             x = [p["timesteps"] for p in pts]
             y = [p[key] if key == "median_j_ratio" else -p[key] for p in pts]
-            ax.plot(x, y, color=colors[c["algo"]], marker=".", lw=1.2,
+            ax.plot(x, y, color=colors[c["algo"]], marker=".os^vD"[c["seed"] % 6], ms=3,
+                    lw=1.2,
                     label=f"{c['algo'].upper()} s{c['seed']} ({c['train_wall_s'] / 60:.0f} min)")
             ref = c["reference"]["zero"]
             if not ref_done:
