@@ -37,7 +37,7 @@ from matplotlib.ticker import MaxNLocator
 
 from arm_env import scene
 from arm_env.atomic import atomic_write
-from arm_env.dynamics import gripper_position, joint_positions
+from arm_env.kernels import gripper_position, joint_positions
 from arm_env.params import ArmParams
 
 SEGMENT_COLOURS = tuple(scene.hex_colour(c) for c in scene.SEGMENT_COLOURS)

@@ -23,7 +23,7 @@ from arm_env.baselines.reproduction_notes import (
     reach_state_notes,
 )
 from arm_env.baselines.reproduction_problems import FreeFall, Problem
-from arm_env.dynamics import gripper_position, gripper_velocity
+from arm_env.kernels import gripper_position, gripper_velocity
 
 THESIS_ITERATIONS = {"3": {"zeros": 14}, "4": {"thesis:warm": 4},
                      "5": {"zeros": 14, "thesis:warm": 4}}

@@ -12,7 +12,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from arm_env.baselines.reproduction_problems import Problem
-from arm_env.dynamics import gripper_position
+from arm_env.kernels import gripper_position
 from arm_env.params import ArmParams
 from arm_env.tasks import Task
 

@@ -18,7 +18,7 @@ import numpy as np
 from arm_env.baselines.expert import DEFAULT_METHODS, solve_expert
 from arm_env.baselines.ilqr import ILQRConfig, ILQRSolution, solve
 from arm_env.baselines.warm_start import best_warm_start, warm_starts
-from arm_env.dynamics import energy, rollout
+from arm_env.kernels import energy, rollout
 from arm_env.params import ArmParams
 from arm_env.tasks import Task, make_task
 

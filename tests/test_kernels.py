@@ -18,10 +18,8 @@ BASELINES = Path(kernels.__file__).resolve().parents[1] / "baselines"
 # what baselines/ may import from arm_env besides arm_env.baselines and arm_env.kernels
 ALLOWED = {"arm_env.params", "arm_env.tasks", "arm_env.validation", "arm_env.arrays",
            "arm_env.atomic", "arm_env.kinematics", "arm_env.scene"}
-# the expert's modules; the reproduction's (reproduce*.py, plots.py) use public functions of
-# arm_env.dynamics, which arm_env.kernels names too
-EXPERT = ("adjoint.py", "expert.py", "forward.py", "ilqr.py", "policy.py", "riccati.py",
-          "verify.py", "warm_start.py")
+# every module of baselines/: the expert's and the reproduction's
+EXPERT = tuple(sorted(p.name for p in BASELINES.glob("*.py") if p.name != "__init__.py"))
 
 
 def _imports(path: Path) -> list[tuple[str, str]]:
