@@ -32,11 +32,12 @@ among them: numba refuses a change of it once its thread pool runs, so a running
 # ---------------------------------------------------------------------- atomic writes
 def write_json(path: str | os.PathLike[str], data: Any) -> Path:
     """Write ``data`` as indented JSON to ``path`` atomically."""
-    return write_text(path, json.dumps(data, indent=2, sort_keys=False, default=_json_default)
+    return write_text(path, json.dumps(data, indent=2, sort_keys=False, default=json_default)
                       + "\n")
 
 
-def _json_default(obj: Any) -> Any:
+def json_default(obj: Any) -> Any:
+    """``json.dumps(default=...)`` for numpy scalars and arrays and paths."""
     if isinstance(obj, np.ndarray):
         return obj.tolist()
     if isinstance(obj, np.generic):

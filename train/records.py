@@ -18,21 +18,11 @@ from typing import Any
 import numpy as np
 
 from arm_env.atomic import atomic_write
+from arm_env.train.common import json_default
 from arm_env.train.policies import PolicyEntry
 
 RECORDS_FILE = "records.npz"
 RECORDS_FORMAT = "arm-rod-leaderboard-records-v1"
-
-
-def _plain(obj: Any) -> Any:
-    """JSON for numpy scalars and arrays and paths (records, references, run info)."""
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(f"not JSON serializable: {type(obj).__name__}")
 
 
 def save_records(path: Path, records: list[dict[str, Any]], refs: dict[str, Any],
@@ -47,7 +37,7 @@ def save_records(path: Path, records: list[dict[str, Any]], refs: dict[str, Any]
     meta = {"format": RECORDS_FORMAT,
             "records": [{k: v for k, v in r.items() if k != "path"} for r in records],
             "refs": refs, "entries": rows, "suite": suite, "run": run}
-    text = np.array(json.dumps(meta, default=_plain))
+    text = np.array(json.dumps(meta, default=json_default))
     stacked = np.concatenate(tracks) if tracks else np.zeros((0, 2))
 
     def writer(tmp: Path) -> None:
