@@ -3,7 +3,9 @@
 ``python benchmarks/solver_fingerprint.py --write results/solver_fingerprint.json`` records
 them; ``--check results/solver_fingerprint.json`` solves again and compares (J to a relative
 ``--rtol``, default 1e-12; iterations and stop reasons exactly). A refactoring that claims
-"behaviour unchanged" shows it with ``--check`` against the file written before it.
+"behaviour unchanged" shows it with ``--check`` against the file written before it. The
+committed file was recorded at the end of the issue-10 redesign and the issue-8 changes (the
+wide expert search, obstacles on the path), which the redesign itself left unchanged.
 
 Problems: Fig. 3's (both inertia conventions) from zero control with DDP and with the thesis's
 iLQR, from the tuned warm start, the expert on each task's default instance, and the single
