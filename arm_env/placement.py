@@ -33,8 +33,9 @@ predictable from the start or the target: for targets at ``phi > 55 deg`` the op
 the shoulder on its left on about a quarter of the instances (some 6 % of all), at
 ``phi > 30 deg`` a straighter path wins on a few more, and for some targets near the full reach
 at ``phi ~ -20 deg`` it first swings back to the left (about 2 %). So the barrier-free optimum
-enters about 90 % of the obstacles placed here (``results/obstacle_relevance.md``), 95 % of
-those of targets at ``phi < 55 deg``.
+found by the wide expert search enters 69 % of the obstacles placed here
+(``results/obstacle_relevance.md``; 90 % with the standard search's optima), the most at
+targets of small ``phi``.
 
 **The distribution** (:func:`place_obstacle`): fraction ``u ~ U(0.4, 0.5)``
 (:data:`FRACTION`), radius ``r ~ U(1/15, 1/10)`` times the reach (:data:`RADIUS`, 0.2-0.3 m for
