@@ -34,7 +34,7 @@ the shoulder on its left on about a quarter of the instances (some 6 % of all), 
 ``phi > 30 deg`` a straighter path wins on a few more, and for some targets near the full reach
 at ``phi ~ -20 deg`` it first swings back to the left (about 2 %). So the barrier-free optimum
 found by the wide expert search enters 69 % of the obstacles placed here
-(``results/obstacle_relevance.md``; 90 % with the standard search's optima), the most at
+(``results/obstacle_relevance.md``; 90 % with the first fit and the standard search), the most at
 targets of small ``phi``.
 
 **The distribution** (:func:`place_obstacle`): fraction ``u ~ U(0.4, 0.5)``
