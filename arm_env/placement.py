@@ -5,10 +5,10 @@ it. The straight segment from the start gripper to the target is a poor guess of
 the optimum of a point task (``reach_point``, i.e. the obstacle task with ``w1 = 0``) swings
 the gripper in a curve that, seen from the start, bulges to the *right* of the segment (away
 from the shoulder) by up to a quarter of its length, so an obstacle centred on the segment is
-often missed by tens of centimetres. Joint-space interpolations (quintic / minimum-jerk to an
-IK posture of the target, or the LQ warm start's path) are no better: the optimum ends in a
-posture far from either IK branch and whips its segments (``scripts/obstacle_relevance.py``
-compares them; ``results/obstacle_relevance.md`` has the numbers).
+often missed by tens of centimetres. Joint-space interpolations (minimum-jerk to an IK posture
+of the target, or the LQ warm start's path) are no better: the optimum ends in a posture far
+from either IK branch and whips its segments (``scripts/obstacle_relevance.py`` compares them;
+``results/obstacle_relevance.md`` has the numbers).
 
 **The approximation** (:func:`approximate_path`). With ``s`` the start gripper, ``d = e_final
 - s``, ``L = |d|`` and ``n`` the unit normal to the left of ``d``, the point at fraction ``u``
@@ -20,32 +20,44 @@ a parabola over the segment whose bulge ``c`` (the offset at ``u = 1/2`` in unit
 negative: to the right) is a polynomial in the target's polar angle ``phi``, its distance
 ``rho`` from the shoulder in units of the reach, and the start angles ``theta_i``
 (:func:`bulge_features`, 16 terms), least-squares fitted (3-MAD trimmed, weighted by ``L``) to
-the barrier-free optima of 200 random instances (coefficients :data:`BULGE_COEF`: ``python
-scripts/obstacle_relevance.py --n 200 --seed 10 --save fit10.npz``, whose obstacles were placed
-with a first fit to the expert's optima of the same instances, then ``--fit fit10.npz``). The
-features are clipped to the domain the fit saw (:data:`FEATURE_DOMAIN`), so other targets or
-starts get the nearest calibrated bulge; the fit is for the default arm (``ArmParams()``), for
-other arms it is a heuristic.
+barrier-free optima saved by ``scripts/obstacle_relevance.py --save`` (``--fit`` prints the
+coefficients). The features are clipped to the domain the fits saw (:data:`FEATURE_DOMAIN`),
+so other targets or starts get the nearest calibrated bulge; the fits are for the default arm
+(``ArmParams()``), for other arms the bulge is a heuristic. Two fits:
 
-On held-out instances the point at ``u = 1/2`` lies a median 4 cm from the true optimal path.
-What no single predicted path catches are optima of another family, near-equal in cost and not
-predictable from the start or the target: for targets at ``phi > 55 deg`` the optimum passes
-the shoulder on its left on about a quarter of the instances (some 6 % of all), at
-``phi > 30 deg`` a straighter path wins on a few more, and for some targets near the full reach
-at ``phi ~ -20 deg`` it first swings back to the left (about 2 %). So the barrier-free optimum
-found by the wide expert search enters 69 % of the obstacles placed here
-(``results/obstacle_relevance.md``; 90 % with the first fit and the standard search), the most at
-targets of small ``phi``.
+* :data:`BULGE_COEF`: to 200 optima (seed 10) of the expert's standard search, with
+  cross-starts; the ``"path"`` placement (evaluation suite v2) uses it;
+* :data:`BULGE_COEF_WIDE`: to 200 optima (seeds 0 and 1) of the expert's wide search
+  (``solve_expert`` default since it found lower ``J*``), with cross-starts; ``"approach"``.
+  The wide search found lower ``J*`` on about half of the targets above the horizontal, and
+  there its optimum is straighter: with the first fit only 62-69 % of the ``"path"`` obstacles
+  lie on it.
 
-**The distribution** (:func:`place_obstacle`): fraction ``u ~ U(0.4, 0.5)``
-(:data:`FRACTION`), radius ``r ~ U(1/15, 1/10)`` times the reach (:data:`RADIUS`, 0.2-0.3 m for
-the default arm), centre ``p(u)`` with no offset across the path; redrawn (both numbers) until
-the start gripper and the target are at least ``r + reach / 30`` (:data:`CLEARANCE`, 0.1 m)
-outside the circle. The first half of the middle is where the prediction is best: the path's
-alternatives (above) drift further from it later, and early on the optimum's slow start is not
-parabolic (on three sets of 100-200 instances a circle of radius 0.25 m at ``u`` catches the
-optimum most often for ``u`` in 0.4-0.5). It consumes two ``rng.uniform`` draws per try (as
-the straight-segment placement did), takes some 50 us and imports nothing from the expert.
+What no single predicted path catches are optima of other families, near-equal in cost and not
+predictable from the start or the target: a straighter path for targets above the horizontal
+(at ``rho`` beyond about 0.55 more often), for targets above the shoulder a path passing it on
+its left, and near the full reach at ``phi ~ -20 deg`` one that first swings back. Near the
+target these families converge (they all end there), so ``"approach"`` puts the obstacle on
+the last part of the way.
+
+**The distributions** (:func:`place_obstacle`, :data:`PLACEMENTS`). Radius ``r ~ U(1/15,
+1/10)`` times the reach (:data:`RADIUS`, 0.2-0.3 m for the default arm), centre ``p(u)`` with
+no offset across the path, redrawn until the start gripper and the target are at least
+``r + reach / 30`` (:data:`CLEARANCE`, 0.1 m) outside the circle; two ``rng.uniform`` draws
+per try (as the straight-segment placement had), some 50 us, nothing from the expert.
+
+* ``"approach"`` (recommended): ``delta ~ U(1/60, 1/15)`` times the reach (:data:`APPROACH`,
+  0.05-0.2 m), ``u = max(0.4, 1 - (r + reach / 30 + delta) / L)`` (:data:`FRACTION_MIN`): the
+  circle's edge lies ``delta`` beyond the least clearance from the target (so 0.15-0.3 m from
+  it), measured along the segment, or the centre at 40 % of the way on short segments; bulge
+  :data:`BULGE_COEF_WIDE`. Draws: ``r``, then ``delta``. Cross-checked between the two fit
+  seeds (fit on one, count on the other), the barrier-free optimum enters 92 % of these
+  obstacles; with the centre at ``u ~ U(0.4, 0.7)`` of the way instead, 83-86 %.
+* ``"path"`` (evaluation suite v2; kept so that it regenerates): ``u ~ U(0.4, 0.5)``
+  (:data:`FRACTION`), bulge :data:`BULGE_COEF`. Draws: ``u``, then ``r``.
+
+``results/obstacle_relevance.md`` measures how often the barrier-free optimum enters the
+obstacle and how much the obstacle raises ``J*``.
 """
 
 from __future__ import annotations
@@ -56,7 +68,10 @@ import numpy as np
 
 from arm_env.params import ArmParams
 
-FRACTION = (0.4, 0.5)  # u ~ U(FRACTION): how far along the path the centre lies
+PLACEMENTS = ("approach", "path")
+FRACTION = (0.4, 0.5)  # "path": u ~ U(FRACTION), how far along the path the centre lies
+FRACTION_MIN = 0.4  # "approach": the centre at least this far along the path
+APPROACH = (1.0 / 60.0, 1.0 / 15.0)  # "approach": delta ~ U(APPROACH) * reach
 RADIUS = (1.0 / 15.0, 1.0 / 10.0)  # r ~ U(RADIUS) * reach
 CLEARANCE = 1.0 / 30.0  # start gripper and target at least r + CLEARANCE * reach from the centre
 MAX_DRAWS = 1000
@@ -67,8 +82,10 @@ FEATURE_DOMAIN = ((-math.pi / 3, math.pi / 2), (0.4, 0.9), (-1.6, -1.2), (-1.6, 
                   (-1.6, -1.2))
 FEATURE_NAMES = ("1", "phi", "rho", "phi^2", "phi rho", "rho^2", "phi^3", "phi^2 rho",
                  "phi rho^2", "rho^3", "th1", "th2", "th3", "phi th1", "phi th2", "phi th3")
-# Fitted by `python scripts/obstacle_relevance.py --fit fit10.npz` to the barrier-free optima
-# of `python scripts/obstacle_relevance.py --n 200 --seed 10 --save fit10.npz` (module docstring).
+# "path": fitted by `python scripts/obstacle_relevance.py --fit fit10.npz` to the barrier-free
+# optima of `python scripts/obstacle_relevance.py --n 200 --seed 10 --save fit10.npz` (standard
+# expert search; its obstacles placed with a first fit to the expert's optima of the same
+# instances).
 BULGE_COEF = np.array([
     -2.947944e-02,  # 1
     -2.259432e-01,  # phi
@@ -87,6 +104,29 @@ BULGE_COEF = np.array([
     -3.375984e-02,  # phi th2
     -2.160700e-02,  # phi th3
 ])
+# "approach": fitted by `python scripts/obstacle_relevance.py --fit seed0.npz seed1.npz` to the
+# barrier-free optima of `--n 100 --seed 0 --placement path --save seed0.npz` and of seed 1
+# (wide expert search).
+BULGE_COEF_WIDE = np.array([
+    +5.026500e-02,  # 1
+    -1.220426e-01,  # phi
+    +5.646885e-01,  # rho
+    +2.402750e-01,  # phi^2
+    -3.262702e-02,  # phi rho
+    -4.501539e-01,  # rho^2
+    +4.829197e-03,  # phi^3
+    -4.476393e-01,  # phi^2 rho
+    +1.275753e-01,  # phi rho^2
+    +3.755806e-01,  # rho^3
+    +3.872421e-02,  # th1
+    +8.270298e-02,  # th2
+    +1.638206e-01,  # th3
+    -2.809308e-02,  # phi th1
+    -8.524457e-03,  # phi th2
+    -6.589587e-03,  # phi th3
+])
+COEFS = {"approach": BULGE_COEF_WIDE, "path": BULGE_COEF}
+
 
 
 def start_gripper(params: ArmParams, x_start) -> np.ndarray:
@@ -140,27 +180,40 @@ def approximate_path(params: ArmParams, x_start, target, u,
 
 
 def place_obstacle(params: ArmParams, x_start, target, rng: np.random.Generator,
-                   max_draws: int = MAX_DRAWS) -> tuple[float, float, float]:
+                   max_draws: int = MAX_DRAWS,
+                   placement: str = "path") -> tuple[float, float, float]:
     """Draw an obstacle ``(cx, cy, r)`` on the approximate barrier-free optimal path.
 
-    Distribution (module docstring): ``u ~ U(0.4, 0.5)``, ``r ~ U(1/15, 1/10) * reach``,
-    centre ``p(u)``, both redrawn until the start gripper and ``target`` are at least
-    ``r + reach / 30`` outside the circle.
+    Args:
+        params: arm parameters.
+        x_start: start state (9) or angles (3).
+        target: gripper target ``(x, y)`` [m].
+        rng: the random generator (two draws per try).
+        max_draws: tries before giving up.
+        placement: ``"approach"`` (recommended) or ``"path"`` (suite v2), module docstring.
 
     Raises:
-        ValueError: no draw in ``max_draws`` leaves the start and the target clear.
+        ValueError: an unknown ``placement``, or no draw in ``max_draws`` leaves the start and
+            the target ``r + reach / 30`` clear.
     """
+    if placement not in COEFS:
+        raise ValueError(f"unknown placement {placement!r}; choose one of {list(PLACEMENTS)}")
     reach = sum(params.lengths)
     s = start_gripper(params, x_start)
     t = np.asarray(target, dtype=np.float64)
     d = t - s
     length = math.hypot(d[0], d[1])
     nx, ny = (-d[1] / length, d[0] / length) if length > 0 else (0.0, 0.0)
-    c = bulge(params, x_start, target) * length
+    c = bulge(params, x_start, target, COEFS[placement]) * length
     margin = CLEARANCE * reach
     for _ in range(max_draws):
-        u = rng.uniform(*FRACTION)
-        r = rng.uniform(*RADIUS) * reach
+        if placement == "path":
+            u = rng.uniform(*FRACTION)
+            r = rng.uniform(*RADIUS) * reach
+        else:
+            r = rng.uniform(*RADIUS) * reach
+            delta = rng.uniform(*APPROACH) * reach
+            u = max(FRACTION_MIN, 1.0 - (r + margin + delta) / length) if length > 0 else 0.5
         w = 4.0 * u * (1.0 - u) * c
         cx, cy = s[0] + u * d[0] + w * nx, s[1] + u * d[1] + w * ny
         if (math.hypot(s[0] - cx, s[1] - cy) > r + margin

@@ -2,7 +2,7 @@
 
 For each of ``--n`` random instances (start and target drawn as
 :func:`arm_env.tasks.sample_task` draws them, the obstacle by
-:func:`arm_env.placement.place_obstacle`; instance ``i`` uses
+:func:`arm_env.placement.place_obstacle` with ``--placement``; instance ``i`` uses
 ``numpy.random.default_rng([seed, i])``) the expert
 (:func:`arm_env.baselines.expert.solve_expert`) solves
 
@@ -28,8 +28,8 @@ bulge coefficients (:data:`arm_env.placement.BULGE_COEF`) fitted to the barrier-
 saved runs.
 
 Usage: ``NUMBA_NUM_THREADS=1 python scripts/obstacle_relevance.py [--n 100] [--seed 0]
-[--out results/obstacle_relevance.md] [--quick] [--no-cross-starts] [--no-figure]
-[--save run.npz]``; ``python scripts/obstacle_relevance.py --fit run.npz [...]``.
+[--out results/obstacle_relevance.md] [--placement approach|path] [--quick] [--no-cross-starts]
+[--no-figure] [--save run.npz]``; ``python scripts/obstacle_relevance.py --fit run.npz [...]``.
 """
 
 from __future__ import annotations
@@ -62,6 +62,7 @@ ROOT = Path(__file__).resolve().parent.parent
 FIT_U = np.linspace(0.3, 0.7, 9)  # fractions at which the bulge is fitted
 TARGET_ENTER = 0.9
 TARGET_INCREASE = 0.05
+DEFAULT_PLACEMENT = "approach"
 ANGLE_BINS = ((-60, 0), (0, 30), (30, 55), (55, 70), (70, 91))  # [deg], for the report
 QUICK_EXPERT = {"starts": ("tuned",), "methods": ("ddp",)}  # --quick: one start, one method
 
@@ -77,15 +78,19 @@ def draw_instance(params: ArmParams, rng: np.random.Generator) -> tuple[np.ndarr
     return xs, (float(radius * np.cos(angle)), float(radius * np.sin(angle)))
 
 
-def instance(params: ArmParams, seed: int, i: int):
-    """``(x_start, target, obstacle, same_as_sample_task)`` of instance ``i``."""
+def instance(params: ArmParams, seed: int, i: int, where: str = DEFAULT_PLACEMENT):
+    """``(x_start, target, obstacle, same_as_sample_task)`` of instance ``i`` with the
+    placement ``where``; the last is ``None`` where ``sample_task`` does not offer it."""
     rng = np.random.default_rng([seed, i])
     xs, target = draw_instance(params, rng)
-    obstacle = placement.place_obstacle(params, xs, target, rng)
-    sampled = sample_task("obstacle", np.random.default_rng([seed, i]), params)
-    same = (np.allclose(sampled.x_start, xs, rtol=0, atol=0)
-            and np.allclose(sampled.target_point, target, rtol=0, atol=0)
-            and np.allclose(sampled.obstacle, obstacle, rtol=0, atol=0))
+    obstacle = placement.place_obstacle(params, xs, target, rng, placement=where)
+    try:
+        sampled = sample_task("obstacle", np.random.default_rng([seed, i]), params,
+                              obstacle_placement=where)
+    except (TypeError, ValueError):
+        return xs, target, obstacle, None
+    same = (np.array_equal(sampled.x_start, xs) and np.array_equal(sampled.target_point, target)
+            and np.array_equal(sampled.obstacle, obstacle))
     return xs, target, obstacle, same
 
 
@@ -187,7 +192,7 @@ class Row:
     x_start: np.ndarray
     target: tuple
     obstacle: tuple
-    same_as_sample_task: bool
+    same_as_sample_task: bool | None
     J_free: float
     J_obs: float
     J_less: float
@@ -246,13 +251,14 @@ def _cross_starts(tasks: Sequence[Task], params: ArmParams, sols: list[ILQRSolut
 
 
 def solve_instance(params: ArmParams, seed: int, i: int, cross_starts: bool = True,
-                   quick: bool = False) -> Row:
-    """Solve the three problems of instance ``i`` (module docstring); with ``cross_starts``
-    each also from the other two problems' optima; ``quick``: the expert with one start and
-    method only (:data:`QUICK_EXPERT`, a smoke test)."""
+                   quick: bool = False, where: str = DEFAULT_PLACEMENT) -> Row:
+    """Solve the three problems of instance ``i`` (module docstring) with the obstacle placed
+    by ``where``; with ``cross_starts`` each also from the other two problems' optima;
+    ``quick``: the expert with one start and method only (:data:`QUICK_EXPERT`, a smoke
+    test)."""
     expert = QUICK_EXPERT if quick else {}
     t0 = time.perf_counter()
-    xs, target, obstacle, same = instance(params, seed, i)
+    xs, target, obstacle, same = instance(params, seed, i, where)
     free = make_task("reach_point", params, x_start=xs, target=target)
     obs = make_task("obstacle", params, x_start=xs, target=target, obstacle=obstacle)
     less = make_task("obstacle_less", params, x_start=xs, target=target, obstacle=obstacle)
@@ -276,7 +282,8 @@ def solve_instance(params: ArmParams, seed: int, i: int, cross_starts: bool = Tr
     start = placement.start_gripper(params, xs)
     true = paths["free"]
     approx = {"segment": start + 0.5 * (np.asarray(target) - start),
-              "bulge": placement.approximate_path(params, xs, target, 0.5)}
+              "bulge": placement.approximate_path(params, xs, target, 0.5,
+                                                  placement.COEFS[where])}
     for name, path in joint_paths(params, free).items():
         approx[name] = crossing(path, start, target, 0.5)
     err = {k: distance_to_path(p, true) for k, p in approx.items()}
@@ -344,8 +351,17 @@ def report(rows: list[Row], args: argparse.Namespace, elapsed: float, figure: Pa
              + f" of {n}") if not args.no_cross_starts else "off"
     ok_enter = enter.mean() >= TARGET_ENTER
     ok_inc = med_obs >= TARGET_INCREASE
-    lo, hi = placement.FRACTION
-    r_lo, r_hi = (v * sum(ArmParams().lengths) for v in placement.RADIUS)
+    reach = sum(ArmParams().lengths)
+    r_lo, r_hi = (v * reach for v in placement.RADIUS)
+    if args.placement == "path":
+        where = "at `u ~ U({}, {})` of the way (`BULGE_COEF`)".format(*placement.FRACTION)
+    else:
+        where = ("with its edge `delta ~ U({:.2f}, {:.2f})` m beyond the least clearance from "
+                 "the target, at least {} of the way (`BULGE_COEF_WIDE`)").format(
+                     *(v * reach for v in placement.APPROACH), placement.FRACTION_MIN)
+    same = [r.same_as_sample_task for r in rows]
+    same_text = (f"{sum(bool(v) for v in same)} of {n}" if None not in same
+                 else f"n/a (its `obstacle_placement` has no {args.placement!r})")
     lines = [
         "# Do random obstacles change the optimum?",
         "",
@@ -355,16 +371,16 @@ def report(rows: list[Row], args: argparse.Namespace, elapsed: float, figure: Pa
         f"* {n} instances (seed {args.seed}, instance `i` drawn with "
         f"`numpy.random.default_rng([{args.seed}, i])`); run time {elapsed:.0f} s "
         f"({elapsed / max(n, 1):.1f} s per instance: three expert solves)",
-        f"* Placement (`arm_env.placement.place_obstacle`): centre on the fitted bulge path at "
-        f"`u ~ U({lo}, {hi})`, radius `U({r_lo:.2f}, {r_hi:.2f})` m, start and target at "
-        f"least `r + {placement.CLEARANCE * sum(ArmParams().lengths):.2f}` m outside",
-        f"* `sample_task('obstacle', rng)` draws the same instance: "
-        f"{sum(r.same_as_sample_task for r in rows)} of {n}",
+        f"* Placement `{args.placement}` (`arm_env.placement.place_obstacle`): centre on the "
+        f"fitted bulge path {where}, radius `U({r_lo:.2f}, {r_hi:.2f})` m, start and target "
+        f"at least `r + {placement.CLEARANCE * reach:.2f}` m outside",
+        f"* `sample_task('obstacle', rng, obstacle_placement={args.placement!r})` draws the "
+        f"same instance: {same_text}",
         "* Barrier-free problem: `reach_point` with the same start and target (equal to the "
         "obstacle task with `w1 = 0` on every instance)",
         "* Expert: " + ("ONE start and method (`--quick`, a smoke test, not the optimum)"
-                        if args.quick else "`solve_expert` defaults (all starts, DDP and "
-                        "Gauss-Newton iLQR, polished)")
+                        if args.quick else "`solve_expert` defaults (its search as of the "
+                        "commit above)")
         + ("" if args.no_cross_starts else ", then cross-starts"),
         "",
         "## Summary",
@@ -450,7 +466,8 @@ def _med(v: np.ndarray) -> str:
     return f"{100 * np.median(v):.1f}" if len(v) else "n/a"
 
 
-def plot(rows: list[Row], params: ArmParams, path: Path, count: int = 6) -> Path | None:
+def plot(rows: list[Row], params: ArmParams, path: Path, where: str = DEFAULT_PLACEMENT,
+         count: int = 6) -> Path | None:
     """Figure of the first ``count`` instances; ``None`` without matplotlib."""
     try:
         import matplotlib
@@ -469,7 +486,8 @@ def plot(rows: list[Row], params: ArmParams, path: Path, count: int = 6) -> Path
     for ax, r in zip(axes.flat, rows):
         cx, cy, rad = r.obstacle
         ax.add_patch(plt.Circle((cx, cy), rad, color="tab:green", alpha=0.3))
-        approx = placement.approximate_path(params, r.x_start, r.target, u)
+        approx = placement.approximate_path(params, r.x_start, r.target, u,
+                                            placement.COEFS[where])
         ax.plot(*approx.T, "k--", lw=1, label="approximation")
         ax.plot(*r.paths["free"].T, color="tab:blue", label=f"barrier-free, J {r.J_free:.2f}")
         ax.plot(*r.paths["obstacle"].T, color="tab:red",
@@ -555,6 +573,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-cross-starts", action="store_true",
                         help="solve each problem with the expert only, not also from the other "
                              "two problems' optima")
+    parser.add_argument("--placement", choices=placement.PLACEMENTS, default=DEFAULT_PLACEMENT,
+                        help=f"obstacle placement (default {DEFAULT_PLACEMENT!r})")
     parser.add_argument("--save", type=Path, default=None,
                         help="also save the instances and optimal paths (.npz, for --fit)")
     parser.add_argument("--fit", type=Path, nargs="+", default=None, metavar="NPZ",
@@ -573,10 +593,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return run_fit(params, args)
     git_state = _git_state()
     t0 = time.perf_counter()
-    rows = [solve_instance(params, args.seed, i, not args.no_cross_starts, args.quick)
+    rows = [solve_instance(params, args.seed, i, not args.no_cross_starts, args.quick,
+                           args.placement)
             for i in _progress(range(args.n), args.n, "instances")]
     elapsed = time.perf_counter() - t0
-    figure = None if args.no_figure else plot(rows, params, args.out.with_suffix(".png"))
+    figure = None if args.no_figure else plot(rows, params, args.out.with_suffix(".png"),
+                                              args.placement)
     text = report(rows, args, elapsed, figure, git_state)
     write_text(args.out, text)
     if args.save is not None:

@@ -38,31 +38,36 @@ def _instances(script, count: int, seed: int = 123):
     return [script.draw_instance(PARAMS, np.random.default_rng([seed, i])) for i in range(count)]
 
 
-def test_deterministic_given_the_rng(script):
+@pytest.mark.parametrize("where", placement.PLACEMENTS)
+def test_deterministic_given_the_rng(script, where):
     for xs, target in _instances(script, 20):
-        a = placement.place_obstacle(PARAMS, xs, target, np.random.default_rng(7))
-        b = placement.place_obstacle(PARAMS, xs, target, np.random.default_rng(7))
-        c = placement.place_obstacle(PARAMS, xs, target, np.random.default_rng(8))
+        a = placement.place_obstacle(PARAMS, xs, target, np.random.default_rng(7), placement=where)
+        b = placement.place_obstacle(PARAMS, xs, target, np.random.default_rng(7), placement=where)
+        c = placement.place_obstacle(PARAMS, xs, target, np.random.default_rng(8), placement=where)
         assert a == b and a != c
         assert all(isinstance(v, float) for v in a)
+    with pytest.raises(ValueError, match="unknown placement"):
+        placement.place_obstacle(PARAMS, xs, target, np.random.default_rng(7), placement="x")
 
 
-def test_fast(script):
+@pytest.mark.parametrize("where", placement.PLACEMENTS)
+def test_fast(script, where):
     inst = _instances(script, 50)
     rng = np.random.default_rng(0)
-    placement.place_obstacle(PARAMS, *inst[0], rng)  # warm
+    placement.place_obstacle(PARAMS, *inst[0], rng, placement=where)  # warm
     t0 = time.perf_counter()
     for xs, target in inst * 4:
-        placement.place_obstacle(PARAMS, xs, target, rng)
+        placement.place_obstacle(PARAMS, xs, target, rng, placement=where)
     per_call = (time.perf_counter() - t0) / (4 * len(inst))
     assert per_call < 1e-3, f"{per_call * 1e6:.0f} us per placement"
 
 
-def test_start_and_target_clear_and_radius_in_range(script):
+@pytest.mark.parametrize("where", placement.PLACEMENTS)
+def test_start_and_target_clear_and_radius_in_range(script, where):
     rng = np.random.default_rng(1)
     margin = placement.CLEARANCE * REACH
     for xs, target in _instances(script, 300):
-        cx, cy, r = placement.place_obstacle(PARAMS, xs, target, rng)
+        cx, cy, r = placement.place_obstacle(PARAMS, xs, target, rng, placement=where)
         assert placement.RADIUS[0] * REACH <= r <= placement.RADIUS[1] * REACH
         start = gripper_position(PARAMS, xs)
         assert math.hypot(start[0] - cx, start[1] - cy) > r + margin
@@ -71,26 +76,37 @@ def test_start_and_target_clear_and_radius_in_range(script):
         assert task.obstacle == (cx, cy, r)
 
 
-def test_centre_on_the_approximate_path(script):
+@pytest.mark.parametrize("where", placement.PLACEMENTS)
+def test_centre_on_the_approximate_path(script, where):
     rng = np.random.default_rng(2)
-    u = np.linspace(*placement.FRACTION, 2001)
+    coef = placement.COEFS[where]
+    lo, hi = placement.FRACTION if where == "path" else (placement.FRACTION_MIN, 1.0)
+    u = np.linspace(lo, hi, 4001)
     for xs, target in _instances(script, 50):
-        cx, cy, _ = placement.place_obstacle(PARAMS, xs, target, rng)
-        path = placement.approximate_path(PARAMS, xs, target, u)
-        assert np.min(np.hypot(path[:, 0] - cx, path[:, 1] - cy)) < 1e-3
-        # the path runs from the start gripper to the target and bulges by c L at u = 1/2
-        ends = placement.approximate_path(PARAMS, xs, target, [0.0, 1.0])
-        np.testing.assert_allclose(ends, [gripper_position(PARAMS, xs), target], atol=1e-12)
+        cx, cy, r = placement.place_obstacle(PARAMS, xs, target, rng, placement=where)
+        path = placement.approximate_path(PARAMS, xs, target, u, coef)
+        k = int(np.argmin(np.hypot(path[:, 0] - cx, path[:, 1] - cy)))
+        assert np.hypot(path[k, 0] - cx, path[k, 1] - cy) < 1e-3
         start = placement.start_gripper(PARAMS, xs)
         e, n, length = script.segment_frame(start, target)
-        mid = placement.approximate_path(PARAMS, xs, target, 0.5)
-        assert (mid - start) @ n == pytest.approx(placement.bulge(PARAMS, xs, target) * length)
+        if where == "approach" and u[k] > placement.FRACTION_MIN + 1e-3:
+            # the circle's edge lies delta in [1/30, 1/10] reach beyond the target clearance
+            delta = (1 - u[k]) * length - r - placement.CLEARANCE * REACH
+            assert placement.APPROACH[0] * REACH - 2e-3 <= delta
+            assert delta <= placement.APPROACH[1] * REACH + 2e-3
+        # the path runs from the start gripper to the target and bulges by c L at u = 1/2
+        ends = placement.approximate_path(PARAMS, xs, target, [0.0, 1.0], coef)
+        np.testing.assert_allclose(ends, [gripper_position(PARAMS, xs), target], atol=1e-12)
+        mid = placement.approximate_path(PARAMS, xs, target, 0.5, coef)
+        assert (mid - start) @ n == pytest.approx(
+            placement.bulge(PARAMS, xs, target, coef) * length)
 
 
 def test_bulge_bends_right_for_a_target_above_the_start():
     """The calibrated bulge puts the centre right of the segment (away from the shoulder)."""
     xs = np.array([-1.4] * 3 + [0.0] * 6)
     assert placement.bulge(PARAMS, xs, (1.6, 1.2)) < -0.1
+    assert placement.bulge(PARAMS, xs, (1.6, 1.2), placement.BULGE_COEF_WIDE) < -0.05
     # outside the calibration domain the features are clipped: phi = 170 deg acts as 90 deg
     rho = 1.5
     far = placement.bulge(PARAMS, xs, (rho * math.cos(math.radians(170)),
