@@ -26,7 +26,7 @@ so other targets or starts get the nearest calibrated bulge; the fits are for th
 (``ArmParams()``), for other arms the bulge is a heuristic. Two fits:
 
 * :data:`BULGE_COEF`: to 200 optima (seed 10) of the expert's standard search, with
-  cross-starts; the ``"path"`` placement (evaluation suite v2) uses it;
+  cross-starts; the ``"path"`` placement (an earlier distribution) uses it;
 * :data:`BULGE_COEF_WIDE`: to 200 optima (seeds 0 and 1) of the expert's wide search
   (``solve_expert`` default since it found lower ``J*``), with cross-starts; ``"approach"``.
   The wide search found lower ``J*`` on about half of the targets above the horizontal, and
@@ -46,14 +46,14 @@ no offset across the path, redrawn until the start gripper and the target are at
 ``r + reach / 30`` (:data:`CLEARANCE`, 0.1 m) outside the circle; two ``rng.uniform`` draws
 per try (as the straight-segment placement had), some 50 us, nothing from the expert.
 
-* ``"approach"`` (recommended): ``delta ~ U(1/60, 1/15)`` times the reach (:data:`APPROACH`,
-  0.05-0.2 m), ``u = max(0.4, 1 - (r + reach / 30 + delta) / L)`` (:data:`FRACTION_MIN`): the
+* ``"approach"`` (the default of ``sample_task``: evaluation suite v2, the RL ids):
+  ``delta ~ U(1/60, 1/15)`` times the reach (:data:`APPROACH`, 0.05-0.2 m), ``u = max(0.4, 1 - (r + reach / 30 + delta) / L)`` (:data:`FRACTION_MIN`): the
   circle's edge lies ``delta`` beyond the least clearance from the target (so 0.15-0.3 m from
   it), measured along the segment, or the centre at 40 % of the way on short segments; bulge
   :data:`BULGE_COEF_WIDE`. Draws: ``r``, then ``delta``. Cross-checked between the two fit
   seeds (fit on one, count on the other), the barrier-free optimum enters 92 % of these
   obstacles; with the centre at ``u ~ U(0.4, 0.7)`` of the way instead, 83-86 %.
-* ``"path"`` (evaluation suite v2; kept so that it regenerates): ``u ~ U(0.4, 0.5)``
+* ``"path"`` (the earlier fit; kept so that its results regenerate): ``u ~ U(0.4, 0.5)``
   (:data:`FRACTION`), bulge :data:`BULGE_COEF`. Draws: ``u``, then ``r``.
 
 ``results/obstacle_relevance.md`` measures how often the barrier-free optimum enters the
@@ -181,7 +181,7 @@ def approximate_path(params: ArmParams, x_start, target, u,
 
 def place_obstacle(params: ArmParams, x_start, target, rng: np.random.Generator,
                    max_draws: int = MAX_DRAWS,
-                   placement: str = "path") -> tuple[float, float, float]:
+                   placement: str = "approach") -> tuple[float, float, float]:
     """Draw an obstacle ``(cx, cy, r)`` on the approximate barrier-free optimal path.
 
     Args:
@@ -190,7 +190,8 @@ def place_obstacle(params: ArmParams, x_start, target, rng: np.random.Generator,
         target: gripper target ``(x, y)`` [m].
         rng: the random generator (two draws per try).
         max_draws: tries before giving up.
-        placement: ``"approach"`` (recommended) or ``"path"`` (suite v2), module docstring.
+        placement: ``"approach"`` (the default of :func:`arm_env.tasks.sample_task`, suite
+            v2) or ``"path"`` (an earlier fit), module docstring.
 
     Raises:
         ValueError: an unknown ``placement``, or no draw in ``max_draws`` leaves the start and

@@ -58,7 +58,7 @@ FIG3_DTHETA_FINAL = (-5.0, -5.0, -5.0)
 TWIST_WEIGHT = 1e-5  # Remark 6
 TASK_NAMES = ("reach_state", "reach_point", "reach_speed", "obstacle", "obstacle_less")
 PRESETS = ("default", "thesis")
-OBSTACLE_PLACEMENTS = ("path", "segment")  # sample_task: suite v2 and later / suite v1
+OBSTACLE_PLACEMENTS = ("approach", "path", "segment")  # sample_task: default (suite v2) / earlier / suite v1
 
 # ---------------------------------------------------------------------- accepted ranges
 # Chosen so that no accepted combination can overflow float64 anywhere in the cost (3.5)
@@ -516,7 +516,7 @@ def _check_params(params: Any) -> ArmParams:
 
 # ---------------------------------------------------------------------- random tasks
 def sample_task(name: str, rng: np.random.Generator, params: ArmParams | None = None,
-                preset: str = "default", *, obstacle_placement: str = "path",
+                preset: str = "default", *, obstacle_placement: str = "approach",
                 **overrides: Any) -> Task:
     """Draw a task instance from the documented distribution (docs/tasks.md#random-tasks).
 
@@ -527,13 +527,15 @@ def sample_task(name: str, rng: np.random.Generator, params: ArmParams | None = 
       the default arm; at least 5 % of the reach outside the inner workspace radius), angle
       ``U(-pi/3, pi/2)`` from ``+x``;
     * ``reach_speed``: velocity of norm ``U(0, 2)`` m/s in a uniform direction;
-    * obstacles (``obstacle_placement="path"``, the default): on a cheap approximation of the
-      barrier-free optimal path, where the obstacle changes the optimum
-      (:func:`arm_env.placement.place_obstacle`: centre at ``u ~ U(0.4, 0.5)`` of the way,
-      radius ``U(1/15, 1/10)`` times the reach, start and target at least ``r + reach / 30``
-      outside; ``results/obstacle_relevance.md``). ``"segment"`` is the placement of suite
-      v1: centre on the straight segment from the start gripper to the target at a fraction
-      ``U(0.35, 0.65)`` of it, radius ``U(0.05, 0.1)`` times the reach (``U(0.15, 0.3)`` m),
+    * obstacles (``obstacle_placement="approach"``, the default, suite v2): on a cheap
+      approximation of the barrier-free optimal path, on its last part where the near-optimal
+      paths converge, so the obstacle changes the optimum
+      (:func:`arm_env.placement.place_obstacle`; radius ``U(1/15, 1/10)`` times the reach,
+      the circle's edge 0.05-0.2 m beyond the least clearance from the target; start and target
+      at least ``r + reach / 30`` outside; ``results/obstacle_relevance.md``). ``"path"``: the
+      centre at ``u ~ U(0.4, 0.5)`` of the way (an earlier fit). ``"segment"`` is the placement
+      of suite v1: centre on the straight segment from the start gripper to the target at a
+      fraction ``U(0.35, 0.65)`` of it, radius ``U(0.05, 0.1)`` times the reach (``U(0.15, 0.3)`` m),
       redrawn until the start and the target are at least ``r + reach / 30`` (``r + 0.1`` m)
       outside it; the optimum often passes it by.
 
@@ -558,8 +560,9 @@ def sample_task(name: str, rng: np.random.Generator, params: ArmParams | None = 
     if name == "reach_speed":
         speed, direction = rng.uniform(0.0, 2.0), rng.uniform(-np.pi, np.pi)
         kwargs["target_velocity"] = (speed * np.cos(direction), speed * np.sin(direction))
-    if name in ("obstacle", "obstacle_less") and obstacle_placement == "path":
-        kwargs["obstacle"] = place_obstacle(params, xs, target, rng)
+    if name in ("obstacle", "obstacle_less") and obstacle_placement != "segment":
+        kwargs["obstacle"] = place_obstacle(params, xs, target, rng,
+                                            placement=obstacle_placement)
     elif name in ("obstacle", "obstacle_less"):
         start = gripper_position(params, xs)
         margin = outer / 30  # 0.1 m for the default arm

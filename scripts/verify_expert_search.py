@@ -21,7 +21,9 @@ relative. The table (per instance and in aggregate, with the time per instance o
 is written atomically to ``--out``.
 
 Usage: ``python scripts/verify_expert_search.py [--n-per-task 8] [--seed 7000000] [--quick]
-[--tasks reach_state ...] [--max-instances K] [--cache DIR] [--out results/expert_search.md]``;
+[--tasks reach_state ...] [--max-instances K] [--cache DIR] [--out results/expert_search.md]``
+or ``--suite train/eval_suite_v2.json`` (the suite's instances at its ``dt``; the report also
+checks that every stored ``optimal_cost`` is the wide search's ``J``);
 ``--quick`` solves on ``dt = 1e-2`` (``N = 100``) with 2 instances per task (unless
 ``--n-per-task`` says otherwise). ``--cache DIR`` keeps the independent
 optimizers' results (keyed by task, parameters, start controls and options) between runs.
@@ -232,6 +234,14 @@ def report(rows: list[Row], args: argparse.Namespace, params: ArmParams, use_ipo
     t_today = np.array([r.t_today for r in rows])
     t_wide = np.array([r.t_wide for r in rows])
     cmd = "python scripts/verify_expert_search.py " + " ".join(args.argv)
+    if args.suite is not None:
+        source = (f"the {len(rows)} instances of the evaluation suite `{args.suite.as_posix()}` "
+                  f"(version {args.suite_version}; `Task.from_dict` of each episode's `task`)")
+    else:
+        source = (f"{len(rows)} instances "
+                  f"`sample_task(name, numpy.random.default_rng([{args.seed}, t, i]))` (t = the "
+                  f"task's index in TASK_NAMES, i < {args.n_per_task}; in the order i, then t"
+                  + (f", the first {len(rows)}" if args.max_instances else "") + ")")
     lines = [
         "# Is J* the best known? The expert's search against independent optimizers",
         "",
@@ -239,11 +249,8 @@ def report(rows: list[Row], args: argparse.Namespace, params: ArmParams, use_ipo
         f"{platform.machine()} with {os.cpu_count()} cores (shared, times noisy), "
         f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'unset')}.",
         "",
-        f"Problem (3.4)-(3.5): dt = {params.dt:g}, N = {params.n_steps}; {len(rows)} instances "
-        f"`sample_task(name, numpy.random.default_rng([{args.seed}, t, i]))` (t = the task's "
-        f"index in TASK_NAMES, i < {args.n_per_task}; in the order i, then t"
-        + (f", the first {len(rows)}" if args.max_instances else "")
-        + "). Standard: `solve_expert` with `search=\"standard\"` (the search before issue "
+        f"Problem (3.4)-(3.5): dt = {params.dt:g}, N = {params.n_steps}; {source}. "
+        "Standard: `solve_expert` with `search=\"standard\"` (the search before issue "
         "8.4: zero control, thesis and tuned warm starts per IK branch, DDP and "
         "Gauss-Newton, the best polished). Wide: "
         f"`solve_expert(search=\"wide\")`, the default ({_wide_settings()}). Independent: "
@@ -275,6 +282,14 @@ def report(rows: list[Row], args: argparse.Namespace, params: ArmParams, use_ipo
         f"Time per instance, wide / standard: {t_wide.mean() / t_today.mean():.1f}x (means). "
         f"Wall time of the whole run: {wall_s / 60:.1f} min.",
         "",
+    ]
+    if args.suite is not None:
+        stored = np.array([args.stored[r.label] for r in rows])
+        diff = np.abs(stored - np.array([r.j_wide for r in rows])) / np.abs(stored)
+        lines += [f"Stored `optimal_cost` of the suite equal to this run's wide `J` (relative "
+                  f"difference <= 1e-9): {int(np.sum(diff <= 1e-9))} / {len(rows)} (largest "
+                  f"difference {diff.max():.1e}).", ""]
+    lines += [
         "## Per instance",
         "",
         "| instance | J standard | start standard | s | J wide | start wide | s | "
@@ -318,6 +333,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="only the first K instances (the order interleaves the tasks)")
     ap.add_argument("--cache", type=Path, default=None,
                     help="folder keeping the independent optimizers' results between runs")
+    ap.add_argument("--suite", type=Path, default=None,
+                    help="check the instances of this evaluation suite (at its dt) instead")
     ap.add_argument("--out", type=Path, default=Path("results/expert_search.md"))
     args = ap.parse_args(argv)
     args.argv = argv
@@ -327,7 +344,18 @@ def main(argv: list[str] | None = None) -> int:
     params = ArmParams(dt=dt)
     use_ipopt = not args.no_ipopt and importlib.util.find_spec("casadi") is not None
     cache = Cache(args.cache)
-    todo = instances(args.tasks, args.n_per_task, args.seed, params)[:args.max_instances]
+    if args.suite is not None:
+        from arm_env.train.suite import load_suite, suite_params
+
+        suite = load_suite(args.suite)
+        params = suite_params(suite)
+        args.suite_version = suite["version"]
+        episodes = [ep for ep in suite["episodes"] if ep["task"]["name"] in args.tasks]
+        args.stored = {ep["id"]: float(ep.get("optimal_cost", np.nan)) for ep in episodes}
+        todo = [(ep["id"], Task.from_dict(ep["task"], params))
+                for ep in episodes][:args.max_instances]
+    else:
+        todo = instances(args.tasks, args.n_per_task, args.seed, params)[:args.max_instances]
     t0 = time.perf_counter()
     rows = []
     for label, task in _progress(todo, "instances"):

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from arm_env import costs, tasks
+from arm_env import placement as placement_mod
 from arm_env.dynamics import gripper_position, rollout
 from arm_env.params import ArmParams
 from arm_env.tasks import TASK_NAMES, make_task, sample_task
@@ -164,6 +165,15 @@ def test_sampled_tasks_are_valid(name, placement):
             if placement == "path":  # on the approximate optimal path, u in [0.4, 0.5]
                 path = approximate_path(PARAMS, xs, task.target_point, np.linspace(0.4, 0.5, 2001))
                 assert np.min(np.hypot(*(path - c).T)) < 1e-3
+                continue
+            if placement == "approach":  # on its last part: u >= 0.4, the edge 0.15-0.3 m
+                u = np.linspace(0.4, 1.0, 60001)  # before the target along the segment
+                path = approximate_path(PARAMS, xs, task.target_point, u,
+                                        coef=placement_mod.COEFS["approach"])
+                j = np.argmin(np.hypot(*(path - c).T))
+                assert np.hypot(*(path[j] - c)) < 1e-3
+                before = (1.0 - u[j]) * np.hypot(*(target - start)) - rad
+                assert u[j] < 0.4 + 1e-4 or 0.15 - 1e-3 <= before <= 0.3 + 1e-3
                 continue
             # the centre is on the segment start -> target, at a fraction in [0.35, 0.65]
             d = target - start

@@ -7,14 +7,17 @@ refuses to overwrite a file) and is committed; a new suite is a new version file
 (docs/benchmark.md, "The suite"). An instance is stored as :meth:`arm_env.tasks.Task.to_dict`
 and read back with :meth:`~arm_env.tasks.Task.from_dict`.
 
-* ``train/eval_suite_v1.json``: 4 instances per task, obstacles drawn on the start-target
-  segment (``obstacle_placement="segment"``), no stored references. Still loadable.
+* ``train/eval_suite_v1.json``: 4 instances per task at ``dt = 1e-3``, obstacles drawn on the
+  start-target segment (``obstacle_placement="segment"``), no stored references. Still
+  loadable.
 * ``train/eval_suite_v2.json`` (:data:`SUITE_PATH`, the leaderboard's default): 20 instances
-  per task of the current distribution (obstacles on the approximate optimal path,
-  ``obstacle_placement="path"``), each with its references stored beside it
-  (:func:`add_references`): ``optimal_cost`` (``J*``, the wide multi-start expert
-  :func:`arm_env.baselines.expert.solve_expert` at the suite's ``dt = 1e-3``) and
-  ``zero_cost`` (``J`` of the zero policy on the same instance and reset seed).
+  per task of the current distribution (obstacles on the last part of the approximate optimal
+  path, ``obstacle_placement="approach"``) at the RL-ready ids' ``dt = 1e-2``, each with its
+  references stored beside it (:func:`add_references`): ``optimal_cost`` (``J*``, the wide
+  multi-start expert :func:`arm_env.baselines.expert.solve_expert` at the suite's ``dt``,
+  checked against IPOPT and L-BFGS on every instance by ``scripts/verify_expert_search.py
+  --suite``) and ``zero_cost`` (``J`` of the zero policy on the same instance and reset
+  seed).
 
 **Seeds disjoint from training.** The suite's base seeds (:data:`SUITE_SEEDS`, 20 240 601 and
 20 261 215) lie far above every base seed training uses: demonstrations reset episode ``i``
@@ -47,8 +50,12 @@ SUITE_SEEDS = {1: 20_240_601, 2: 20_261_215}
 SUITE_PER_TASK = {1: 4, 2: 20}
 QUICK_TASKS = ("reach_point", "obstacle")
 QUICK_DT = 1e-2
-SUITE_DT = 1e-3
+SUITE_DT = {1: 1e-3, 2: 1e-2}
+"""Control step of each suite version [s]: v2 acts at the RL-ready ids' ``dt = 1e-2``, so a
+policy trained there is scored on the problem it learned."""
 SUITE_HORIZON = 1.0
+SUITE_PLACEMENT = {1: "segment", 2: "approach"}
+"""Obstacle placement (:func:`arm_env.tasks.sample_task`) of each suite version."""
 
 
 def generate_suite(version: int = 2, per_task: int | None = None, seed: int | None = None
@@ -57,8 +64,8 @@ def generate_suite(version: int = 2, per_task: int | None = None, seed: int | No
     (seeded), each with its reset seed; no references (see :func:`add_references`).
 
     ``per_task`` and ``seed`` default to the version's (:data:`SUITE_PER_TASK`,
-    :data:`SUITE_SEEDS`). Version 1 draws obstacles on the start-target segment, later
-    versions on the approximate optimal path.
+    :data:`SUITE_SEEDS`); the control step and the obstacle placement are the version's
+    (:data:`SUITE_DT`, :data:`SUITE_PLACEMENT`).
     """
     from arm_env.tasks import TASK_NAMES, sample_task
 
@@ -70,15 +77,15 @@ def generate_suite(version: int = 2, per_task: int | None = None, seed: int | No
     for t, name in enumerate(TASK_NAMES):
         for i in range(per_task):
             rng = np.random.default_rng([seed, t, i])
-            task = sample_task(name, rng,
-                               obstacle_placement="segment" if version == 1 else "path")
+            task = sample_task(name, rng, obstacle_placement=SUITE_PLACEMENT[version])
             episodes.append({"id": f"{name}-{i}", "task": task.to_dict(),
                              "seed": episode_seed(seed, 1000 * t + i)})
     suite = {"name": "ArmHoldingRod evaluation suite", "version": version,
              "generated_by": f"arm_env.train.suite.generate_suite(version={version}, "
                              f"per_task={per_task}, seed={seed})",
              "per_task": per_task,
-             "env": {"dt": SUITE_DT, "horizon": SUITE_HORIZON}, "episodes": episodes}
+             "env": {"dt": SUITE_DT[version], "horizon": SUITE_HORIZON},
+             "placement": SUITE_PLACEMENT[version], "episodes": episodes}
     if per_task < SUITE_PER_TASK[version]:
         suite["note"] = (f"reduced: {per_task} of the planned {SUITE_PER_TASK[version]} "
                          f"instances per task (the references' solve time); the draws are "
@@ -121,8 +128,9 @@ def add_references(suite: dict[str, Any], progress: bool = True,
             on_episode(ep)
     suite["references"] = {
         "optimal_cost": "arm_env.baselines.expert.solve_expert(task, params) (search='wide', "
-                        "multi-start iLQR/DDP; verified against IPOPT/L-BFGS in "
-                        "results/expert_search.md) at the suite's dt",
+                        "multi-start iLQR/DDP) at the suite's dt; checked against IPOPT and "
+                        "L-BFGS on every instance by scripts/verify_expert_search.py --suite "
+                        f"(results/expert_search_suite_v{suite['version']}.md)",
         "zero_cost": "J of the zero policy (no torque change) on the instance and reset seed",
         "wall_s": suite.get("references", {}).get("wall_s", 0.0)
         + (time.perf_counter() - t_all)}
