@@ -379,7 +379,10 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
     ``info`` at every step: ``cost_running``, ``cost_effort``, ``cost_terminal``,
     ``gripper`` (array ``[x, y]`` [m]), ``distance`` (gripper to ``task.target_point`` [m]),
     ``is_success`` (at the last step: ``distance < task.success_radius``; else False),
-    ``step`` (``k``, steps taken), ``time`` (``k * dt`` [s]) and ``diverged``.
+    ``step`` (``k``, steps taken), ``time`` (``k * dt`` [s]), ``diverged`` and
+    ``episode_cost`` (``J`` of the episode so far, the sum of ``-reward``: at the last step the
+    episode's cost (3.5), to divide by the instance's ``J*`` where it is known, e.g. the
+    evaluation suite's ``optimal_cost`` or a demonstration dataset's ``infos/optimal_cost``).
 
     ## Arguments
 
@@ -447,6 +450,7 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
         self._x_next = np.empty(STATE_DIM)
         self._n = self.params.n_steps
         self._k = 0
+        self._cost = 0.0  # J of the episode so far: the sum of -reward (3.5)
         self._done = True
         self._renderer: Any = None
         if render_mode is not None:
@@ -489,6 +493,7 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
         self._set_task(task)
         self._x[:] = self.task.x_start
         self._k = 0
+        self._cost = 0.0
         self._done = False
         if self._renderer is not None:
             self._renderer.reset()
@@ -532,6 +537,7 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
                 terminal = float(cost_value(nxt, self._term_spec, params.constants))
         self._done = terminated
         reward = -(running + effort + terminal)
+        self._cost -= reward
         info = self._info(running, effort, terminal, terminated and not diverged, diverged)
         if self._renderer is not None:
             self._renderer.record(info["gripper"])
@@ -582,4 +588,5 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
             "step": self._k,
             "time": self._k * self.params.dt,
             "diverged": diverged,
+            "episode_cost": self._cost,
         }

@@ -47,9 +47,10 @@ no offset across the path, redrawn until the start gripper and the target are at
 per try (as the straight-segment placement had), some 50 us, nothing from the expert.
 
 * ``"approach"`` (the default of ``sample_task``: evaluation suite v2, the RL ids):
-  ``delta ~ U(1/60, 1/15)`` times the reach (:data:`APPROACH`, 0.05-0.2 m), ``u = max(0.4, 1 - (r + reach / 30 + delta) / L)`` (:data:`FRACTION_MIN`): the
-  circle's edge lies ``delta`` beyond the least clearance from the target (so 0.15-0.3 m from
-  it), measured along the segment, or the centre at 40 % of the way on short segments; bulge
+  ``delta ~ U(1/60, 1/15)`` times the reach (:data:`APPROACH`, 0.05-0.2 m),
+  ``u = max(0.4, 1 - (r + reach / 30 + delta) / L)`` (:data:`FRACTION_MIN`): the circle's
+  edge lies ``delta`` beyond the least clearance from the target (so 0.15-0.3 m from it),
+  measured along the segment, or the centre at 40 % of the way on short segments; bulge
   :data:`BULGE_COEF_WIDE`. Draws: ``r``, then ``delta``. Cross-checked between the two fit
   seeds (fit on one, count on the other), the barrier-free optimum enters 92 % of these
   obstacles; with the centre at ``u ~ U(0.4, 0.7)`` of the way instead, 83-86 %.

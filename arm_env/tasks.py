@@ -58,7 +58,8 @@ FIG3_DTHETA_FINAL = (-5.0, -5.0, -5.0)
 TWIST_WEIGHT = 1e-5  # Remark 6
 TASK_NAMES = ("reach_state", "reach_point", "reach_speed", "obstacle", "obstacle_less")
 PRESETS = ("default", "thesis")
-OBSTACLE_PLACEMENTS = ("approach", "path", "segment")  # sample_task: default (suite v2) / earlier / suite v1
+# sample_task's obstacle placements: the default (suite v2), an earlier fit, suite v1's
+OBSTACLE_PLACEMENTS = ("approach", "path", "segment")
 
 # ---------------------------------------------------------------------- accepted ranges
 # Chosen so that no accepted combination can overflow float64 anywhere in the cost (3.5)
@@ -535,9 +536,9 @@ def sample_task(name: str, rng: np.random.Generator, params: ArmParams | None = 
       at least ``r + reach / 30`` outside; ``results/obstacle_relevance.md``). ``"path"``: the
       centre at ``u ~ U(0.4, 0.5)`` of the way (an earlier fit). ``"segment"`` is the placement
       of suite v1: centre on the straight segment from the start gripper to the target at a
-      fraction ``U(0.35, 0.65)`` of it, radius ``U(0.05, 0.1)`` times the reach (``U(0.15, 0.3)`` m),
-      redrawn until the start and the target are at least ``r + reach / 30`` (``r + 0.1`` m)
-      outside it; the optimum often passes it by.
+      fraction ``U(0.35, 0.65)`` of it, radius ``U(0.05, 0.1)`` times the reach
+      (``U(0.15, 0.3)`` m), redrawn until the start and the target are at least
+      ``r + reach / 30`` (``r + 0.1`` m) outside it; the optimum often passes it by.
 
     Keyword ``overrides`` (e.g. ``w_final``) are passed to :func:`make_task`.
     """

@@ -46,7 +46,7 @@ from arm_env.validation import check_bool, check_real, real_array
 
 MAX_NUM_ENVS = 1_000_000
 INFO_KEYS = ("cost_running", "cost_effort", "cost_terminal", "gripper", "distance",
-             "is_success", "step", "time", "diverged")
+             "is_success", "step", "time", "diverged", "episode_cost")
 """The single environment's info keys (:class:`arm_env.env.ArmHoldingRodEnv`), in order."""
 
 
@@ -120,6 +120,7 @@ class ArmHoldingRodVectorEnv(VectorEnv):
         self._n = self.params.n_steps
         self._X = np.zeros((n, STATE_DIM))
         self._k = np.zeros(n, dtype=np.int64)
+        self._cost = np.zeros(n)  # J of each sub-environment's episode so far (3.5)
         self._done = np.ones(n, dtype=np.bool_)  # needs reset (next-step autoreset pending)
         self._n_done = n  # how many of _done are True
         self._needs_reset = True  # before the first reset, and after a reset that raised
@@ -183,6 +184,7 @@ class ArmHoldingRodVectorEnv(VectorEnv):
         self._rows[idx] = rows[0] if all(r is rows[0] for r in rows) else np.stack(rows)
         self._X[idx] = self._rows[idx, bk.START]
         self._k[idx] = 0
+        self._cost[idx] = 0.0
         for i, task in zip(idx, new):
             self.tasks[i] = task
             if self._renderers is not None:
@@ -196,17 +198,17 @@ class ArmHoldingRodVectorEnv(VectorEnv):
         return (empty(obs_shape), empty(real_shape), empty(flags_shape, b),
                 empty(n, np.int64), empty((n, 2)), empty(masks_shape, b))
 
-    @staticmethod
-    def _info(real: np.ndarray, flags: np.ndarray, steps: np.ndarray, gripper: np.ndarray,
-              m: np.ndarray) -> dict[str, Any]:
+    def _info(self, real: np.ndarray, flags: np.ndarray, steps: np.ndarray,
+              gripper: np.ndarray, m: np.ndarray) -> dict[str, Any]:
         return {"cost_running": real[bk.COST_RUNNING], "cost_effort": real[bk.COST_EFFORT],
                 "cost_terminal": real[bk.COST_TERMINAL], "gripper": gripper,
                 "distance": real[bk.DISTANCE], "is_success": flags[bk.SUCCESS], "step": steps,
                 "time": real[bk.TIME], "diverged": flags[bk.DIVERGED],
+                "episode_cost": self._cost.copy(),
                 # Gymnasium's vector-info masks, in the order of INFO_KEYS
                 "_cost_running": m[0], "_cost_effort": m[1], "_cost_terminal": m[2],
                 "_gripper": m[3], "_distance": m[4], "_is_success": m[5], "_step": m[6],
-                "_time": m[7], "_diverged": m[8]}
+                "_time": m[7], "_diverged": m[8], "_episode_cost": m[0]}
 
     def _fill(self, idx: np.ndarray, outputs: tuple[np.ndarray, ...], clear_step: bool) -> None:
         """Observation and infos of the (just reset) sub-environments ``idx``."""
@@ -293,6 +295,7 @@ class ArmHoldingRodVectorEnv(VectorEnv):
             self._raise_bad_action(U, -status - 1)
         if status and flags[bk.DIVERGED].any():
             self._charge_divergence(flags, real, autoreset)
+        self._cost -= real[bk.REWARD]  # the autoreset ones are zeroed by _reset_envs below
         if autoreset is not None:
             self._reset_envs(autoreset, None)
             self._done[autoreset] = False

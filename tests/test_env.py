@@ -66,7 +66,8 @@ def test_info_contents() -> None:
     env = ArmHoldingRodEnv(task="reach_point")
     _, info = env.reset(seed=0)
     assert set(info) == {"cost_running", "cost_effort", "cost_terminal", "gripper", "distance",
-                         "is_success", "step", "time", "diverged"}
+                         "is_success", "step", "time", "diverged", "episode_cost"}
+    assert info["episode_cost"] == 0.0
     x = env.state
     np.testing.assert_allclose(info["gripper"], dynamics.gripper_position(env.params, x),
                                atol=1e-12)
@@ -286,3 +287,32 @@ def test_thesis_preset_and_params() -> None:
     assert env.unwrapped.task.w_final == 1.0
     assert env.unwrapped.params.inertia == "thesis"
     assert env.unwrapped.n_steps == 500
+
+
+def test_episode_cost_is_minus_the_return() -> None:
+    """``info["episode_cost"]`` is ``J`` so far: at the end, minus the episode's return, in the
+    single and the vector environment alike (autoreset included)."""
+    import gymnasium as gym
+
+    env = gym.make("ArmRod-ReachPoint-v0")
+    _, info = env.reset(seed=3)
+    total, rng = 0.0, np.random.default_rng(0)
+    while True:
+        _, r, term, trunc, info = env.step(rng.uniform(-0.3, 0.3, 3).astype(np.float32))
+        total += r
+        assert info["episode_cost"] == pytest.approx(-total, rel=1e-12)
+        if term or trunc:
+            break
+    assert info["episode_cost"] > 0
+    venv = gym.make_vec("ArmRod-ReachPoint-v0", num_envs=2,
+                        vectorization_mode="vector_entry_point")
+    venv.reset(seed=[3, 4])
+    totals = np.zeros(2)
+    for k in range(150):  # through the autoreset of the first episodes
+        _, r, term, trunc, vinfo = venv.step(np.full((2, 3), 0.1, np.float32))
+        totals += r
+        np.testing.assert_allclose(vinfo["episode_cost"], -totals, rtol=1e-12)
+        totals[term | trunc] = 0.0
+        if k == 99:
+            assert (term | trunc).all()
+    venv.close()

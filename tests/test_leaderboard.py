@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import sys
@@ -59,7 +60,7 @@ def test_suite_v2_regenerates_with_references() -> None:
         assert Task.from_dict(ep["task"]).to_dict() == ep["task"]
     refs = evaluation.references(suite)
     assert all(r["source"] == "suite" for r in refs.values())
-    # The quick view is at another dt: its stored references are dropped (solved there).
+    # The quick view (other tasks' budgets, a smoke test): its references are solved there.
     quick = suite_mod.load_suite(quick=True)
     assert not suite_mod.has_references(quick)
     # Disjoint from training: no suite reset seed is a demonstration reset seed of training
@@ -100,6 +101,45 @@ def test_entry_point_policy(tmp_path, monkeypatch) -> None:
     assert res["return"] == pytest.approx(zero["return"]) and res["path"].shape == (101, 2)
     with pytest.raises(ValueError, match="entry point"):
         policies.entry_from_spec("bad", "no/such/file.pt")
+
+
+def test_repeated_policy_names_are_runs_of_one_row(tmp_path, monkeypatch) -> None:
+    """``--policy NAME=...`` given k times is one row of k runs (training seeds): its
+    episodes carry the run index and the aggregate is over runs x episodes."""
+    (tmp_path / "hold_policy.py").write_text(textwrap.dedent("""
+        import numpy as np
+
+        class Hold:
+            def __init__(self, value):
+                self.value = value
+
+            def predict(self, obs, state=None, episode_start=None, deterministic=True):
+                return np.full(3, self.value), state
+
+        def small(env):
+            return Hold(1.0)
+
+        def other(env):
+            return Hold(-1.0)
+    """))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    out = tmp_path / "results"
+    assert lb.main(["--quick", "--no-train", "--tracks", "nominal", "--no-progress",
+                    "--policy", "hold=hold_policy:small", "--policy", "hold=hold_policy:other",
+                    "--out", str(out)]) == 0
+    data = json.loads((out / "leaderboard.json").read_text())
+    n = len(suite_mod.load_suite(quick=True)["episodes"])
+    eps = [e for e in data["episodes"] if e["policy"] == "hold"]
+    assert len(eps) == 2 * n and sorted({e["run"] for e in eps}) == [0, 1]
+    by_run = {r: [e["cost"] for e in eps if e["run"] == r] for r in (0, 1)}
+    assert by_run[0] != by_run[1]  # two different policies were evaluated
+    agg = {(a["track"], a["policy"]): a for a in data["aggregates"]}[("nominal", "hold")]
+    assert (agg["n_runs"], agg["n_episodes"]) == (2, n)
+    assert "2 runs" in data["policies"]["hold"]
+    with pytest.raises(ValueError, match="2 runs"):
+        lb._extra_entries(lb.add_arguments(argparse.ArgumentParser()).parse_args(
+            ["--policy", "a=hold_policy:small", "--policy", "a=hold_policy:other",
+             "--vecnormalize", "a=x.pkl"]), [])
 
 
 def test_quick_leaderboard(tmp_path, monkeypatch) -> None:

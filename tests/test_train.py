@@ -54,6 +54,10 @@ def test_dataset_contents(dataset: str) -> None:
     assert ep.observations.shape == (201, 17) and ep.actions.shape == (200, 3)
     assert ep.terminations[-1] and not ep.truncations.any()
     assert ep.infos["distance"].shape == (201,)
+    # J / J* of the episode from its infos: the expert's own episode is near its plan's cost
+    J, J_star = ep.infos["episode_cost"][-1], ep.infos["optimal_cost"][-1]
+    assert J == pytest.approx(-ep.rewards.sum(), rel=1e-9)
+    assert np.all(ep.infos["optimal_cost"] == J_star) and 1.0 - 1e-6 < J / J_star < 1.05
     # normalized score: expert mean = 1, zero policy = 0
     meta = ds.storage.metadata
     expert = np.mean([e.rewards.sum() for e in ds.iterate_episodes()])

@@ -348,6 +348,10 @@ def expert_episode(env_kwargs: dict[str, Any], seed: int, search: str = "expert"
         zero_return = rollout_episode(env, lambda obs: zero, seed=seed).total_return
     finally:
         env.close()
+    infos = _stack_infos(episode.infos)
+    # J* of the instance, beside every step (Minari needs one info structure per step), so
+    # info["episode_cost"] / infos["optimal_cost"] is the cost ratio J / J*
+    infos["optimal_cost"] = np.full(len(episode.observations), float(plan.cost))
     return {
         "seed": seed,
         "observations": episode.observations,
@@ -357,7 +361,7 @@ def expert_episode(env_kwargs: dict[str, Any], seed: int, search: str = "expert"
         # an RL-ready id's TimeLimit fires on the horizon's terminal step: recorded as the
         # termination alone (offline-RL loaders such as d3rlpy refuse a step that is both)
         "truncations": episode.truncations & ~episode.terminations,
-        "infos": _stack_infos(episode.infos),
+        "infos": infos,
         "expert_return": float(np.sum(episode.rewards)),
         "zero_return": zero_return,
         "solve_time": float(plan.time_s),

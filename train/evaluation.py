@@ -132,7 +132,8 @@ def evaluate(entries: Sequence[PolicyEntry], suite: dict[str, Any],
         res = run_episode(entry, task, ep["seed"], track, suite["env"])
         records.append({
             "track": track, "policy": entry.name, "task": task.name, "episode": ep["id"],
-            "run": 0, "return": res["return"], **score_episode(res["return"], refs[ep["id"]]),
+            "run": entry.run, "return": res["return"],
+            **score_episode(res["return"], refs[ep["id"]]),
             "success": res["success"], "distance": res["distance"],
             "diverged": res["diverged"], "wall_s": res["wall_s"], "path": res["path"],
         })

@@ -77,6 +77,8 @@ JSON) and :mod:`~arm_env.train.figures` (the figures).
 from __future__ import annotations
 
 import argparse
+import collections
+import dataclasses
 import datetime
 import json
 import os
@@ -99,10 +101,15 @@ from arm_env.train.wrappers import ROBUSTNESS_TRACKS
 
 
 # ---------------------------------------------------------------------- training rows
+def _bc_name(task: str, n: int, k: int) -> str:
+    """File of the BC model of ``task`` from ``n`` demos, run ``k``."""
+    return f"{task}-N{n}.pt" if k == 0 else f"{task}-N{n}-s{k}.pt"
+
+
 def train_rows(suite: dict[str, Any], work: Path, bc_demos: Sequence[int], ppo: bool,
                quick: bool, seed: int = 0, progress: bool = True,
                ppo_timesteps: int | None = None, ppo_config: str | Path | None = None,
-               info: dict[str, Any] | None = None) -> list[PolicyEntry]:
+               info: dict[str, Any] | None = None, bc_seeds: int = 1) -> list[PolicyEntry]:
     """Generate demonstrations, train BC (per demo count) and PPO per task of the suite.
 
     Models land under ``work`` (``bc/<task>-N<n>.pt``, ``ppo/<task>/``); the Minari datasets
@@ -110,6 +117,8 @@ def train_rows(suite: dict[str, Any], work: Path, bc_demos: Sequence[int], ppo: 
     (an existing PPO model only if it was trained with the requested number of timesteps).
     ``ppo_timesteps`` overrides ``n_timesteps`` of ``ppo_config`` (default ``train/ppo.yaml``)
     for every task. ``info`` (if given) receives the budgets and wall times of each stage.
+    Each BC row has ``bc_seeds`` runs: models trained with the seeds ``seed .. seed +
+    bc_seeds - 1`` on the same demonstrations (``bc/<task>-N<n>-s<k>.pt`` for ``k > 0``).
     """
     from arm_env.atomic import recover_dir
     from arm_env.train import bc as bc_mod
@@ -144,26 +153,27 @@ def train_rows(suite: dict[str, Any], work: Path, bc_demos: Sequence[int], ppo: 
                     horizon=suite["env"]["horizon"], progress=progress))
             demo_info[task] = {"dataset_id": dataset_id, "reused": reused,
                                "wall_s": time.perf_counter() - t0}
-            for n in bc_demos:
-                out = work / "bc" / f"{task}-N{n}.pt"
+            for n, k in ((n, k) for n in bc_demos for k in range(bc_seeds)):
+                out = work / "bc" / _bc_name(task, n, k)
                 t0 = time.perf_counter()
                 reused = out.exists()
                 if not reused:
                     cfg_cls = bc_mod.BCConfig.quick if quick else bc_mod.BCConfig
                     bc_mod.train(cfg_cls(datasets=[dataset_id], out=str(out), max_episodes=n,
-                                         seed=seed, progress=progress))
+                                         seed=seed + k, progress=progress))
                 try:
                     hist = bc_mod.BCPolicy.load(out).meta.get("history", [])
                 except ValueError as exc:
                     raise ValueError(f"{exc}; delete {out} to have the leaderboard retrain "
                                      f"it") from None
                 vals = [h["val_loss"] for h in hist if np.isfinite(h["val_loss"])]
-                bc_info[f"{task}-N{n}"] = {"reused": reused,
+                bc_info[out.stem] = {"reused": reused,
                                            "wall_s": time.perf_counter() - t0,
                                            "best_val_loss": min(vals) if vals else None}
-        for n in bc_demos:
-            entries.append(entry_from_spec(f"bc-{n}", {t: str(work / "bc" / f"{t}-N{n}.pt")
+        for n, k in ((n, k) for n in bc_demos for k in range(bc_seeds)):
+            entries.append(entry_from_spec(f"bc-{n}", {t: str(work / "bc" / _bc_name(t, n, k))
                                                        for t in tasks}))
+            entries[-1].run = k
             entries[-1].description = (f"behaviour cloning from {n} iLQR demos per task "
                                        f"(80/20 episode split for validation)")
     if ppo:
@@ -230,6 +240,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--bc-demos", type=int_arg(1), nargs="*", default=None, metavar="N",
                         help="BC rows from N demos per task, each >= 1 (default 10 50; "
                              "quick: 3; no value: no BC rows)")
+    parser.add_argument("--bc-seeds", type=int_arg(1), default=None, metavar="K",
+                        help="runs of each BC row: models trained with seeds SEED .. "
+                             "SEED+K-1 on the same demonstrations (default 3; quick: 1)")
     parser.add_argument("--no-ppo", action="store_true", help="skip the PPO row")
     parser.add_argument("--ppo-timesteps", type=int_arg(1), default=None, metavar="N",
                         help="PPO timesteps per task, >= 1 (default: n_timesteps of the "
@@ -277,12 +290,33 @@ def _extra_entries(args: argparse.Namespace, taken: Sequence[str]) -> list[Polic
     for name in stats:
         if name not in names:
             raise ValueError(f"--vecnormalize {name}=...: no --policy {name}=... row")
-    seen = set(taken)
+        if names.count(name) > 1:
+            raise ValueError(f"--vecnormalize {name}=...: the row {name!r} has "
+                             f"{names.count(name)} runs; keep each run's statistics in its "
+                             f"own folder, where they are found")
     for name in names:
-        if name in seen:
+        if name in taken:
             raise ValueError(f"--policy {name}=...: the row name {name!r} is taken")
-        seen.add(name)
-    return [entry_from_spec(name, spec, stats.get(name)) for name, spec in policies]
+    entries, runs = [], {}
+    for name, spec in policies:  # a name given k times: runs 0 .. k-1 of one row
+        entry = entry_from_spec(name, spec, stats.get(name))
+        entry.run = runs.get(name, 0)
+        runs[name] = entry.run + 1
+        entries.append(entry)
+    return entries
+
+
+def rows_of(entries: Sequence[PolicyEntry]) -> list[PolicyEntry]:
+    """One entry per row name (its first), the description saying how many runs it has."""
+    counts = collections.Counter(e.name for e in entries)
+    rows: dict[str, PolicyEntry] = {}
+    for e in entries:
+        if e.name not in rows:
+            k = counts[e.name]
+            rows[e.name] = dataclasses.replace(e, description=e.description + (
+                f" ({k} runs: training seeds, aggregated over runs x episodes)" if k > 1
+                else ""))
+    return list(rows.values())
 
 
 def run_from_args(args: argparse.Namespace) -> int:
@@ -345,7 +379,8 @@ def _run(args: argparse.Namespace) -> int:
         t0 = time.perf_counter()
         entries += train_rows(suite, work, bc_demos, not args.no_ppo, args.quick,
                               args.seed, progress, ppo_timesteps=args.ppo_timesteps,
-                              ppo_config=args.ppo_config, info=run_info["training"])
+                              ppo_config=args.ppo_config, info=run_info["training"],
+                              bc_seeds=args.bc_seeds or (1 if args.quick else 3))
         run_info["training"]["wall_s"] = time.perf_counter() - t0
     entries += extra
     t0 = time.perf_counter()
@@ -353,9 +388,11 @@ def _run(args: argparse.Namespace) -> int:
     run_info["evaluation_wall_s"] = time.perf_counter() - t0
     run_info["total_wall_s"] = time.perf_counter() - t_run
     run_info["work"] = repo_path(work)
-    save_records(work / RECORDS_FILE, records, refs, entries, suite, run_info)
-    paths = write_reports(records, refs, entries, suite, out, run_info, work)
-    print(f"evaluated {len(entries)} policies x {len(suite['episodes'])} episodes x "
+    rows = rows_of(entries)
+    save_records(work / RECORDS_FILE, records, refs, rows, suite, run_info)
+    paths = write_reports(records, refs, rows, suite, out, run_info, work)
+    print(f"evaluated {len(rows)} policies ({len(entries)} runs) x {len(suite['episodes'])} "
+          f"episodes x "
           f"{len(args.tracks)} tracks in {run_info['evaluation_wall_s']:.1f} s (total "
           f"{run_info['total_wall_s']:.1f} s); wrote "
           + ", ".join(str(p) for p in paths.values()))

@@ -35,6 +35,8 @@ class PolicyEntry:
         observation: observation mode the policy reads.
         control_dt: the policy's control step [s] (``None``: the suite's ``dt``).
         description: how the row was made.
+        run: the run (training seed) of the row this entry is; rows with several runs are
+            aggregated over runs x episodes (docs/benchmark.md#metrics).
     """
 
     name: str
@@ -42,6 +44,7 @@ class PolicyEntry:
     observation: str = "goal"
     control_dt: float | None = None
     description: str = ""
+    run: int = 0
 
 
 class _Constant:
