@@ -136,10 +136,26 @@ def test_repeated_policy_names_are_runs_of_one_row(tmp_path, monkeypatch) -> Non
     agg = {(a["track"], a["policy"]): a for a in data["aggregates"]}[("nominal", "hold")]
     assert (agg["n_runs"], agg["n_episodes"]) == (2, n)
     assert "2 runs" in data["policies"]["hold"]
-    with pytest.raises(ValueError, match="2 runs"):
-        lb._extra_entries(lb.add_arguments(argparse.ArgumentParser()).parse_args(
-            ["--policy", "a=hold_policy:small", "--policy", "a=hold_policy:other",
-             "--vecnormalize", "a=x.pkl"]), [])
+    # per-task models: NAME@TASK; a row with models for some tasks plays only those
+    assert lb.main(["--quick", "--no-train", "--tracks", "nominal", "--no-progress",
+                    "--policy", "mix@reach_point=hold_policy:small",
+                    "--policy", "mix@reach_point=hold_policy:other",
+                    "--out", str(out)]) == 0
+    data = json.loads((out / "leaderboard.json").read_text())
+    eps = [e for e in data["episodes"] if e["policy"] == "mix"]
+    assert {e["task"] for e in eps} == {"reach_point"} and len(eps) == 2
+    parse = lb.add_arguments(argparse.ArgumentParser()).parse_args
+    bad = {"several runs": ["--policy", "a=hold_policy:small", "--policy",
+                            "a=hold_policy:other", "--vecnormalize", "a=x.pkl"],
+           "unknown task": ["--policy", "a@nope=hold_policy:small"],
+           "same number of runs": ["--policy", "a@reach_point=hold_policy:small",
+                                   "--policy", "a@obstacle=hold_policy:small",
+                                   "--policy", "a@obstacle=hold_policy:other"],
+           "not both": ["--policy", "a=hold_policy:small",
+                        "--policy", "a@obstacle=hold_policy:small"]}
+    for message, argv in bad.items():
+        with pytest.raises(ValueError, match=message):
+            lb._extra_entries(parse(argv), [])
 
 
 def test_quick_leaderboard(tmp_path, monkeypatch) -> None:

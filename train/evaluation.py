@@ -125,7 +125,8 @@ def evaluate(entries: Sequence[PolicyEntry], suite: dict[str, Any],
     params = suite_params(suite)
     records = []
     jobs = [(track, entry, ep) for track in tracks for entry in entries
-            for ep in suite["episodes"]]
+            for ep in suite["episodes"]
+            if entry.tasks is None or ep["task"]["name"] in entry.tasks]
     for track, entry, ep in tqdm(jobs, desc="leaderboard", unit="ep", disable=not progress,
                                  dynamic_ncols=True):
         task = Task.from_dict(ep["task"], params)

@@ -224,8 +224,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                              "and, unless $MINARI_DATASETS_PATH is set, the demonstration "
                              "datasets. Models found there are reused: the PPO rows' SB3 "
                              "models run code when loaded, so use a WORK only you write to")
-    parser.add_argument("--policy", action="append", default=[], metavar="NAME=SPEC",
-                        help="extra row: a BC model (.pt; runs no code), an SB3 model "
+    parser.add_argument("--policy", action="append", default=[], metavar="NAME[@TASK]=SPEC",
+                        help="extra row (NAME@TASK: its model for one task; a NAME given k "
+                             "times: k runs of the row, e.g. training seeds): a BC model "
+                             "(.pt; runs no code), an SB3 model "
                              "[ALGO:]path.zip or [ALGO:]FOLDER (ALGO e.g. SAC; default: read "
                              "from the zip), or module:callable. An SB3 model or VecNormalize "
                              "file RUNS CODE when loaded, as any pickle does: name only files "
@@ -283,26 +285,53 @@ def _pairs(values: Sequence[str], flag: str) -> list[tuple[str, str]]:
 
 
 def _extra_entries(args: argparse.Namespace, taken: Sequence[str]) -> list[PolicyEntry]:
-    """The ``--policy`` rows (with their ``--vecnormalize``), checked before any training."""
+    """The ``--policy`` rows (with their ``--vecnormalize``), checked before any training.
+
+    ``NAME=SPEC`` is a row for every task; ``NAME@TASK=SPEC`` gives a row's model for one
+    task (one row from per-task models). A ``NAME`` (or ``NAME@TASK``) given k times is k runs
+    of the row (training seeds), runs 0 .. k-1 in the order given.
+    """
+    from arm_env.tasks import TASK_NAMES
+
     policies = _pairs(args.policy, "--policy")
     stats = dict(_pairs(args.vecnormalize, "--vecnormalize"))
-    names = [n for n, _ in policies]
-    for name in stats:
-        if name not in names:
-            raise ValueError(f"--vecnormalize {name}=...: no --policy {name}=... row")
-        if names.count(name) > 1:
-            raise ValueError(f"--vecnormalize {name}=...: the row {name!r} has "
-                             f"{names.count(name)} runs; keep each run's statistics in its "
-                             f"own folder, where they are found")
-    for name in names:
+    specs: dict[str, dict[str | None, list[str]]] = {}
+    for full, spec in policies:
+        name, at, task = full.partition("@")
+        name = name.strip()
+        if at and task not in TASK_NAMES:
+            raise ValueError(f"--policy {full}=...: unknown task {task!r}; choose one of "
+                             f"{list(TASK_NAMES)}")
+        if not name:
+            raise ValueError(f"--policy {full}=...: empty row name")
         if name in taken:
             raise ValueError(f"--policy {name}=...: the row name {name!r} is taken")
-    entries, runs = [], {}
-    for name, spec in policies:  # a name given k times: runs 0 .. k-1 of one row
-        entry = entry_from_spec(name, spec, stats.get(name))
-        entry.run = runs.get(name, 0)
-        runs[name] = entry.run + 1
-        entries.append(entry)
+        specs.setdefault(name, {}).setdefault(task if at else None, []).append(spec)
+    for name in stats:
+        if name not in specs:
+            raise ValueError(f"--vecnormalize {name}=...: no --policy {name}=... row")
+        runs = specs[name].get(None, [])
+        if len(specs[name]) > 1 or len(runs) != 1:
+            raise ValueError(f"--vecnormalize {name}=...: the row {name!r} has several runs "
+                             f"or per-task models; keep each model's statistics in its own "
+                             f"folder, where they are found")
+    entries = []
+    for name, by_task in specs.items():
+        counts = {len(v) for v in by_task.values()}
+        if None in by_task and len(by_task) > 1:
+            raise ValueError(f"--policy {name}: give either NAME=SPEC or NAME@TASK=SPEC, "
+                             f"not both")
+        if len(counts) > 1:
+            raise ValueError(f"--policy {name}@TASK: every task needs the same number of "
+                             f"runs, got " + ", ".join(f"{t}: {len(v)}"
+                                                       for t, v in by_task.items()))
+        for k in range(counts.pop()):
+            if None in by_task:
+                entry = entry_from_spec(name, by_task[None][k], stats.get(name))
+            else:
+                entry = entry_from_spec(name, {t: v[k] for t, v in by_task.items()})
+            entry.run = k
+            entries.append(entry)
     return entries
 
 

@@ -37,6 +37,8 @@ class PolicyEntry:
         description: how the row was made.
         run: the run (training seed) of the row this entry is; rows with several runs are
             aggregated over runs x episodes (docs/benchmark.md#metrics).
+        tasks: the tasks the row has models for (``None``: every task); it plays only the
+            suite's instances of these.
     """
 
     name: str
@@ -45,6 +47,7 @@ class PolicyEntry:
     control_dt: float | None = None
     description: str = ""
     run: int = 0
+    tasks: tuple[str, ...] | None = None
 
 
 class _Constant:
@@ -132,7 +135,7 @@ def entry_from_spec(name: str, spec: str | dict[str, str],
         return PolicyEntry(name, _PerTask({t: (lambda e=e: e.make(None))
                                            for t, e in entries.items()}),
                            first.observation, first.control_dt,
-                           f"per-task models: {json.dumps(shown)}")
+                           f"per-task models: {json.dumps(shown)}", tasks=tuple(spec))
     algo, target = _split_algo(spec)
     path = Path(target)
     if path.suffix == ".pt" and algo is None:
