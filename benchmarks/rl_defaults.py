@@ -36,8 +36,9 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+from arm_env.train.grid import EVAL_SEED0, expert_costs, run_episode  # shared with arm-rod grid
+
 ROOT = Path(__file__).resolve().parents[1]
-EVAL_SEED0 = 1_000_000  # eval instance i: reset(seed=EVAL_SEED0 + i)
 ALGOS = ("ppo", "sac")
 
 
@@ -66,37 +67,6 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 # ------------------------------------------------------------------------------ evaluation
-def run_episode(env: gym.Env, seed: int, act) -> tuple[float, bool]:
-    """Return and final ``is_success`` of one episode on instance ``seed``."""
-    obs, _ = env.reset(seed=seed)
-    ret, done, info = 0.0, False, {}
-    while not done:
-        obs, r, terminated, truncated, info = env.step(act(obs))
-        ret += float(r)
-        done = terminated or truncated
-    return ret, bool(info.get("is_success", False))
-
-
-def expert_costs(env_id: str, seeds: list[int], cache_path: Path) -> list[float]:
-    """``J*`` of each eval instance (the expert at the id's ``dt``), cached in a JSON file."""
-    from arm_env.atomic import write_text
-    from arm_env.baselines.expert import solve_expert
-
-    cache = json.loads(cache_path.read_text()) if cache_path.exists() else {}
-    missing = [s for s in seeds if str(s) not in cache]
-    if missing:
-        env = gym.make(env_id)
-        t0 = time.perf_counter()
-        for s in missing:
-            env.reset(seed=s)
-            cache[str(s)] = float(solve_expert(env.unwrapped.task, env.unwrapped.params).cost)
-        env.close()
-        print(f"expert J* of {len(missing)} eval instances: {time.perf_counter() - t0:.1f} s",
-              flush=True)
-        write_text(cache_path, json.dumps(cache, indent=1, sort_keys=True) + "\n")
-    return [cache[str(s)] for s in seeds]
-
-
 def random_reference(env_id: str, seeds: list[int], cache_path: Path) -> dict:
     """The uniform random policy's returns on the eval instances (actions drawn by
     ``action_space.sample()`` seeded with 0 on each instance), cached in a JSON file."""

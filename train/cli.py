@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bc": ("arm_env.train.bc", "behaviour cloning on a demonstration dataset"),
     "ppo": ("arm_env.train.ppo", "train PPO (stable-baselines3)"),
     "leaderboard": ("arm_env.train.leaderboard", "evaluate policies on the frozen suite"),
+    "grid": ("arm_env.train.grid", "RL baselines: algorithms x ids x seeds on Ray (or serial)"),
 }
 
 

@@ -530,6 +530,22 @@ def _read_zoo(model_file: Path) -> dict[str, Any]:
     return out
 
 
+def _zoo_env_kwargs(zoo: dict[str, Any]) -> dict[str, Any]:
+    """The environment keywords of an rl-zoo3 run: ``args.yml``'s ``env_kwargs`` over those of
+    the RL-ready id its ``env`` names (``registration.rl_kwargs``: dt, observation, action
+    bound), so that a model trained with ``--env ArmRod-ReachPoint-v0`` and no
+    ``env_kwargs`` is scored at that id's settings."""
+    from arm_env.registration import RL_IDS, rl_kwargs
+
+    args = zoo.get("args", {})
+    given = args.get("env_kwargs") or {}
+    given = given if isinstance(given, dict) else {}
+    tasks = {env_id: task for task, env_id in RL_IDS.items()}
+    env = args.get("env")
+    base = rl_kwargs(tasks[env]) if isinstance(env, str) and env in tasks else {}
+    return {**base, **given}
+
+
 def _trained_with_normalization(meta: dict[str, Any], zoo: dict[str, Any]
                                 ) -> tuple[bool | None, str]:
     """Whether the run's records say it normalized observations, and where that is said."""
@@ -578,11 +594,12 @@ class SB3Policy:
         path: a folder written by :func:`train` (``model.zip`` or ``best_model.zip``,
             ``vecnormalize.pkl``, ``meta.json``), an rl-zoo3 run folder
             (``<ENV_ID>.zip``, ``best_model.zip``, ``<ENV_ID>/vecnormalize.pkl``) or an SB3
-            ``.zip`` file. Without ``meta.json`` (or rl-zoo3's ``args.yml``
-            ``env_kwargs``), the observation mode follows the model's observation size (9:
-            state, 17: goal) and actions are mapped from ``[-1, 1]`` to ``+-action_bound``
-            (rl-zoo3's ``env_kwargs``, else the environment's default 1000 N·m/s) only if the
-            model's action space is ``[-1, 1]``.
+            ``.zip`` file. rl-zoo3's ``args.yml`` gives the settings of the RL-ready id its
+            ``env`` names (dt, observation, action bound; ``env_kwargs`` over them). Without
+            ``meta.json`` or ``args.yml``, the observation mode follows the model's
+            observation size (9: state, 17: goal) and actions are mapped from ``[-1, 1]``
+            to ``+-action_bound`` (rl-zoo3's ``env_kwargs``, else the environment's default
+            1000 N·m/s) only if the model's action space is ``[-1, 1]``.
         best: prefer ``best_model.zip`` over the final model in a folder.
         algo: the algorithm (``"SAC"``, ...); default: ``meta.json``'s, else read from the
             zip's ``data`` entry (:func:`detect_algorithm`).
@@ -620,9 +637,7 @@ class SB3Policy:
             text = str(exc).strip().splitlines()
             raise ValueError(f"cannot load SB3 model {path} as {self.algo}: "
                              f"{text[0] if text else type(exc).__name__}") from None
-        zoo_env = zoo.get("args", {}).get("env_kwargs") or {}
-        env_kwargs = self.meta.get("env_kwargs") or (zoo_env if isinstance(zoo_env, dict)
-                                                     else {})
+        env_kwargs = self.meta.get("env_kwargs") or _zoo_env_kwargs(zoo)
         space = self.model.action_space
         obs_dim = int(self.model.observation_space.shape[0])
         self.observation = self.meta.get("observation") or env_kwargs.get(

@@ -1,0 +1,207 @@
+"""``arm-rod grid --quick``: serial and Ray give the same curves, a rerun skips finished
+jobs, the report is written, a job's model scores the same through ``SB3Policy``; the
+rl-zoo3-format hyperparameter files load in rl-zoo3 and in the grid; ``SB3Policy`` reads an
+rl-zoo3 run on an RL-ready id at that id's settings."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from collections import OrderedDict
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("matplotlib")
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV_ID = "ArmRod-ReachPoint-v0"
+
+
+def _points(out: Path, algo: str, seed: int) -> list[dict]:
+    curve = json.loads((out / "runs" / ENV_ID / algo / f"s{seed}" / "curve.json").read_text())
+    return [{k: v for k, v in p.items() if "wall" not in k} for p in curve["points"]]
+
+
+@pytest.fixture(scope="module")
+def serial_grid(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from arm_env.train.grid import main
+
+    out = tmp_path_factory.mktemp("grid") / "serial"
+    assert main(["--quick", "--backend", "serial", "--algos", "ppo,sac", "--seeds", "0,1",
+                 "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+def test_quick_serial_grid_writes_jobs_and_report(serial_grid: Path) -> None:
+    from arm_env.train.grid import EVAL_SEED0
+
+    for algo in ("ppo", "sac"):
+        for seed in (0, 1):
+            folder = serial_grid / "runs" / ENV_ID / algo / f"s{seed}"
+            assert {"model.zip", "vecnormalize.pkl", "meta.json", "curve.json",
+                    "job.json"} <= {p.name for p in folder.iterdir()}
+            curve = json.loads((folder / "curve.json").read_text())
+            pts = curve["points"]
+            assert pts[0]["timesteps"] == 0 and pts[-1]["timesteps"] == curve["timesteps"] >= 256
+            assert curve["eval_seeds"] == [EVAL_SEED0, EVAL_SEED0 + 1]
+            for p in pts:
+                assert len(p["j_ratios"]) == 2 and min(p["j_ratios"]) > 1.0 - 1e-6
+                assert 0.0 <= p["success_rate"] <= 1.0
+            assert curve["steps_per_s"] > 0 and curve["train_wall_s"] > 0
+    # J* solved by the grid equals the committed cache of the same instances
+    cached = json.loads((ROOT / "results" / "rl_grid" / "expert" / f"{ENV_ID}.json").read_text())
+    solved = json.loads((serial_grid / "expert" / f"{ENV_ID}.json").read_text())
+    for seed, j in solved.items():
+        assert j == pytest.approx(cached[seed], rel=1e-9)
+    # seeds differ, so their curves do
+    assert _points(serial_grid, "ppo", 0) != _points(serial_grid, "ppo", 1)
+    report = serial_grid.with_suffix(".md").read_text()
+    assert "| ArmRod-ReachPoint-v0 | ppo | 0,1 |" in report
+    assert "| ArmRod-ReachPoint-v0 | sac | 0,1 |" in report
+    assert serial_grid.with_suffix(".png").stat().st_size > 10_000
+
+
+def test_ray_gives_the_serial_curves_and_rerun_skips(serial_grid: Path, tmp_path: Path) -> None:
+    pytest.importorskip("ray")
+    from arm_env.train.grid import main, make_jobs, run_grid
+
+    out = tmp_path / "ray"
+    (out / "expert").mkdir(parents=True)
+    shutil.copy(serial_grid / "expert" / f"{ENV_ID}.json", out / "expert")
+    assert main(["--quick", "--backend", "ray", "--workers", "2", "--algos", "ppo,sac",
+                 "--seeds", "0,1", "--out", str(out), "--no-progress"]) == 0
+    for algo in ("ppo", "sac"):
+        for seed in (0, 1):
+            assert _points(out, algo, seed) == _points(serial_grid, algo, seed)
+    # a rerun skips every finished job and rewrites nothing
+    model = out / "runs" / ENV_ID / "ppo" / "s0" / "model.zip"
+    before = model.stat().st_mtime_ns
+    jobs = make_jobs(["ppo", "sac"], [ENV_ID], [0, 1], 256, 128, 2, quick=True)
+    result = run_grid(jobs, out, backend="serial", progress=False, report=False)
+    assert result["ran"] == [] and len(result["skipped"]) == 4
+    assert model.stat().st_mtime_ns == before
+    # other settings: the finished job is kept and reported stale, not rerun
+    other = make_jobs(["ppo"], [ENV_ID], [0], 512, 128, 2, quick=True)
+    result = run_grid(other, out, backend="serial", progress=False, report=False)
+    assert result["ran"] == [] and result["stale"] == [f"{ENV_ID}/ppo/s0"]
+
+
+def test_grid_model_scores_the_same_through_sb3policy(serial_grid: Path) -> None:
+    import gymnasium as gym
+
+    import arm_env  # noqa: F401
+    from arm_env.registration import RL_ACTION_BOUNDS
+    from arm_env.train.grid import run_episode
+    from arm_env.train.ppo import SB3Policy
+
+    folder = serial_grid / "runs" / ENV_ID / "ppo" / "s0"
+    policy = SB3Policy(folder)
+    assert policy.algo == "PPO" and policy.observation == "goal"
+    assert policy.control_dt == pytest.approx(0.01)
+    assert policy.action_high == pytest.approx(RL_ACTION_BOUNDS["reach_point"])
+    assert policy.vecnormalize_path == folder / "vecnormalize.pkl"
+    curve = json.loads((folder / "curve.json").read_text())
+    env = gym.make(ENV_ID)
+    bound = RL_ACTION_BOUNDS["reach_point"]
+    for i, seed in enumerate(curve["eval_seeds"]):
+        ret, _ = run_episode(env, seed, lambda o: policy.predict(o)[0] / bound)
+        j_ratio = -ret / curve["j_star"][i]
+        assert j_ratio == pytest.approx(curve["points"][-1]["j_ratios"][i], rel=1e-6)
+
+
+def test_sb3policy_reads_an_rl_zoo3_run_at_the_ids_settings(tmp_path: Path) -> None:
+    """An rl-zoo3 run on an RL-ready id with no env_kwargs is scored at that id's dt,
+    observation and action bound (not the 1000 N m/s fallback)."""
+    import gymnasium as gym
+    import yaml
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    import arm_env  # noqa: F401
+    from arm_env.train.ppo import SB3Policy
+
+    env_id = "ArmRod-ReachState-v0"
+    run = tmp_path / "sac" / f"{env_id}_1"
+    (run / env_id).mkdir(parents=True)
+    SAC("MlpPolicy", gym.make(env_id), seed=0, learning_starts=0,
+        policy_kwargs={"net_arch": [8]}).save(run / f"{env_id}.zip")
+    VecNormalize(DummyVecEnv([lambda: gym.make(env_id)])).save(run / env_id / "vecnormalize.pkl")
+    args = OrderedDict([("algo", "sac"), ("env", env_id), ("env_kwargs", None), ("seed", 0)])
+    (run / env_id / "args.yml").write_text(yaml.dump(args))  # as rl-zoo3 writes it
+    policy = SB3Policy(run)
+    assert policy.algo == "SAC" and policy.observation == "goal"
+    assert policy.control_dt == pytest.approx(0.01)
+    np.testing.assert_allclose(policy.action_high, 500.0)  # ReachState's bound
+    np.testing.assert_allclose(policy.action_low, -500.0)
+    assert policy.vecnormalize_path == run / env_id / "vecnormalize.pkl"
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac", "td3", "tqc"])
+def test_hyperparams_files_load_in_the_grid_and_build(algo: str) -> None:
+    from arm_env.registration import RL_IDS
+    from arm_env.train.zoo import build_model, load_hyperparams
+
+    if algo == "tqc":
+        pytest.importorskip("sb3_contrib")
+    for env_id in RL_IDS.values():
+        hp = load_hyperparams(algo, env_id)
+        assert hp["n_timesteps"] >= 1e5 and hp["normalize"]
+    model, venv = build_model(algo, ENV_ID, load_hyperparams(algo, ENV_ID), seed=0,
+                              overrides={"buffer_size": 1000} if algo != "ppo" else {})
+    assert type(model).__name__ == algo.upper()
+    venv.close()
+
+
+def test_rl_zoo3_loads_the_sac_file_unchanged(tmp_path: Path) -> None:
+    """The documented command: rl-zoo3 reads train/hyperparams/sac.yml as it is and trains."""
+    pytest.importorskip("rl_zoo3")
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "sac", "--env", ENV_ID,
+           "--gym-packages", "arm_env", "-conf", str(ROOT / "train/hyperparams/sac.yml"),
+           "-n", "300", "-f", str(tmp_path), "--eval-freq", "-1", "--seed", "0",
+           "--hyperparams", "learning_starts:200", "buffer_size:1000"]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    run = tmp_path / "sac" / f"{ENV_ID}_1"
+    assert (run / f"{ENV_ID}.zip").is_file()
+    assert (run / ENV_ID / "vecnormalize.pkl").is_file()
+    assert "use_sde" in (run / ENV_ID / "config.yml").read_text()
+
+
+def test_zoo_reader_refuses_what_it_would_have_to_evaluate(tmp_path: Path) -> None:
+    from arm_env.train.zoo import load_hyperparams, normalize_kwargs
+
+    bad = tmp_path / "sac.yml"
+    bad.write_text(f"{ENV_ID}:\n  n_timesteps: 1000\n  policy_kwargs: \"dict(net_arch=[8])\"\n")
+    with pytest.raises(ValueError, match="policy_kwargs as a YAML mapping"):
+        load_hyperparams("sac", ENV_ID, bad)
+    with pytest.raises(ValueError, match="no entry"):
+        load_hyperparams("sac", "CartPole-v1", bad)
+    assert normalize_kwargs("{'norm_obs': True, 'norm_reward': False}") == {
+        "norm_obs": True, "norm_reward": False}
+    with pytest.raises(ValueError, match="not a literal"):
+        normalize_kwargs("dict(norm_obs=__import__('os').getpid())")
+
+
+@pytest.mark.parametrize("argv", [
+    ["--algos", "dqn"], ["--env-ids", "CartPole-v1"], ["--seeds", "0,0"], ["--seeds", "-1"],
+    ["--workers", "0"], ["--timesteps", "0"], ["--eval-every", "x"], ["--algos", ""],
+])
+def test_cli_refuses_bad_numbers_and_names(argv: list[str], capsys: pytest.CaptureFixture
+                                           ) -> None:
+    from arm_env.train.grid import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert "error" in capsys.readouterr().err
+
+
+def test_grid_is_an_arm_rod_command() -> None:
+    from arm_env.train.cli import COMMANDS
+
+    assert COMMANDS["grid"][0] == "arm_env.train.grid"

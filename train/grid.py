@@ -1,0 +1,645 @@
+"""``arm-rod grid``: RL baselines as a grid of independent jobs (algorithms x env ids x seeds),
+on Ray or serially.
+
+    arm-rod grid --algos ppo --env-ids ArmRod-ReachPoint-v0 --seeds 0,1,2 --timesteps 1000000
+    arm-rod grid --quick --backend serial          # a tiny grid in seconds
+    arm-rod grid --report-only                     # regenerate results/rl_grid.md / .png
+
+Each job trains one learner (SB3 PPO, SAC, TD3 or sb3-contrib TQC) on one RL-ready id with
+one seed, from the id's entry of ``train/hyperparams/<algo>.yml`` (rl-zoo3's own format, read
+by :mod:`arm_env.train.zoo`; ``--timesteps`` overrides ``n_timesteps``). Every
+``--eval-every`` steps (and at 0 and at the end) the deterministic policy is evaluated on
+fixed instances (``reset(seed=EVAL_SEED0 + i)``, ``i < --eval-episodes``): the median over
+instances of ``J / J*`` (``J = -return``, ``J*`` the expert's optimum of the instance at the
+id's ``dt = 1e-2``, solved once in the driver and cached in ``<out>/expert/<env_id>.json``, as
+``benchmarks/rl_defaults.py`` does) and the success rate (``info["is_success"]`` at the last
+step). The evaluation uses no randomness and a separate environment, so it does not change
+training.
+
+A job's folder ``<out>/runs/<env_id>/<algo>/s<seed>/`` holds ``model.zip``,
+``vecnormalize.pkl`` (if the hyperparameters normalize), ``meta.json`` (what
+:class:`arm_env.train.ppo.SB3Policy` reads to score it: dt, observation, action bound),
+``curve.json`` (the evaluation points, steps/s, wall time) and ``job.json`` (the job's
+settings). It is written into a hidden folder and renamed into place when complete
+(:func:`arm_env.atomic.atomic_dir`), so a job is finished exactly when its folder exists with
+``job.json``; a rerun skips finished jobs, and a grid can be completed over several sessions.
+
+Results do not depend on the backend or the number of workers: a job's outcome depends only
+on its settings and seed (SB3 seeds its model, the environments and the global generators from
+it; torch uses one thread in every job). ``--backend ray`` (the default) starts a local Ray
+instance with ``--workers`` CPUs (or joins ``--address``), one CPU per job;
+``--backend serial`` runs the jobs one after the other in this process, without Ray.
+
+The driver regenerates the report ``<out>.md`` and the figure ``<out>.png`` (median and 95 %
+interval over seeds of the median ``J / J*`` and of the success rate, against timesteps, per
+algorithm and id) after every finished job.
+
+Loading: ``model.zip`` and ``vecnormalize.pkl`` are SB3's own formats, pickles that run code
+when loaded; the report reads only the JSON files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from arm_env.train.common import int_arg, limit_threads, script_main, write_json
+from arm_env.train.zoo import ALGOS, HYPERPARAMS_DIR, algorithm, load_hyperparams
+
+EVAL_SEED0 = 1_000_000  # eval instance i: reset(seed=EVAL_SEED0 + i), as rl_defaults.py
+DEFAULT_OUT = "results/rl_grid"
+QUICK_OUT = "results/quick/rl_grid"
+QUICK_OVERRIDES: dict[str, dict[str, Any]] = {
+    "ppo": {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 2,
+            "policy_kwargs": {"log_std_init": -1.0, "net_arch": {"pi": [32], "vf": [32]}}},
+    "sac": {"learning_starts": 64, "batch_size": 32, "train_freq": 8, "gradient_steps": 1,
+            "policy_kwargs": {"log_std_init": -3.0, "net_arch": [32]}},
+    "td3": {"learning_starts": 64, "batch_size": 32, "train_freq": 8, "gradient_steps": 1,
+            "policy_kwargs": {"net_arch": [32]}},
+    "tqc": {"learning_starts": 64, "batch_size": 32, "train_freq": 8, "gradient_steps": 1,
+            "policy_kwargs": {"log_std_init": -3.0, "net_arch": [32], "n_critics": 2,
+                              "n_quantiles": 5}, "top_quantiles_to_drop_per_net": 1},
+}
+"""``--quick``: tiny networks and rollouts, so that a job takes a second or two."""
+
+
+@dataclass(frozen=True)
+class Job:
+    """One learner on one id with one seed."""
+
+    algo: str
+    env_id: str
+    seed: int
+    timesteps: int
+    eval_every: int
+    eval_episodes: int
+    hyperparams: dict[str, Any] = field(hash=False, compare=False)
+    quick: bool = False
+
+    @property
+    def rel_dir(self) -> str:
+        """The job's folder under ``<out>/runs``."""
+        return f"{self.env_id}/{self.algo}/s{self.seed}"
+
+    @property
+    def key(self) -> str:
+        """A digest of every setting that changes the job's outcome."""
+        text = json.dumps(asdict(self), sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+# ---------------------------------------------------------------------- evaluation
+def eval_seeds(n: int) -> list[int]:
+    """Seeds of the fixed evaluation instances."""
+    return [EVAL_SEED0 + i for i in range(n)]
+
+
+def run_episode(env: Any, seed: int, act: Any) -> tuple[float, bool]:
+    """Return and final ``is_success`` of one episode of ``env`` on instance ``seed``;
+    bounded by the id's ``max_episode_steps`` (``TimeLimit``)."""
+    obs, _ = env.reset(seed=seed)
+    ret, done, info = 0.0, False, {}
+    while not done:
+        obs, r, terminated, truncated, info = env.step(act(obs))
+        ret += float(r)
+        done = terminated or truncated
+    return ret, bool(info.get("is_success", False))
+
+
+def expert_costs(env_id: str, seeds: Sequence[int], cache_path: Path,
+                 env_kwargs: dict[str, Any] | None = None) -> list[float]:
+    """``J*`` of each instance (the expert's optimum at the id's ``dt``), cached in a JSON
+    file (instance seed -> J*; only missing seeds are solved)."""
+    import gymnasium as gym
+
+    from arm_env.atomic import write_text
+    from arm_env.baselines.expert import solve_expert
+
+    cache_path = Path(cache_path)
+    cache: dict[str, float] = {}
+    if cache_path.is_file():
+        cache = json.loads(cache_path.read_text(encoding="utf-8"))
+        if not isinstance(cache, dict):
+            raise ValueError(f"{cache_path} is not a seed -> J* mapping")
+    missing = [s for s in seeds if str(s) not in cache]
+    if missing:
+        env = gym.make(env_id, **(env_kwargs or {}))
+        t0 = time.perf_counter()
+        for s in missing:
+            env.reset(seed=int(s))
+            cache[str(s)] = float(solve_expert(env.unwrapped.task, env.unwrapped.params).cost)
+        env.close()
+        print(f"expert J* of {len(missing)} instances of {env_id}: "
+              f"{time.perf_counter() - t0:.1f} s", flush=True)
+        write_text(cache_path, json.dumps(cache, indent=1, sort_keys=True) + "\n")
+    return [float(cache[str(s)]) for s in seeds]
+
+
+def evaluate(model: Any, venv: Any, env: Any, seeds: Sequence[int],
+             j_star: Sequence[float]) -> dict[str, Any]:
+    """Deterministic episodes of ``model`` on the instances ``seeds``: per-instance
+    ``J / J*``, their median, the success rate and the median return. Observations are
+    normalized with the training ``VecNormalize`` statistics (read, not updated)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    norm = venv if isinstance(venv, VecNormalize) else None
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        o = norm.normalize_obs(obs) if norm is not None else obs
+        return model.predict(np.asarray(o, dtype=np.float32), deterministic=True)[0]
+
+    runs = [run_episode(env, s, act) for s in seeds]
+    returns = np.array([r for r, _ in runs])
+    ratios = -returns / np.asarray(j_star, dtype=np.float64)
+    return {"median_j_ratio": float(np.median(ratios)),
+            "success_rate": float(np.mean([ok for _, ok in runs])),
+            "median_return": float(np.median(returns)),
+            "j_ratios": [float(x) for x in ratios]}
+
+
+# ---------------------------------------------------------------------- one job
+def run_job(job: Job, j_star: list[float], out: str) -> dict[str, Any]:
+    """Train ``job``, evaluate it along the way, write its folder under ``out`` atomically.
+
+    Returns the job's summary (``curve.json`` without the points)."""
+    limit_threads(1)
+    import gymnasium as gym
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
+
+    import arm_env  # noqa: F401
+    from arm_env.atomic import atomic_dir, atomic_write
+    from arm_env.registration import RL_ACTION_BOUNDS, RL_DT, rl_kwargs
+    from arm_env.train.ppo import META_FORMAT
+    from arm_env.train.zoo import build_model
+
+    hp = dict(job.hyperparams)
+    model, venv = build_model(job.algo, job.env_id, hp, job.seed)
+    model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-<date> folders
+    eval_env = gym.make(job.env_id, **(hp.get("env_kwargs") or {}))
+    seeds = eval_seeds(job.eval_episodes)
+    points: list[dict[str, Any]] = []
+    clock = {"train": 0.0, "eval": 0.0, "mark": time.perf_counter()}
+
+    def point(step: int) -> None:
+        now = time.perf_counter()
+        clock["train"] += now - clock["mark"]
+        p = {"timesteps": int(step), "train_wall_s": round(clock["train"], 3),
+             **evaluate(model, venv, eval_env, seeds, j_star)}
+        points.append(p)
+        clock["eval"] += time.perf_counter() - now
+        clock["mark"] = time.perf_counter()
+
+    class Every(BaseCallback):
+        """Evaluates at the first step at or past each multiple of ``eval_every``."""
+
+        next_at = job.eval_every
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self.next_at:
+                point(self.num_timesteps)
+                while self.next_at <= self.num_timesteps:
+                    self.next_at += job.eval_every
+            return True
+
+    t_start = time.perf_counter()
+    point(0)
+    model.learn(total_timesteps=job.timesteps, callback=Every())
+    if points[-1]["timesteps"] == model.num_timesteps and len(points) > 1:
+        points.pop()  # taken inside the last rollout, before its update: the saved model's
+    point(model.num_timesteps)  # the final point is the saved model's
+    train_s = clock["train"]
+    task = eval_env.unwrapped.task.name
+    env_kwargs = {**rl_kwargs(task), **(hp.get("env_kwargs") or {})}
+    bound = float(env_kwargs.get("action_bound", RL_ACTION_BOUNDS[task]))
+    from arm_env.train.zoo import normalize_kwargs
+
+    normalized = normalize_kwargs(hp.get("normalize", False)) is not None
+    summary = {
+        "algo": job.algo, "env_id": job.env_id, "task": task, "seed": job.seed,
+        "timesteps": int(model.num_timesteps), "budget": job.timesteps,
+        "train_wall_s": round(train_s, 2), "eval_wall_s": round(clock["eval"], 2),
+        "wall_s": round(time.perf_counter() - t_start, 2),
+        "steps_per_s": round(model.num_timesteps / max(train_s, 1e-9), 1),
+        "final": {k: v for k, v in points[-1].items() if k != "j_ratios"},
+        "best_median_j_ratio": min(p["median_j_ratio"] for p in points),
+        "best_success_rate": max(p["success_rate"] for p in points),
+        "eval_seeds": seeds, "j_star": j_star, "key": job.key, "quick": job.quick,
+    }
+    folder = Path(out) / "runs" / job.rel_dir
+    with atomic_dir(folder) as tmp:
+        atomic_write(tmp / "model.zip", lambda p: model.save(p))
+        if normalized:
+            atomic_write(tmp / "vecnormalize.pkl", lambda p: venv.save(p))
+        write_json(tmp / "meta.json", {
+            "format": META_FORMAT, "algo": type(model).__name__, "env_id": job.env_id,
+            "task": task, "env_kwargs": env_kwargs, "observation": env_kwargs["observation"],
+            "control_dt": float(env_kwargs.get("dt", RL_DT)), "action_low": -bound,
+            "action_high": bound, "action_rescaled": True, "normalize": normalized,
+            "timesteps": int(model.num_timesteps), "seed": job.seed,
+            "trained_by": "arm-rod grid"})
+        write_json(tmp / "curve.json", {**summary, "points": points})
+        write_json(tmp / "job.json", {**asdict(job), "key": job.key})
+    venv.close()
+    eval_env.close()
+    return summary
+
+
+def _run_job_remote(job: Job, j_star: list[float], out: str) -> dict[str, Any]:
+    """:func:`run_job` in a Ray worker (the same function; Ray wraps it)."""
+    return run_job(job, j_star, out)
+
+
+# ---------------------------------------------------------------------- the grid
+def make_jobs(algos: Sequence[str], env_ids: Sequence[str], seeds: Sequence[int],
+              timesteps: int | None, eval_every: int, eval_episodes: int, quick: bool = False,
+              hyperparams_dir: str | Path = HYPERPARAMS_DIR) -> list[Job]:
+    """The jobs of the grid, in a fixed order (id, algorithm, seed)."""
+    jobs = []
+    for env_id in env_ids:
+        for algo in algos:
+            hp = load_hyperparams(algo, env_id, Path(hyperparams_dir) / f"{algo}.yml")
+            if quick:
+                hp.update(QUICK_OVERRIDES[algo])
+            steps = int(timesteps if timesteps is not None else hp["n_timesteps"])
+            hp["n_timesteps"] = steps
+            for seed in seeds:
+                jobs.append(Job(algo, env_id, int(seed), steps, eval_every, eval_episodes,
+                                hp, quick))
+    return jobs
+
+
+def job_status(job: Job, out: Path) -> str:
+    """``"todo"``, ``"done"`` (finished with these settings) or ``"stale"`` (finished with
+    other settings: kept, and skipped, until removed)."""
+    from arm_env.atomic import recover_dir
+
+    folder = out / "runs" / job.rel_dir
+    recover_dir(folder)
+    record = folder / "job.json"
+    if not record.is_file():
+        return "todo"
+    try:
+        key = json.loads(record.read_text(encoding="utf-8")).get("key")
+    except (ValueError, UnicodeDecodeError):
+        return "stale"
+    return "done" if key == job.key else "stale"
+
+
+def run_grid(jobs: Sequence[Job], out: str | Path, backend: str = "ray", workers: int = 2,
+             address: str | None = None, progress: bool = True,
+             report: bool = True) -> dict[str, Any]:
+    """Run the unfinished ``jobs``; regenerate the report after each finished one.
+
+    Returns:
+        ``{"ran": [...summaries], "skipped": [rel_dir...], "stale": [rel_dir...]}``.
+    """
+    from tqdm import tqdm
+
+    out = Path(out)
+    status = {job: job_status(job, out) for job in jobs}
+    todo = [j for j in jobs if status[j] == "todo"]
+    stale = [j.rel_dir for j in jobs if status[j] == "stale"]
+    for rel in stale:
+        print(f"{out / 'runs' / rel} finished with other settings: skipped (remove it to "
+              f"rerun)", file=sys.stderr)
+    skipped = [j.rel_dir for j in jobs if status[j] != "todo"]
+    j_stars = {}
+    for job in todo:
+        k = (job.env_id, job.eval_episodes)
+        if k not in j_stars:
+            j_stars[k] = expert_costs(job.env_id, eval_seeds(job.eval_episodes),
+                                      out / "expert" / f"{job.env_id}.json",
+                                      job.hyperparams.get("env_kwargs"))
+    bar = tqdm(total=len(jobs), initial=len(skipped), desc="grid jobs", unit="job",
+               disable=not progress)
+    ran: list[dict[str, Any]] = []
+
+    def landed(summary: dict[str, Any]) -> None:
+        ran.append(summary)
+        bar.update(1)
+        bar.write(f"finished {summary['env_id']} {summary['algo']} s{summary['seed']}: "
+                  f"{summary['timesteps']} steps, {summary['steps_per_s']:.0f} steps/s, final "
+                  f"median J/J* {summary['final']['median_j_ratio']:.4g}, success "
+                  f"{summary['final']['success_rate']:.0%}")
+        if report:
+            write_report(out)
+
+    try:
+        if backend == "serial":
+            for job in todo:
+                landed(run_job(job, j_stars[(job.env_id, job.eval_episodes)], str(out)))
+        elif todo:
+            _run_ray(todo, j_stars, out, workers, address, landed)
+    finally:
+        bar.close()
+    if report and not ran:
+        write_report(out)
+    return {"ran": ran, "skipped": skipped, "stale": stale}
+
+
+def _run_ray(todo: Sequence[Job], j_stars: dict[tuple[str, int], list[float]], out: Path,
+             workers: int, address: str | None, landed: Any) -> None:
+    """The jobs as Ray tasks of one CPU each; ``landed`` is called as each one finishes."""
+    try:
+        import ray
+    except ImportError:
+        raise ValueError("--backend ray needs ray (pip install 'ray>=2.60'); or use "
+                         "--backend serial") from None
+    started = False
+    if not ray.is_initialized():
+        env = {"env_vars": {v: "1" for v in ("OMP_NUM_THREADS", "MKL_NUM_THREADS",
+                                             "NUMBA_NUM_THREADS")}}
+        if address:
+            ray.init(address=address, runtime_env=env, log_to_driver=False)
+        else:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
+                     runtime_env=env)
+        started = True
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=0)(_run_job_remote)
+        pending = [remote.remote(job, j_stars[(job.env_id, job.eval_episodes)], str(out))
+                   for job in todo]
+        for _ in range(len(pending)):  # bounded: one job lands per pass
+            done, pending = ray.wait(pending, num_returns=1)
+            landed(ray.get(done[0]))
+    finally:
+        if started:
+            ray.shutdown()
+
+
+# ---------------------------------------------------------------------- report
+def load_curves(out: str | Path) -> list[dict[str, Any]]:
+    """``curve.json`` of every finished job under ``<out>/runs`` (JSON only)."""
+    runs = Path(out) / "runs"
+    curves = []
+    for path in sorted(runs.glob("*/*/s*/curve.json")):
+        if (path.parent / "job.json").is_file():
+            curves.append(json.loads(path.read_text(encoding="utf-8")))
+    return curves
+
+
+def seed_band(values: np.ndarray, n_boot: int = 2000) -> tuple[float, float, float]:
+    """Median over seeds and a 95 % percentile-bootstrap interval of it (fixed generator;
+    with one seed the interval is the value itself)."""
+    values = np.asarray(values, dtype=np.float64)
+    med = float(np.median(values))
+    if values.size < 2:
+        return med, med, med
+    rng = np.random.default_rng(0)
+    boots = np.median(rng.choice(values, size=(n_boot, values.size), replace=True), axis=1)
+    return med, float(np.percentile(boots, 2.5)), float(np.percentile(boots, 97.5))
+
+
+def aggregate(curves: Sequence[dict[str, Any]]) -> dict[tuple[str, str], dict[str, Any]]:
+    """Per (id, algorithm): the seeds, and at every evaluation step all seeds reached, the
+    median and 95 % interval over seeds of the median ``J / J*`` and of the success rate."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for c in curves:
+        groups.setdefault((c["env_id"], c["algo"]), []).append(c)
+    out = {}
+    for key, cs in groups.items():
+        common = sorted(set.intersection(*({p["timesteps"] for p in c["points"]} for c in cs)))
+        rows = []
+        for t in common:
+            at = [next(p for p in c["points"] if p["timesteps"] == t) for c in cs]
+            rows.append({"timesteps": t,
+                         "ratio": seed_band([p["median_j_ratio"] for p in at]),
+                         "success": seed_band([p["success_rate"] for p in at])})
+        out[key] = {"curves": cs, "points": rows}
+    return out
+
+
+def _fmt(x: float | None) -> str:
+    if x is None or not math.isfinite(x):
+        return "-"
+    return f"{x:.3g}"
+
+
+def write_report(out: str | Path) -> tuple[Path, Path]:
+    """``<out>.md`` and ``<out>.png`` from the finished jobs under ``out``."""
+    from arm_env.atomic import write_text
+
+    out = Path(out)
+    curves = load_curves(out)
+    agg = aggregate(curves)
+    md, png = out.with_suffix(".md"), out.with_suffix(".png")
+    lines = [
+        "# RL baselines on the RL-ready ids (`arm-rod grid`)",
+        "",
+        "Generated by `arm-rod grid` (train/grid.py) from the finished jobs under "
+        f"`{out.name}/runs/`; settings and why: docs/rl_baselines.md. Hyperparameters: "
+        "`train/hyperparams/<algo>.yml` (rl-zoo3 format). Evaluation: deterministic policy on "
+        "the fixed instances `reset(seed=1000000 + i)`; `J / J*` per instance (J* the "
+        "expert's optimum at dt = 1e-2), its median over instances, and success = "
+        "`info[\"is_success\"]` at the last step. Over seeds: median and 95 % "
+        "percentile-bootstrap interval.",
+        "",
+        "## Per algorithm and id",
+        "",
+        "| id | algo | seeds | steps per seed | eval instances | steps/s (median) "
+        "| train wall per seed [min] | final median J/J* [95 % CI] | best median J/J* (at step) "
+        "| final success [95 % CI] | best success (at step) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for (env_id, algo), g in sorted(agg.items()):
+        cs, pts = g["curves"], g["points"]
+        if not pts:
+            continue
+        last = pts[-1]
+        best_r = min(pts, key=lambda p: p["ratio"][0])
+        best_s = max(pts, key=lambda p: p["success"][0])
+        lines.append(
+            f"| {env_id} | {algo} | {','.join(str(c['seed']) for c in cs)} "
+            f"| {last['timesteps']} | {len(cs[0]['eval_seeds'])} "
+            f"| {np.median([c['steps_per_s'] for c in cs]):.0f} "
+            f"| {', '.join(format(c['train_wall_s'] / 60, '.0f') for c in cs)} "
+            f"| {_fmt(last['ratio'][0])} [{_fmt(last['ratio'][1])}, {_fmt(last['ratio'][2])}] "
+            f"| {_fmt(best_r['ratio'][0])} ({best_r['timesteps']}) "
+            f"| {last['success'][0]:.0%} [{last['success'][1]:.0%}, {last['success'][2]:.0%}] "
+            f"| {best_s['success'][0]:.0%} ({best_s['timesteps']}) |")
+    lines += ["", "## Per job", "",
+              "| id | algo | seed | steps | steps/s | train wall [s] | eval wall [s] "
+              "| final median J/J* | best median J/J* | final success | best success |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for c in curves:
+        lines.append(
+            f"| {c['env_id']} | {c['algo']} | {c['seed']} | {c['timesteps']} "
+            f"| {c['steps_per_s']:.0f} | {c['train_wall_s']:.0f} | {c['eval_wall_s']:.0f} "
+            f"| {_fmt(c['final']['median_j_ratio'])} | {_fmt(c['best_median_j_ratio'])} "
+            f"| {c['final']['success_rate']:.0%} | {c['best_success_rate']:.0%} |")
+    if not curves:
+        lines.append("| (no finished jobs) ||||||||||")
+    lines += ["", f"![learning curves]({png.name})", ""]
+    plot_curves(agg, png)
+    write_text(md, "\n".join(lines) + "\n")
+    return md, png
+
+
+def plot_curves(agg: dict[tuple[str, str], dict[str, Any]], path: Path) -> Path:
+    """Per id: median J/J* (log) and success rate against timesteps, a line per algorithm
+    (median over seeds) with its 95 % interval shaded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter
+
+    from arm_env.registration import RL_IDS
+    from arm_env.train.common import save_figure
+
+    order = list(RL_IDS.values())
+    ids = sorted({k[0] for k in agg}, key=lambda i: (order.index(i) if i in order else 99, i))
+    ids = ids or ["(no finished jobs)"]
+    fig, axes = plt.subplots(2, len(ids), figsize=(5.0 * len(ids), 6.8), squeeze=False)
+    colors = {"ppo": "tab:blue", "sac": "tab:orange", "td3": "tab:green", "tqc": "tab:purple"}
+    kfmt = FuncFormatter(lambda v, _pos: f"{v / 1000:g}k")
+    for col, env_id in enumerate(ids):
+        top, bottom = axes[0, col], axes[1, col]
+        for (eid, algo), g in sorted(agg.items()):
+            if eid != env_id or not g["points"]:
+                continue
+            x = [p["timesteps"] for p in g["points"]]
+            n = len(g["curves"])
+            for ax, key, scale in ((top, "ratio", 1.0), (bottom, "success", 100.0)):
+                med = [p[key][0] * scale for p in g["points"]]
+                lo = [p[key][1] * scale for p in g["points"]]
+                hi = [p[key][2] * scale for p in g["points"]]
+                ax.plot(x, med, color=colors.get(algo), lw=1.5, marker=".", ms=3,
+                        label=f"{algo.upper()} ({n} seed{'s' if n > 1 else ''})")
+                ax.fill_between(x, lo, hi, color=colors.get(algo), alpha=0.2, lw=0)
+        top.axhline(1.0, color="k", ls=":", lw=1, label="optimum (J*)")
+        top.set_yscale("log")
+        top.set_ylabel("median J / J* over instances")
+        top.set_title(env_id, fontsize=10)
+        bottom.set_ylabel("success [%]")
+        bottom.set_ylim(-3, 103)
+        for ax in (top, bottom):
+            ax.set_xlabel("environment steps")
+            ax.xaxis.set_major_formatter(kfmt)
+            ax.grid(True, which="both", alpha=0.3)
+            ax.legend(fontsize=7)
+    fig.suptitle("arm-rod grid: median over seeds, shaded 95 % bootstrap interval over seeds",
+                 fontsize=9)
+    fig.tight_layout()
+    try:
+        return save_figure(fig, path, dpi=110)
+    finally:
+        plt.close(fig)
+
+
+# ---------------------------------------------------------------------- command line
+def _list(kind: Any, what: str) -> Any:
+    """An argparse type: a comma-separated list of ``kind`` values, non-empty, distinct."""
+
+    def parse(text: str) -> list[Any]:
+        items = [t.strip() for t in text.split(",") if t.strip()]
+        if not items:
+            raise argparse.ArgumentTypeError(f"empty list of {what}")
+        values = [kind(t) for t in items]
+        if len(set(values)) != len(values):
+            raise argparse.ArgumentTypeError(f"repeated {what} in {text!r}")
+        return values
+
+    return parse
+
+
+def _algo(text: str) -> str:
+    if text not in ALGOS:
+        raise argparse.ArgumentTypeError(f"unknown algorithm {text!r}; choose from "
+                                         f"{', '.join(ALGOS)}")
+    return text
+
+
+def _env_id(text: str) -> str:
+    from arm_env.registration import RL_IDS
+
+    if text in RL_IDS:
+        return RL_IDS[text]
+    if text not in RL_IDS.values():
+        raise argparse.ArgumentTypeError(f"{text!r} is not an RL-ready id; choose from "
+                                         f"{', '.join(RL_IDS.values())} (or a task name)")
+    return text
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The grid's options."""
+    seed = int_arg(0)
+    parser.add_argument("--algos", type=_list(_algo, "algorithms"), default=["ppo", "sac"],
+                        help=f"comma-separated, from {', '.join(ALGOS)} (default ppo,sac)")
+    parser.add_argument("--env-ids", type=_list(_env_id, "env ids"),
+                        default=["ArmRod-ReachPoint-v0"],
+                        help="comma-separated RL-ready ids or task names "
+                             "(default ArmRod-ReachPoint-v0)")
+    parser.add_argument("--seeds", type=_list(seed, "seeds"), default=[0, 1, 2],
+                        help="comma-separated integers >= 0 (default 0,1,2)")
+    parser.add_argument("--timesteps", type=int_arg(1), default=None, metavar="N",
+                        help="steps per job (default: the file's n_timesteps)")
+    parser.add_argument("--eval-every", type=int_arg(1), default=None, metavar="K",
+                        help="evaluate every K steps (default 20000; --quick 128)")
+    parser.add_argument("--eval-episodes", type=int_arg(1), default=None, metavar="M",
+                        help="fixed evaluation instances (default 20; --quick 2)")
+    parser.add_argument("--hyperparams", default=str(HYPERPARAMS_DIR), metavar="DIR",
+                        help="folder of <algo>.yml files (default train/hyperparams)")
+    parser.add_argument("--backend", choices=("ray", "serial"), default="ray")
+    parser.add_argument("--workers", type=int_arg(1), default=2, metavar="N",
+                        help="CPUs of the local Ray instance: jobs at once (default 2)")
+    parser.add_argument("--address", default=None,
+                        help="join a running Ray cluster (e.g. ray://host:10001 or auto)")
+    parser.add_argument("--out", default=None,
+                        help=f"output folder (default {DEFAULT_OUT}; --quick {QUICK_OUT}); "
+                             "the report is <out>.md / <out>.png")
+    parser.add_argument("--quick", action="store_true",
+                        help="tiny grid in seconds: tiny networks, 256 steps, 2 instances")
+    parser.add_argument("--report-only", action="store_true",
+                        help="only regenerate the report from finished jobs")
+    parser.add_argument("--no-progress", action="store_true")
+    return parser
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """Run the grid (or the report) from parsed arguments."""
+    out = Path(args.out or (QUICK_OUT if args.quick else DEFAULT_OUT))
+    try:
+        if args.report_only:
+            md, png = write_report(out)
+            print(f"wrote {md} and {png}")
+            return 0
+        if args.workers > 1024:
+            raise ValueError(f"--workers must be at most 1024, got {args.workers}")
+        if args.eval_episodes is not None and args.eval_episodes > 1000:
+            raise ValueError(f"--eval-episodes must be at most 1000, got {args.eval_episodes}")
+        for algo in args.algos:
+            algorithm(algo)
+        jobs = make_jobs(args.algos, args.env_ids, args.seeds,
+                         256 if args.quick and args.timesteps is None else args.timesteps,
+                         args.eval_every or (128 if args.quick else 20_000),
+                         args.eval_episodes or (2 if args.quick else 20), args.quick,
+                         args.hyperparams)
+        result = run_grid(jobs, out, args.backend, args.workers, args.address,
+                          progress=not args.no_progress)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"arm-rod grid: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{len(result['ran'])} jobs ran, {len(result['skipped'])} skipped (finished); "
+          f"report {out.with_suffix('.md')}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m arm_env.train.grid [options]``."""
+    return script_main("arm-rod grid", __doc__, add_arguments, run_from_args, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,30 @@
+# PPO on the RL-ready ids, in rl-zoo3's own format (keys: env ids; values: PPO arguments plus
+# rl-zoo3's n_envs, n_timesteps, policy, normalize, policy_kwargs). Loadable unchanged:
+#   python -m rl_zoo3.train --algo ppo --env ArmRod-ReachPoint-v0 --gym-packages arm_env \
+#     -conf train/hyperparams/ppo.yml
+# and by `arm-rod grid` (train/grid.py), which reads the same keys the same way. Why each
+# setting: docs/rl_baselines.md.
+ArmRod-ReachPoint-v0: &ppo
+  n_envs: 8
+  n_timesteps: !!float 1e6
+  policy: MlpPolicy
+  # observations span angles, rates and torques of very different scales; the return spans
+  # 1e0 (optimum) to 1e4 (zero policy): normalize both (rl-zoo3 passes gamma to VecNormalize)
+  normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0}
+  n_steps: 256          # 8 x 256 = 2048 transitions (20 episodes) per update
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.995          # 100-step episodes whose cost is mostly terminal
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs:        # SB3's ActorCriticPolicy default activation is tanh
+    log_std_init: -1.0  # std 0.37 of the [-1, 1] action: the expert uses at most half of it
+    net_arch: {pi: [128, 128], vf: [128, 128]}
+ArmRod-ReachState-v0: *ppo
+ArmRod-ReachSpeed-v0: *ppo
+ArmRod-Obstacle-v0: *ppo
+ArmRod-ObstacleLess-v0: *ppo
