@@ -26,13 +26,13 @@ ROOT = Path(__file__).resolve().parents[1]
 VARIANTS: list[tuple[str, str, dict[str, Any], int]] = [
     # (name, algo, overrides of the yml entry, timed steps)
     ("ppo (yml: 8 envs, 128x128)", "ppo", {}, 8192),
-    ("sac (yml: 256x256, batch 256, 8/8)", "sac", {}, 800),
-    ("sac 1 gradient step / 4 env steps", "sac", {"train_freq": 8, "gradient_steps": 2}, 1600),
-    ("sac 128x128, batch 128", "sac", {"batch_size": 128,
-                                       "policy_kwargs": {"log_std_init": -3.0,
-                                                         "net_arch": [128, 128]}}, 800),
-    ("td3 (yml: 256x256, batch 256, 8/8)", "td3", {}, 800),
-    ("tqc (yml: 256x256, batch 256, 8/8)", "tqc", {}, 800),
+    ("sac (yml: 256x256, batch 256, 2 gradient steps / 8 env steps)", "sac", {}, 1600),
+    ("sac with rl-zoo3's 8 gradient steps / 8", "sac", {"gradient_steps": 8}, 800),
+    ("sac 128x128, batch 128, 8 / 8", "sac", {"gradient_steps": 8, "batch_size": 128,
+                                             "policy_kwargs": {"log_std_init": -3.0,
+                                                               "net_arch": [128, 128]}}, 800),
+    ("td3 (yml: 256x256, batch 256, 2 / 8)", "td3", {}, 1600),
+    ("tqc (yml: 256x256, batch 256, 2 / 8)", "tqc", {}, 800),
 ]
 REFERENCE_STEPS = 4096  # two 2048-step PPO rollouts and updates
 

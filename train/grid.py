@@ -20,9 +20,11 @@ A job's folder ``<out>/runs/<env_id>/<algo>/s<seed>/`` holds ``model.zip``,
 ``vecnormalize.pkl`` (if the hyperparameters normalize), ``meta.json`` (what
 :class:`arm_env.train.ppo.SB3Policy` reads to score it: dt, observation, action bound),
 ``curve.json`` (the evaluation points, steps/s, wall time) and ``job.json`` (the job's
-settings). It is written into a hidden folder and renamed into place when complete
-(:func:`arm_env.atomic.atomic_dir`), so a job is finished exactly when its folder exists with
-``job.json``; a rerun skips finished jobs, and a grid can be completed over several sessions.
+settings); while it runs, ``s<seed>.partial.json`` beside it holds the points so far (removed
+when the job finishes; never read by the report). The folder is written into a hidden folder
+and renamed into place when complete (:func:`arm_env.atomic.atomic_dir`), so a job is
+finished exactly when its folder exists with ``job.json``; a rerun skips finished jobs, and a
+grid can be completed over several sessions.
 
 Results do not depend on the backend or the number of workers: a job's outcome depends only
 on its settings and seed (SB3 seeds its model, the environments and the global generators from
@@ -190,6 +192,8 @@ def run_job(job: Job, j_star: list[float], out: str) -> dict[str, Any]:
     seeds = eval_seeds(job.eval_episodes)
     points: list[dict[str, Any]] = []
     clock = {"train": 0.0, "eval": 0.0, "mark": time.perf_counter()}
+    folder = Path(out) / "runs" / job.rel_dir
+    partial = folder.with_name(f"{folder.name}.partial.json")
 
     def point(step: int) -> None:
         now = time.perf_counter()
@@ -197,6 +201,8 @@ def run_job(job: Job, j_star: list[float], out: str) -> dict[str, Any]:
         p = {"timesteps": int(step), "train_wall_s": round(clock["train"], 3),
              **evaluate(model, venv, eval_env, seeds, j_star)}
         points.append(p)
+        write_json(partial, {"algo": job.algo, "env_id": job.env_id, "seed": job.seed,
+                             "budget": job.timesteps, "points": points})
         clock["eval"] += time.perf_counter() - now
         clock["mark"] = time.perf_counter()
 
@@ -235,8 +241,8 @@ def run_job(job: Job, j_star: list[float], out: str) -> dict[str, Any]:
         "best_median_j_ratio": min(p["median_j_ratio"] for p in points),
         "best_success_rate": max(p["success_rate"] for p in points),
         "eval_seeds": seeds, "j_star": j_star, "key": job.key, "quick": job.quick,
+        "eval_every": job.eval_every, "machine": _machine(),
     }
-    folder = Path(out) / "runs" / job.rel_dir
     with atomic_dir(folder) as tmp:
         atomic_write(tmp / "model.zip", lambda p: model.save(p))
         if normalized:
@@ -250,9 +256,33 @@ def run_job(job: Job, j_star: list[float], out: str) -> dict[str, Any]:
             "trained_by": "arm-rod grid"})
         write_json(tmp / "curve.json", {**summary, "points": points})
         write_json(tmp / "job.json", {**asdict(job), "key": job.key})
+    partial.unlink(missing_ok=True)
     venv.close()
     eval_env.close()
     return summary
+
+
+def _machine() -> str:
+    """CPU model and count, Python and the learners' versions, for the report."""
+    import importlib.metadata as md
+    import os
+    import platform
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")),
+                       cpu)
+    except OSError:
+        pass
+    versions = []
+    for pkg in ("stable-baselines3", "torch"):
+        try:
+            versions.append(f"{pkg} {md.version(pkg)}")
+        except md.PackageNotFoundError:
+            continue
+    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, " + \
+        ", ".join(versions)
 
 
 def _run_job_remote(job: Job, j_star: list[float], out: str) -> dict[str, Any]:
@@ -420,6 +450,14 @@ def aggregate(curves: Sequence[dict[str, Any]]) -> dict[tuple[str, str], dict[st
     return out
 
 
+def _eval_every(curve: dict[str, Any]) -> int:
+    """The ``--eval-every`` of a finished job (its record, else its second point)."""
+    if "eval_every" in curve:
+        return int(curve["eval_every"])
+    pts = curve["points"]
+    return int(pts[1]["timesteps"]) if len(pts) > 2 else int(curve["budget"])
+
+
 def _fmt(x: float | None) -> str:
     if x is None or not math.isfinite(x):
         return "-"
@@ -468,6 +506,26 @@ def write_report(out: str | Path) -> tuple[Path, Path]:
             f"| {_fmt(best_r['ratio'][0])} ({best_r['timesteps']}) "
             f"| {last['success'][0]:.0%} [{last['success'][1]:.0%}, {last['success'][2]:.0%}] "
             f"| {best_s['success'][0]:.0%} ({best_s['timesteps']}) |")
+    lines += ["", "## Commands and budgets", "",
+              "Each group as one command (jobs are independent: the same results come from "
+              "any split of seeds over commands, backends or workers):", ""]
+    for (env_id, algo), g in sorted(agg.items()):
+        c0 = g["curves"][0]
+        seeds = ",".join(str(c["seed"]) for c in g["curves"])
+        lines.append(f"- `arm-rod grid --algos {algo} --env-ids {env_id} --seeds {seeds} "
+                     f"--timesteps {c0['budget']} --eval-every {_eval_every(c0)} "
+                     f"--eval-episodes {len(c0['eval_seeds'])}`: "
+                     f"{sum(c['train_wall_s'] for c in g['curves']) / 3600:.2f} h of training "
+                     f"in all, machine: {c0.get('machine', '-')}")
+    target = agg.get(("ArmRod-ReachPoint-v0", "ppo")), agg.get(("ArmRod-ReachPoint-v0", "sac"))
+    best = [(max(p["success"][0] for p in g["points"]), algo, g["points"][-1]["timesteps"])
+            for g, algo in zip(target, ("ppo", "sac")) if g and g["points"]]
+    if best:
+        rate, algo, steps = max(best)
+        verdict = "MET" if rate >= 0.8 and steps <= 2_000_000 else "NOT MET"
+        lines += ["", f"Issue target (reach_point success >= 80 % within 2M steps): {verdict} "
+                  f"in the budget run; best seed-median success {rate:.0%} ({algo.upper()}, "
+                  f"{steps} steps per seed, of the 2M the target allows)."]
     lines += ["", "## Per job", "",
               "| id | algo | seed | steps | steps/s | train wall [s] | eval wall [s] "
               "| final median J/J* | best median J/J* | final success | best success |",
@@ -501,7 +559,8 @@ def plot_curves(agg: dict[tuple[str, str], dict[str, Any]], path: Path) -> Path:
     order = list(RL_IDS.values())
     ids = sorted({k[0] for k in agg}, key=lambda i: (order.index(i) if i in order else 99, i))
     ids = ids or ["(no finished jobs)"]
-    fig, axes = plt.subplots(2, len(ids), figsize=(5.0 * len(ids), 6.8), squeeze=False)
+    fig, axes = plt.subplots(2, len(ids), figsize=(max(6.5, 5.0 * len(ids)), 6.8),
+                             squeeze=False)
     colors = {"ppo": "tab:blue", "sac": "tab:orange", "td3": "tab:green", "tqc": "tab:purple"}
     kfmt = FuncFormatter(lambda v, _pos: f"{v / 1000:g}k")
     for col, env_id in enumerate(ids):
