@@ -335,6 +335,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="folder keeping the independent optimizers' results between runs")
     ap.add_argument("--suite", type=Path, default=None,
                     help="check the instances of this evaluation suite (at its dt) instead")
+    ap.add_argument("--ids", nargs="+", default=None,
+                    help="with --suite: only these episode ids (e.g. reach_speed-2)")
+    ap.add_argument("--store-best", action="store_true",
+                    help="with --suite: where an independent optimizer found a lower J than "
+                         "the expert (by more than the tolerance), store it in the suite file "
+                         "as the episode's optimal_cost (with optimal_source and expert_cost)")
     ap.add_argument("--out", type=Path, default=Path("results/expert_search.md"))
     args = ap.parse_args(argv)
     args.argv = argv
@@ -350,7 +356,11 @@ def main(argv: list[str] | None = None) -> int:
         suite = load_suite(args.suite)
         params = suite_params(suite)
         args.suite_version = suite["version"]
-        episodes = [ep for ep in suite["episodes"] if ep["task"]["name"] in args.tasks]
+        episodes = [ep for ep in suite["episodes"] if ep["task"]["name"] in args.tasks
+                    and (args.ids is None or ep["id"] in args.ids)]
+        if args.ids is not None and len(episodes) != len(set(args.ids)):
+            known = {ep["id"] for ep in suite["episodes"]}
+            ap.error(f"--ids not in the suite: {sorted(set(args.ids) - known)}")
         args.stored = {ep["id"]: float(ep.get("optimal_cost", np.nan)) for ep in episodes}
         todo = [(ep["id"], Task.from_dict(ep["task"], params))
                 for ep in episodes][:args.max_instances]
@@ -370,7 +380,44 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr, flush=True)
         write_text(args.out, report(rows, args, params, use_ipopt, time.perf_counter() - t0))
     print(f"wrote {args.out}", file=sys.stderr)
+    if args.store_best and args.suite is not None:
+        store_best(args.suite, rows)
     return 0
+
+
+def store_best(path: Path, rows: Sequence[Row]) -> None:
+    """Write the best known ``J*`` of each checked episode into the suite file (atomically):
+    ``optimal_cost`` = the lowest of the expert's and the independent optimizers' ``J``,
+    ``optimal_source`` = ``"expert"`` or the run that found it, ``expert_cost`` = the
+    expert's ``J`` where it is not the best."""
+    import json
+
+    from arm_env.train.common import write_json
+
+    suite = json.loads(path.read_text())
+    by_id = {r.label: r for r in rows}
+    changed = 0
+    for ep in suite["episodes"]:
+        r = by_id.get(ep["id"])
+        if r is None:
+            continue
+        if rel_gap(r.j_wide, r.j_indep) > IMPROVEMENT_TOL:
+            ep["expert_cost"] = float(r.j_wide)
+            ep["optimal_cost"] = float(r.j_indep)
+            ep["optimal_source"] = r.best_run.label
+            changed += 1
+        else:
+            ep.pop("expert_cost", None)
+            ep["optimal_source"] = "expert"
+    refs = suite.setdefault("references", {})
+    refs["optimal_source"] = (
+        "'expert': optimal_cost is solve_expert's J, not beaten by IPOPT or L-BFGS by more "
+        f"than {IMPROVEMENT_TOL:g} relative; otherwise the independent run that found the "
+        "lower optimal_cost, and expert_cost is the expert's J (scripts/verify_expert_search.py "
+        "--suite --store-best)")
+    write_json(path, suite)
+    print(f"stored the best known J* of {len(by_id)} episodes in {path} ({changed} below the "
+          f"expert's)", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -57,6 +57,8 @@ def test_suite_v2_regenerates_with_references() -> None:
     assert suite_mod.has_references(suite)
     for ep in suite["episodes"]:
         assert 0 < ep["optimal_cost"] < ep["zero_cost"]
+        # the best known J*: the expert's, or an independent optimizer's lower one
+        assert ep["optimal_source"] == "expert" or ep["optimal_cost"] < ep["expert_cost"]
         assert Task.from_dict(ep["task"]).to_dict() == ep["task"]
     refs = evaluation.references(suite)
     assert all(r["source"] == "suite" for r in refs.values())
