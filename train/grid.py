@@ -450,6 +450,19 @@ def aggregate(curves: Sequence[dict[str, Any]]) -> dict[tuple[str, str], dict[st
     return out
 
 
+def zero_policy_ratio(env_id: str, seeds: Sequence[int], j_star: Sequence[float]) -> float:
+    """Median ``J / J*`` of the zero policy (action 0) on the instances ``seeds``."""
+    import gymnasium as gym
+
+    import arm_env  # noqa: F401
+
+    env = gym.make(env_id)
+    zero = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
+    costs = [-run_episode(env, s, lambda _obs: zero)[0] for s in seeds]
+    env.close()
+    return float(np.median(np.asarray(costs) / np.asarray(j_star)))
+
+
 def _eval_every(curve: dict[str, Any]) -> int:
     """The ``--eval-every`` of a finished job (its record, else its second point)."""
     if "eval_every" in curve:
@@ -538,15 +551,24 @@ def write_report(out: str | Path) -> tuple[Path, Path]:
             f"| {c['final']['success_rate']:.0%} | {c['best_success_rate']:.0%} |")
     if not curves:
         lines.append("| (no finished jobs) ||||||||||")
+    zero = {}
+    for c in curves:
+        if c["env_id"] not in zero:
+            zero[c["env_id"]] = zero_policy_ratio(c["env_id"], c["eval_seeds"], c["j_star"])
+    if zero:
+        lines += ["", "Zero policy (action 0) on the same instances, median J/J*: " + ", ".join(
+            f"{k} {_fmt(v)}" for k, v in sorted(zero.items())) + "."]
     lines += ["", f"![learning curves]({png.name})", ""]
-    plot_curves(agg, png)
+    plot_curves(agg, png, zero)
     write_text(md, "\n".join(lines) + "\n")
     return md, png
 
 
-def plot_curves(agg: dict[tuple[str, str], dict[str, Any]], path: Path) -> Path:
+def plot_curves(agg: dict[tuple[str, str], dict[str, Any]], path: Path,
+                zero: dict[str, float] | None = None) -> Path:
     """Per id: median J/J* (log) and success rate against timesteps, a line per algorithm
-    (median over seeds) with its 95 % interval shaded."""
+    (median over seeds) with its 95 % interval shaded; ``zero``: the zero policy's median
+    J/J* per id, drawn as a reference."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -577,6 +599,8 @@ def plot_curves(agg: dict[tuple[str, str], dict[str, Any]], path: Path) -> Path:
                 ax.plot(x, med, color=colors.get(algo), lw=1.5, marker=".", ms=3,
                         label=f"{algo.upper()} ({n} seed{'s' if n > 1 else ''})")
                 ax.fill_between(x, lo, hi, color=colors.get(algo), alpha=0.2, lw=0)
+        if zero and env_id in zero:
+            top.axhline(zero[env_id], color="gray", ls="--", lw=1, label="zero policy")
         top.axhline(1.0, color="k", ls=":", lw=1, label="optimum (J*)")
         top.set_yscale("log")
         top.set_ylabel("median J / J* over instances")
