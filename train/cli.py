@@ -20,6 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "reproduce": ("arm_env.baselines.reproduce", "reproduce the thesis figures 2-9"),
     "demos": ("arm_env.train.demos", "generate expert demonstrations (Minari dataset)"),
     "bc": ("arm_env.train.bc", "behaviour cloning on a demonstration dataset"),
+    "dagger": ("arm_env.train.dagger", "imitation: BC over N demos, DART and DAgger"),
     "ppo": ("arm_env.train.ppo", "train PPO (stable-baselines3)"),
     "leaderboard": ("arm_env.train.leaderboard", "evaluate policies on the frozen suite"),
     "grid": ("arm_env.train.grid", "RL baselines: algorithms x ids x seeds on Ray (or serial)"),

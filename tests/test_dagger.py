@@ -1,0 +1,117 @@
+"""Imitation (train/dagger.py, train/labeller.py): the labeller's labels, DAgger's data, the
+quick run end to end and the saved models through the leaderboard's loader."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from arm_env.baselines.expert import solve_expert
+from arm_env.params import ArmParams
+from arm_env.train import dagger
+from arm_env.train.labeller import Labeller
+
+PARAMS = ArmParams(dt=1e-2, horizon=1.0)
+
+
+@pytest.fixture(scope="module")
+def plan() -> dagger.Plan:
+    task = dagger.training_tasks("reach_point", 1, PARAMS)[0]
+    sol = solve_expert(task, PARAMS, search="standard")
+    return dagger.Plan(task, sol.controls, sol.states, sol.gains, float(sol.cost), sol.time_s)
+
+
+def test_label_on_the_plan_is_the_plans_control(plan: dagger.Plan) -> None:
+    lab = Labeller(plan.task, PARAMS, plan.solution(PARAMS), bound=150.0)
+    for k in (0, 1, 2):  # the principle of optimality: re-solving on the plan keeps it
+        label = lab.label(plan.states[k], k)
+        assert label.ok
+        np.testing.assert_allclose(label.action, plan.controls[k], rtol=1e-4, atol=1e-3)
+    assert lab.solves == 3
+
+
+def test_labels_far_from_the_plan_are_sane_and_bad_states_refused(plan: dagger.Plan) -> None:
+    lab = Labeller(plan.task, PARAMS, plan.solution(PARAMS), bound=150.0)
+    k = 40
+    x = plan.states[k].copy()
+    x[3:6] += 8.0  # 8 rad/s off on every joint: the linear law asks beyond the bound
+    linear = plan.controls[k] + plan.gains[k] @ (x - plan.states[k])
+    assert np.abs(linear).max() > 150.0
+    label = lab.label(x, k)
+    assert label.ok and np.all(np.isfinite(label.action)) and np.isfinite(label.cost)
+    assert np.abs(label.action).max() <= 150.0 and label.clipped and lab.clipped == 1
+    # from the re-solved state the next label warm-starts from the new plan
+    nxt = lab.label(x + 0.01, k + 1)
+    assert nxt.ok and lab.solves == 2
+    assert not lab.label(np.full(9, np.nan), k + 2).ok
+    assert lab.refused == 1
+    with pytest.raises(ValueError, match="step k"):
+        lab.label(x, PARAMS.n_steps)
+
+
+def test_dagger_collection_labels_every_visited_state(plan: dagger.Plan) -> None:
+    n = PARAMS.n_steps
+    calls = []
+
+    def act(obs: np.ndarray, k: int, label: np.ndarray) -> np.ndarray:
+        calls.append(k)
+        return label + 5.0  # off the plan: the labeller re-solves from every visited state
+
+    obs, labels, gains, solves, refused = dagger.collect(plan, PARAMS, {"max_iter": 20}, 150.0,
+                                                         act)
+    assert obs.shape == (n, 17) and labels.shape == (n, 3) and gains.shape == (n, 3, 9)
+    assert solves == n and refused == 0 and calls == list(range(n))
+    assert np.all(np.isfinite(labels)) and np.abs(labels).max() <= 150.0
+    np.testing.assert_allclose(obs[:, 9], np.arange(n) / n)
+    data, _, _ = dagger.plan_data([plan], PARAMS)
+    grown = np.concatenate([data, obs])
+    assert len(grown) == len(data) + n
+
+
+def test_quick_run_writes_models_the_leaderboard_loads(tmp_path) -> None:
+    from arm_env.train.cli import COMMANDS
+    from arm_env.train.policies import entry_from_spec
+
+    assert COMMANDS["dagger"][0] == "arm_env.train.dagger"
+    out = tmp_path / "dagger"
+    rc = dagger.main(["--quick", "--no-progress", "--out", str(out), "--cache",
+                      str(tmp_path / "plans")])
+    assert rc == 0
+    summary = json.loads((out / "reach_point.json").read_text())
+    recs = summary["records"]
+    assert {r["method"] for r in recs} == set(dagger.METHODS)
+    rounds = [r for r in recs if r["method"] == "bcs" and r["demos"] == 2] + \
+        [r for r in recs if r["method"] == "dagger"]
+    assert [r.get("round") for r in rounds] == [None, 1, 2]
+    # DAgger's data grows by the labelled states, and every label is counted
+    assert all(b["transitions"] > a["transitions"] for a, b in zip(rounds, rounds[1:]))
+    assert rounds[-1]["expert_labels"] > 0
+    for r in recs:
+        assert len(r["ratios"]) == 2 and r["median_ratio"] > 0
+    entry = entry_from_spec("dagger", str(tmp_path / "dagger" / "reach_point" /
+                                          "dagger-r2-s0.pt"))
+    assert entry.observation == "goal" and entry.control_dt == pytest.approx(0.01)
+    action, _ = entry.make(None).predict(np.zeros(17))
+    assert action.shape == (3,) and np.all(np.isfinite(action))
+    assert np.abs(action).max() <= 150.0
+
+
+@pytest.mark.parametrize("argv, what", [
+    (["--rounds", "-1"], "rounds"), (["--beta-decay", "1.5"], "beta-decay"),
+    (["--lr", "nan"], "lr"), (["--steps", "x"], "steps"),
+])
+def test_bad_numbers_are_refused_with_a_clear_error(argv, what, capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        dagger.main(argv + ["--quick"])
+    assert exc.value.code == 2
+    assert what in capsys.readouterr().err
+
+
+def test_config_checks() -> None:
+    with pytest.raises(ValueError, match="demos"):
+        dagger.ImitationConfig(demos=(300,), pool=200).validate()
+    with pytest.raises(ValueError, match="unknown task"):
+        dagger.ImitationConfig(task="nope").validate()
+    assert dagger.main(["--quick", "--task", "nope", "--no-progress"]) == 2

@@ -1,0 +1,708 @@
+r"""Imitation of the iLQR expert that closes on the optimum: BC over N, DART and DAgger.
+
+``arm-rod dagger --task reach_point`` (``--quick``: seconds; docs/imitation.md)
+
+All three learners fit the same policy, an MLP from the goal observation (state, phase
+``k / N``, goal; docs/benchmark.md#rl-ready-ids) to the torque rate ``u`` [N·m/s] at
+``dt = 1e-2``, saved as a :class:`arm_env.train.bc.BCPolicy` file (tensors and JSON only,
+read with ``torch.load(weights_only=True)``), so ``arm-rod leaderboard --policy NAME=FILE``
+scores it. They differ only in the states they are trained on:
+
+* **BC** (the curve over ``N``): the states of ``N`` expert plans per task and their
+  controls (the expert's closed-loop episodes on the nominal problem are its plans);
+* **DART** (Laskey et al. 2017): expert episodes with Gaussian noise injected into the
+  executed action, its covariance the current learner's error covariance on the expert's
+  labels (scaled by ``--dart-scale``), re-estimated each iteration; every visited state is
+  labelled with the expert's noise-free action there;
+* **DAgger** (Ross, Gordon and Bagnell 2011): round ``r`` runs the mixture that executes the
+  expert's action with probability ``beta_r = beta_decay ** r`` and the learner's otherwise
+  (round 0 is the BC data), labels every visited state with the expert's action, aggregates
+  and retrains.
+
+The expert's action at a visited state is :class:`arm_env.train.labeller.Labeller`'s: the
+remaining-horizon problem re-solved from that state, warm-started by the closed-loop
+continuation of the current plan (issue 9: the nearest plan's linear law gave huge labels far
+from the plan). Each re-solve counts as one expert label; the expert plans of the training
+instances (``solve_expert``, the wide search of ``J*``) are counted apart.
+
+Training instances come from ``sample_task(task, default_rng([POOL_SEED, t, i]))`` (the
+suite's draws use base seed 20 261 215; disjoint). Evaluation: the task's instances of suite
+v2 (``train/eval_suite_v2.json``, ``J*`` stored) through the leaderboard's own
+:func:`arm_env.train.evaluation.run_episode` on the nominal track, aggregated with
+:mod:`arm_env.train.metrics` (geometric median ``J / J*``, success, stratified bootstrap).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from arm_env.train.common import (
+    float_arg,
+    int_arg,
+    limit_threads,
+    repo_path,
+    script_main,
+    write_json,
+)
+
+POOL_SEED = 9_000
+"""Base seed of the training instances (``default_rng([POOL_SEED + pool_seed, t, i])``)."""
+METHODS = ("bc", "bcs", "dart", "dagger")
+"""``bc``: plain BC; ``bcs``: BC with the Sobolev term on the gains; ``dart``, ``dagger``:
+from ``bcs`` on ``init_demos`` plans (with the Sobolev term when ``gain_weight > 0``)."""
+SOBOLEV_BATCH = 64
+"""Samples of each minibatch whose Jacobian enters the Sobolev term."""
+CACHE_FORMAT = "arm-rod-dagger-plans-v1"
+
+
+# ---------------------------------------------------------------------- configuration
+@dataclasses.dataclass
+class ImitationConfig:
+    """Settings of one imitation run (one task; every field checked by :meth:`validate`).
+
+    Attributes:
+        task: task name (:data:`arm_env.tasks.TASK_NAMES`).
+        methods: which of :data:`METHODS` to run.
+        demos: the BC curve's numbers of demonstrations (expert plans) per task.
+        pool: training instances with an expert plan (>= every count used).
+        seeds: training seeds (network initialization, minibatches, the demonstrations'
+            subset: seed ``s`` of BC-``N`` takes plans ``s N .. s N + N - 1`` mod ``pool``).
+        init_demos: demonstrations of round 0 of DAgger and of DART's first learner (the
+            ``bcs`` model on that many plans).
+        rounds: DAgger rounds after round 0.
+        dart_rounds: DART iterations (noisy collection and refit) after its first learner.
+        episodes: episodes labelled per round / iteration.
+        beta_decay: DAgger's ``beta_r = beta_decay ** r`` (round ``r >= 1``).
+        dart_scale: DART's noise covariance as a multiple of the learner's error covariance.
+        hidden: MLP hidden widths.
+        steps: Adam steps per training (fixed, whatever the data size).
+        batch_size, lr: minibatch size and Adam's learning rate.
+        max_iter: iLQR iterations per label (:class:`~arm_env.train.labeller.Labeller`).
+        gain_weight: weight of the Sobolev term on the expert's gains (:func:`fit`; 0: off)
+            for ``bcs``, ``dart`` and ``dagger``.
+        suite: the evaluation suite (its instances of ``task``).
+        eval_episodes: evaluate on at most this many of them (``None``: all).
+        out: folder of the models and the run's JSON record.
+        cache: folder of the expert plans of the training instances (reused by reruns).
+        progress: tqdm bars.
+    """
+
+    task: str = "reach_point"
+    methods: tuple[str, ...] = METHODS
+    demos: tuple[int, ...] = (10, 50, 200)
+    pool: int = 200
+    seeds: tuple[int, ...] = (0, 1)
+    init_demos: int = 200
+    rounds: int = 4
+    dart_rounds: int = 2
+    episodes: int = 50
+    beta_decay: float = 0.5
+    dart_scale: float = 1.0
+    hidden: tuple[int, ...] = (256, 256)
+    steps: int = 3000
+    batch_size: int = 512
+    lr: float = 1e-3
+    max_iter: int = 50
+    gain_weight: float = 1.0
+    suite: str = "train/eval_suite_v2.json"
+    eval_episodes: int | None = None
+    out: str = "results/models/dagger"
+    cache: str = "results/models/dagger/plans"
+    progress: bool = True
+
+    @classmethod
+    def quick(cls, **overrides: Any) -> ImitationConfig:
+        """Seconds: 4 plans, 1 seed, 2 DAgger rounds of 2 episodes, a tiny network."""
+        return cls(**{**QUICK, **overrides})
+
+    def validate(self) -> ImitationConfig:
+        """Raise ``ValueError`` naming the first setting out of range; return ``self``."""
+        from arm_env.tasks import TASK_NAMES
+
+        def integer(name: str, value: Any, low: int, high: int = 10**7) -> None:
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
+                    or not low <= value <= high:
+                raise ValueError(f"imitation setting {name} must be an integer in "
+                                 f"[{low}, {high}], got {value!r}")
+
+        def number(name: str, lo: float, hi: float, lo_open: bool = False) -> None:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or \
+                    not math.isfinite(v) or v > hi or (v <= lo if lo_open else v < lo):
+                raise ValueError(f"imitation setting {name} must be a finite number in "
+                                 f"{'(' if lo_open else '['}{lo:g}, {hi:g}], got {v!r}")
+
+        if self.task not in TASK_NAMES:
+            raise ValueError(f"unknown task {self.task!r}; choose from {list(TASK_NAMES)}")
+        if not self.methods or any(m not in METHODS for m in self.methods):
+            raise ValueError(f"methods must be a non-empty subset of {list(METHODS)}, got "
+                             f"{self.methods!r}")
+        if not self.demos:
+            raise ValueError("demos must list at least one number of demonstrations")
+        for n in self.demos:
+            integer("demos", n, 1, self.pool)
+        if not self.seeds:
+            raise ValueError("seeds must list at least one seed")
+        for s in self.seeds:
+            integer("seeds", s, 0, 10**6)
+        integer("pool", self.pool, 1, 100_000)
+        integer("init_demos", self.init_demos, 1, self.pool)
+        integer("rounds", self.rounds, 0, 100)
+        integer("dart_rounds", self.dart_rounds, 0, 100)
+        integer("episodes", self.episodes, 1, 100_000)
+        integer("steps", self.steps, 1, 10**7)
+        integer("batch_size", self.batch_size, 1, 10**6)
+        integer("max_iter", self.max_iter, 1, 10_000)
+        if self.eval_episodes is not None:
+            integer("eval_episodes", self.eval_episodes, 1, 100_000)
+        if not self.hidden:
+            raise ValueError("hidden must list at least one layer width")
+        for w in self.hidden:
+            integer("hidden", w, 1, 65_536)
+        number("beta_decay", 0.0, 1.0)
+        number("dart_scale", 0.0, 1e6)
+        number("gain_weight", 0.0, 1e6)
+        number("lr", 0.0, 1.0, lo_open=True)
+        return self
+
+
+QUICK: dict[str, Any] = {"demos": (2, 4), "pool": 4, "seeds": (0,), "init_demos": 2,
+                         "rounds": 2, "dart_rounds": 1, "episodes": 2, "hidden": (32, 32),
+                         "steps": 60, "batch_size": 128, "max_iter": 20, "eval_episodes": 2}
+"""Settings of :meth:`ImitationConfig.quick` (``--quick``); explicit flags win."""
+
+
+# ---------------------------------------------------------------------- instances and plans
+def training_tasks(task: str, n: int, params: Any) -> list[Any]:
+    """The first ``n`` training instances of ``task`` (see the module docstring)."""
+    from arm_env.tasks import TASK_NAMES, sample_task
+
+    t = TASK_NAMES.index(task)
+    return [sample_task(task, np.random.default_rng([POOL_SEED, t, i]), params)
+            for i in range(n)]
+
+
+@dataclasses.dataclass
+class Plan:
+    """An expert plan of one training instance (arrays of :class:`ILQRSolution`)."""
+
+    task: Any
+    controls: np.ndarray
+    states: np.ndarray
+    gains: np.ndarray
+    cost: float
+    wall_s: float
+
+    def solution(self, params: Any) -> Any:
+        """As an :class:`arm_env.baselines.ilqr.ILQRSolution` (what the labeller takes)."""
+        from arm_env.baselines.ilqr import ILQRSolution
+
+        return ILQRSolution(self.task, params, self.controls, self.states, self.gains,
+                            self.cost, {}, [self.cost], 0, "cached", self.wall_s)
+
+
+def expert_plans(task: str, n: int, params: Any, cache: str | Path | None,
+                 progress: bool = True) -> list[Plan]:
+    """Expert plans (``solve_expert``, wide search) of the first ``n`` training instances,
+    read from / added to ``cache/<task>.npz`` (plain arrays, ``allow_pickle=False``; a
+    cached plan is used only if its stored task equals the instance)."""
+    from tqdm.auto import tqdm
+
+    from arm_env.baselines.expert import solve_expert
+    from arm_env.tasks import Task
+
+    tasks = training_tasks(task, n, params)
+    cached: dict[int, Plan] = {}
+    path = Path(cache) / f"{task}-dt{params.dt:g}.npz" if cache else None
+    if path is not None and path.is_file():
+        with np.load(path, allow_pickle=False) as z:
+            if str(z["format"]) == CACHE_FORMAT:
+                stored = json.loads(str(z["tasks"]))
+                for i, d in enumerate(stored[:n]):
+                    if Task.from_dict(d, params) == tasks[i]:
+                        cached[i] = Plan(tasks[i], z["controls"][i], z["states"][i],
+                                         z["gains"][i], float(z["cost"][i]),
+                                         float(z["wall_s"][i]))
+    plans: list[Plan] = []
+    missing = [i for i in range(n) if i not in cached]
+    bar = tqdm(total=len(missing), desc=f"expert plans {task}", unit="plan",
+               disable=not progress or not missing, dynamic_ncols=True)
+    for i in range(n):
+        if i in cached:
+            plans.append(cached[i])
+            continue
+        t0 = time.perf_counter()
+        sol = solve_expert(tasks[i], params, cache=False)
+        plans.append(Plan(tasks[i], sol.controls, sol.states, sol.gains, float(sol.cost),
+                          time.perf_counter() - t0))
+        bar.update(1)
+        if path is not None and (bar.n % 10 == 0 or bar.n == len(missing)):
+            _save_plans(path, plans)
+    bar.close()
+    if path is not None and missing:
+        _save_plans(path, plans)
+    return plans
+
+
+def _save_plans(path: Path, plans: Sequence[Plan]) -> None:
+    from arm_env.atomic import atomic_write
+
+    arrays = {"format": np.array(CACHE_FORMAT),
+              "tasks": np.array(json.dumps([p.task.to_dict() for p in plans])),
+              "controls": np.stack([p.controls for p in plans]),
+              "states": np.stack([p.states for p in plans]),
+              "gains": np.stack([p.gains for p in plans]),
+              "cost": np.array([p.cost for p in plans]),
+              "wall_s": np.array([p.wall_s for p in plans])}
+    path.parent.mkdir(parents=True, exist_ok=True)
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+
+    atomic_write(path, write)
+
+
+def observation(x: np.ndarray, k: int, n_steps: int, goal: np.ndarray) -> np.ndarray:
+    """The goal observation of the environment (``ArmHoldingRodEnv._observation``)."""
+    return np.concatenate((x, (k / n_steps,), goal))
+
+
+def plan_data(plans: Sequence[Plan], params: Any
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """BC data: the observations along each plan, its controls and its feedback gains,
+    ``(n N, 17)``, ``(n N, 3)``, ``(n N, 3, 9)``."""
+    n = params.n_steps
+    obs, act, gains = [], [], []
+    for p in plans:
+        goal = p.task.goal()
+        obs += [observation(p.states[k], k, n, goal) for k in range(n)]
+        act.append(p.controls)
+        gains.append(p.gains)
+    return np.asarray(obs), np.concatenate(act), np.concatenate(gains)
+
+
+# ---------------------------------------------------------------------- learner
+def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound: float,
+        meta: dict[str, Any], gains: np.ndarray | None = None) -> Any:
+    """Fit an MLP ``obs -> act`` (standardized MSE, Adam, cosine schedule, ``cfg.steps``
+    steps) and return it as a :class:`arm_env.train.bc.BCPolicy` (actions clipped to
+    ``+-bound``, the RL-ready id's bound).
+
+    With ``gains`` (``(n, 3, 9)``: the expert's feedback gains ``K = du*/dx`` at each
+    state, (4.8)) and ``cfg.gain_weight > 0``, a Sobolev term makes the network's Jacobian
+    with respect to the state match ``K``: ``gain_weight * mean |(dpi/dx - K) v|^2`` in
+    standardized units and per entry (each entry of ``K`` over its std on the data), on the
+    first :data:`SOBOLEV_BATCH` samples of each minibatch (``torch.func.jacrev``).
+    Without it the learner knows the expert's action on the data but not how the action
+    must change off it, and its closed loop diverges from the very states it was trained on
+    (docs/imitation.md).
+    """
+    import torch
+
+    from arm_env.train.bc import BCPolicy, _moments, build_mlp
+
+    rng = np.random.default_rng(seed)
+    torch.manual_seed(seed)
+    obs = np.asarray(obs, dtype=np.float32)
+    act = np.asarray(act, dtype=np.float32)
+    o_mean, o_std = _moments(obs)
+    a_mean, a_std = _moments(act)
+    z_obs = torch.from_numpy((obs - o_mean) / o_std)
+    z_act = torch.from_numpy((act - a_mean) / a_std)
+    net = build_mlp(obs.shape[1], act.shape[1], cfg.hidden)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.steps)
+    n = len(obs)
+    sobolev = gains is not None and cfg.gain_weight > 0
+    if sobolev:
+        # K in standardized units: dz_u/dz_x = diag(1/a_std) K diag(o_std[:9])
+        z_gain = np.asarray(gains, np.float32) * (o_std[:9][None, None, :] /
+                                                  a_std[None, :, None])
+        g_scale = np.maximum(z_gain.std(0), 1e-6 * max(float(z_gain.std()), 1e-12))
+        z_gain_t = torch.from_numpy((z_gain / g_scale).astype(np.float32))
+        g_scale_t = torch.from_numpy(g_scale.astype(np.float32))
+    net.train()
+    loss = torch.zeros(())
+    for _ in range(cfg.steps):
+        idx = torch.from_numpy(rng.integers(0, n, size=min(cfg.batch_size, n)))
+        if sobolev:
+            sub = idx[:SOBOLEV_BATCH]
+            jac = torch.func.vmap(torch.func.jacrev(net))(z_obs[sub])[:, :, :9]
+            loss = torch.mean((net(z_obs[idx]) - z_act[idx]) ** 2) + cfg.gain_weight * \
+                torch.mean((jac / g_scale_t - z_gain_t[sub]) ** 2)
+        else:
+            loss = torch.mean((net(z_obs[idx]) - z_act[idx]) ** 2)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        sched.step()
+    net.eval()
+    env_kwargs = {"observation": "goal", "dt": float(meta["dt"]), "horizon": 1.0}
+    meta = {**meta, "hidden": list(cfg.hidden), "transitions": int(n),
+            "final_train_loss": float(loss.item())}
+    return BCPolicy(net, o_mean, o_std, a_mean, a_std, np.full(3, -bound),
+                    np.full(3, bound), env_kwargs, meta)
+
+
+# ---------------------------------------------------------------------- collection
+def collect(plan: Plan, params: Any, labeller_kw: dict[str, Any], bound: float,
+            act: Callable[[np.ndarray, int, np.ndarray], np.ndarray]
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int]:
+    """One labelled episode of instance ``plan.task`` from its start.
+
+    At each step ``k`` the visited state is labelled by the expert
+    (:class:`~arm_env.train.labeller.Labeller`); ``act(obs, k, label)`` returns the action
+    executed (the learner's, the label, or the label plus noise), clipped to ``+-bound``. The
+    episode stops at the horizon, at a refused state or when the arm diverges.
+
+    Returns:
+        the labelled observations, their labels, the labels' feedback gains, the number of
+        expert re-solves and of refused states.
+    """
+    from arm_env.kernels import DIVERGENCE_LIMIT, step_one, within_limit
+    from arm_env.train.labeller import Labeller
+
+    lab = Labeller(plan.task, params, plan.solution(params), bound=bound, **labeller_kw)
+    goal = plan.task.goal()
+    n = params.n_steps
+    x = np.asarray(plan.task.x_start, dtype=np.float64)
+    nxt = np.empty(9)
+    obs, labels, gains = [], [], []
+    for k in range(n):
+        label = lab.label(x, k)
+        if not label.ok:
+            break
+        o = observation(x, k, n, goal)
+        obs.append(o)
+        labels.append(label.action)
+        gains.append(label.gain)
+        u = np.clip(np.asarray(act(o, k, label.action), dtype=np.float64), -bound, bound)
+        step_one(x, u, params.constants, params.dt, nxt)
+        if not within_limit(nxt, DIVERGENCE_LIMIT):
+            break
+        x = nxt.copy()
+    return (np.asarray(obs).reshape(-1, 17), np.asarray(labels).reshape(-1, 3),
+            np.asarray(gains).reshape(-1, 3, 9), lab.solves, lab.refused)
+
+
+# ---------------------------------------------------------------------- evaluation
+def suite_instances(cfg: ImitationConfig) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """The suite and its episodes of ``cfg.task`` (at most ``cfg.eval_episodes``)."""
+    from arm_env.train.suite import load_suite
+
+    suite = load_suite(cfg.suite)
+    eps = [ep for ep in suite["episodes"] if ep["task"]["name"] == cfg.task]
+    if not eps:
+        raise ValueError(f"suite {cfg.suite} has no instance of {cfg.task}")
+    return suite, eps[:cfg.eval_episodes] if cfg.eval_episodes else eps
+
+
+def evaluate_policy(policy: Any, suite: dict[str, Any], episodes: Sequence[dict[str, Any]],
+                    refs: dict[str, Any]) -> dict[str, Any]:
+    """Nominal-track episodes of ``policy`` on ``episodes`` through the leaderboard's
+    :func:`~arm_env.train.evaluation.run_episode`: per episode ``J / J*`` and success, and
+    their :func:`arm_env.train.metrics.aggregate` (geometric median, IQM, success; 95 %
+    bootstrap intervals)."""
+    from arm_env.tasks import Task
+    from arm_env.train import metrics
+    from arm_env.train.evaluation import run_episode, score_episode
+    from arm_env.train.policies import PolicyEntry
+    from arm_env.train.suite import suite_params
+
+    entry = PolicyEntry("learner", lambda env: policy, "goal", None)
+    params = suite_params(suite)
+    ratios, succ = [], []
+    for ep in episodes:
+        res = run_episode(entry, Task.from_dict(ep["task"], params), ep["seed"], "nominal",
+                          suite["env"])
+        ratios.append(score_episode(res["return"], refs[ep["id"]])["cost_ratio"])
+        succ.append(bool(res["success"]))
+    agg = metrics.aggregate(np.asarray(ratios)[None], np.asarray(succ)[None], rng=0)
+    return {"ratios": ratios, "success": succ, **{k: agg[k] for k in (
+        "median_ratio", "median_ratio_ci", "iqm_ratio", "iqm_ratio_ci", "success",
+        "success_ci", "n_diverged")}, "success_rate": agg["success"]}
+
+
+def references_for(suite: dict[str, Any], episodes: Sequence[dict[str, Any]]
+                   ) -> dict[str, Any]:
+    """``J*`` and the zero policy's return of each episode (stored in suite v2)."""
+    from arm_env.train.evaluation import references
+
+    return references({**suite, "episodes": list(episodes)})
+
+
+# ---------------------------------------------------------------------- the run
+class _Run:
+    """State of one run: plans, evaluation set, records and counters."""
+
+    def __init__(self, cfg: ImitationConfig) -> None:
+        from arm_env.params import ArmParams
+        from arm_env.registration import RL_ACTION_BOUNDS
+
+        self.cfg = cfg
+        self.suite, self.episodes = suite_instances(cfg)
+        self.params = ArmParams(dt=self.suite["env"]["dt"], horizon=self.suite["env"]["horizon"])
+        self.bound = float(RL_ACTION_BOUNDS[cfg.task])
+        self.refs = references_for(self.suite, self.episodes)
+        self.labeller_kw = {"max_iter": cfg.max_iter}
+        self.out = Path(cfg.out)
+        self.t0 = time.perf_counter()
+        self.records: list[dict[str, Any]] = []
+        self._fits: dict[tuple[int, int, bool], tuple[Any, tuple[np.ndarray, ...]]] = {}
+        t0 = time.perf_counter()
+        self.plans = expert_plans(cfg.task, cfg.pool, self.params, cfg.cache, cfg.progress)
+        self.plan_wall = time.perf_counter() - t0
+        self.plan_solve_s = float(sum(p.wall_s for p in self.plans))
+
+    def meta(self, method: str, seed: int, **extra: Any) -> dict[str, Any]:
+        return {"trainer": "arm_env.train.dagger", "method": method, "task": self.cfg.task,
+                "seed": seed, "dt": self.params.dt, **extra}
+
+    def record(self, method: str, seed: int, policy: Any, name: str, **fields: Any) -> None:
+        t0 = time.perf_counter()
+        ev = evaluate_policy(policy, self.suite, self.episodes, self.refs)
+        path = self.out / self.cfg.task / f"{name}-s{seed}.pt"
+        policy.save(path)
+        rec = {"task": self.cfg.task, "method": method, "seed": seed, "model": repo_path(path),
+               **fields, "eval_wall_s": time.perf_counter() - t0, **ev}
+        self.records.append(rec)
+        print(f"  {self.cfg.task} {name} seed {seed}: median J/J* {rec['median_ratio']:.4g}, "
+              f"success {100 * rec['success_rate']:.0f} %, labels "
+              f"{fields.get('expert_labels', 0)}, plans {fields.get('expert_plans')}, "
+              f"{time.perf_counter() - self.t0:.0f} s", flush=True)
+
+    # ------------------------------------------------------------------ methods
+    def _subset(self, seed: int, n: int) -> list[int]:
+        """Plans of BC-``n`` for ``seed``: ``s n .. s n + n - 1`` mod ``pool``."""
+        return [(seed * n + i) % self.cfg.pool for i in range(n)]
+
+    def _bc(self, seed: int, n: int, sobolev: bool) -> tuple[Any, tuple[np.ndarray, ...]]:
+        key = (seed, n, sobolev)
+        if key not in self._fits:
+            t0 = time.perf_counter()
+            idx = self._subset(seed, n)
+            obs, act, gains = plan_data([self.plans[i] for i in idx], self.params)
+            method = "bcs" if sobolev else "bc"
+            cfg = self.cfg if sobolev else dataclasses.replace(self.cfg, gain_weight=0.0)
+            pol = fit(obs, act, cfg, seed, self.bound,
+                      self.meta(method, seed, demos=n, gain_weight=cfg.gain_weight),
+                      gains=gains)
+            self.record(method, seed, pol, f"{method}-{n}", demos=n, expert_plans=n,
+                        expert_labels=0, transitions=len(obs),
+                        train_wall_s=time.perf_counter() - t0,
+                        plan_solve_s=float(sum(self.plans[i].wall_s for i in idx)))
+            self._fits[key] = (pol, (obs, act, gains))
+        return self._fits[key]
+
+    def bc(self, seed: int) -> None:
+        for n in self.cfg.demos:
+            self._bc(seed, n, sobolev=False)
+
+    def bcs(self, seed: int) -> None:
+        for n in self.cfg.demos:
+            self._bc(seed, n, sobolev=True)
+
+    def _episode_plan(self, seed: int, rnd: int, e: int) -> int:
+        """The training instance of episode ``e`` of round ``rnd`` (cycling over the pool,
+        starting after the initial demonstrations)."""
+        cfg = self.cfg
+        return (seed * cfg.init_demos + cfg.init_demos + (rnd - 1) * cfg.episodes + e) \
+            % cfg.pool
+
+    def _labelled(self, seed: int, rnd: int, name: str,
+                  act_for: Callable[[int], Callable[..., Any]]
+                  ) -> tuple[tuple[np.ndarray, ...], int, int, set[int]]:
+        from tqdm.auto import tqdm
+
+        cfg = self.cfg
+        parts: list[tuple[np.ndarray, ...]] = []
+        solves = refused = 0
+        used: set[int] = set()
+        for e in tqdm(range(cfg.episodes), desc=f"{cfg.task} {name} r{rnd} s{seed}",
+                      unit="ep", disable=not cfg.progress, leave=False, dynamic_ncols=True):
+            i = self._episode_plan(seed, rnd, e)
+            used.add(i)
+            o, a, g, s, r = collect(self.plans[i], self.params, self.labeller_kw, self.bound,
+                                    act_for(e))
+            parts.append((o, a, g))
+            solves += s
+            refused += r
+        data = tuple(np.concatenate([p[j] for p in parts]) for j in range(3))
+        return data, solves, refused, used
+
+    def _iterate(self, seed: int, method: str) -> None:
+        """DAgger (``method="dagger"``) or DART from BC(-Sobolev) on ``init_demos`` plans."""
+        cfg = self.cfg
+        t0 = time.perf_counter()
+        policy, data = self._bc(seed, cfg.init_demos, sobolev=cfg.gain_weight > 0)
+        used = set(self._subset(seed, cfg.init_demos))
+        labels = refused = 0
+        rng = np.random.default_rng([seed, METHODS.index(method)])
+        # DART's noise: the learner's error covariance on held-out expert states (the next
+        # plans of the pool), then on the latest noisy-expert data
+        held = plan_data([self.plans[self._episode_plan(seed, 1, e)]
+                          for e in range(min(10, cfg.pool))], self.params)[:2]
+        n_rounds = cfg.rounds if method == "dagger" else cfg.dart_rounds
+        for rnd in range(1, n_rounds + 1):
+            current = policy
+            if method == "dagger":
+                beta = cfg.beta_decay ** rnd
+
+                def act_for(e: int, current: Any = current, beta: float = beta) -> Callable:
+                    def act(o: np.ndarray, k: int, label: np.ndarray) -> np.ndarray:
+                        return label if rng.random() < beta else current.predict(o)[0]
+                    return act
+                extra: dict[str, Any] = {"beta": beta}
+            else:
+                err = current.predict(held[0].astype(np.float32))[0] - held[1]
+                cov = cfg.dart_scale * np.cov(err.T) + 1e-9 * np.eye(3)
+                chol = np.linalg.cholesky(cov)
+
+                def act_for(e: int, chol: np.ndarray = chol) -> Callable:
+                    def act(o: np.ndarray, k: int, label: np.ndarray) -> np.ndarray:
+                        return label + chol @ rng.standard_normal(3)
+                    return act
+                extra = {"noise_std": np.sqrt(np.diag(cov)).tolist()}
+            new, s, r, ep_used = self._labelled(seed, rnd, method, act_for)
+            if method == "dart":
+                held = new[:2]
+            data = tuple(np.concatenate([a, b]) for a, b in zip(data, new))
+            used |= ep_used
+            labels += s
+            refused += r
+            policy = fit(data[0], data[1], cfg, seed, self.bound,
+                         self.meta(method, seed, round=rnd, gain_weight=cfg.gain_weight,
+                                   **extra), gains=data[2])
+            self.record(method, seed, policy, f"{method}-r{rnd}", round=rnd, **extra,
+                        expert_plans=len(used), expert_labels=labels, refused=refused,
+                        transitions=len(data[0]), train_wall_s=time.perf_counter() - t0)
+
+    def dagger(self, seed: int) -> None:
+        self._iterate(seed, "dagger")
+
+    def dart(self, seed: int) -> None:
+        self._iterate(seed, "dart")
+
+
+def run(cfg: ImitationConfig) -> dict[str, Any]:
+    """Run ``cfg.methods`` for every seed on ``cfg.task``; write ``out/<task>.json``."""
+    cfg.validate()
+    limit_threads(1)
+    t0 = time.perf_counter()
+    state = _Run(cfg)
+    for seed in cfg.seeds:
+        for method in cfg.methods:
+            getattr(state, method)(seed)
+    summary = {"task": cfg.task, "config": _jsonable(dataclasses.asdict(cfg)),
+               "suite": repo_path(cfg.suite), "eval_episodes": len(state.episodes),
+               "expert_plan_solve_s": state.plan_solve_s, "plan_wall_s": state.plan_wall,
+               "wall_s": time.perf_counter() - t0, "records": state.records}
+    write_json(Path(cfg.out) / f"{cfg.task}.json", summary)
+    return summary
+
+
+def _jsonable(obj: Any) -> Any:
+    return json.loads(json.dumps(obj, default=lambda o: list(o) if isinstance(o, tuple)
+                                 else str(o)))
+
+
+# ---------------------------------------------------------------------- command line
+def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The options of ``arm-rod dagger`` (flags that ``--quick`` sets default to ``None``)."""
+    d = ImitationConfig()
+    parser.add_argument("--task", default=d.task, help="task name (default %(default)s)")
+    parser.add_argument("--methods", nargs="+", choices=METHODS, default=None,
+                        help=f"learners to run (default {' '.join(METHODS)})")
+    parser.add_argument("--demos", type=int_arg(1), nargs="+", default=None, metavar="N",
+                        help=f"BC curve: demonstrations per task (default {d.demos})")
+    parser.add_argument("--pool", type=int_arg(1), default=None,
+                        help=f"training instances with expert plans (default {d.pool})")
+    parser.add_argument("--seeds", type=int_arg(0), nargs="+", default=None,
+                        help=f"training seeds (default {d.seeds})")
+    parser.add_argument("--init-demos", type=int_arg(1), default=None,
+                        help=f"demonstrations of DAgger's round 0 (default {d.init_demos})")
+    parser.add_argument("--rounds", type=int_arg(0), default=None,
+                        help=f"DAgger rounds / DART iterations (default {d.rounds})")
+    parser.add_argument("--dart-rounds", type=int_arg(0), default=None,
+                        help=f"DART iterations (default {d.dart_rounds})")
+    parser.add_argument("--episodes", type=int_arg(1), default=None,
+                        help=f"labelled episodes per round (default {d.episodes})")
+    parser.add_argument("--beta-decay", type=float_arg(0.0, 1.0), default=None,
+                        help=f"DAgger beta_r = decay**r (default {d.beta_decay})")
+    parser.add_argument("--dart-scale", type=float_arg(0.0, 1e6), default=None,
+                        help=f"DART noise / learner error covariance (default {d.dart_scale})")
+    parser.add_argument("--hidden", type=int_arg(1), nargs="+", default=None, metavar="W",
+                        help=f"MLP widths (default {d.hidden})")
+    parser.add_argument("--steps", type=int_arg(1), default=None,
+                        help=f"Adam steps per fit (default {d.steps})")
+    parser.add_argument("--batch-size", type=int_arg(1), default=None,
+                        help=f"default {d.batch_size}")
+    parser.add_argument("--lr", type=float_arg(0.0, 1.0, low_open=True), default=None,
+                        help=f"Adam learning rate (default {d.lr})")
+    parser.add_argument("--gain-weight", type=float_arg(0.0, 1e6), default=None,
+                        help=f"Sobolev weight on the expert's gains, 0: off (default "
+                             f"{d.gain_weight})")
+    parser.add_argument("--max-iter", type=int_arg(1), default=None,
+                        help=f"iLQR iterations per label (default {d.max_iter})")
+    parser.add_argument("--eval-episodes", type=int_arg(1), default=None,
+                        help="evaluate on the first N suite instances of the task (default all)")
+    parser.add_argument("--suite", default=d.suite, help="evaluation suite (default %(default)s)")
+    parser.add_argument("--out", default=None, help=f"models and record (default {d.out})")
+    parser.add_argument("--cache", default=None,
+                        help=f"expert plans of the training instances (default {d.cache})")
+    parser.add_argument("--quick", action="store_true", help="seconds-long smoke run")
+    parser.add_argument("--no-progress", action="store_true")
+    return parser
+
+
+_FIELDS = ("methods", "demos", "pool", "seeds", "init_demos", "rounds", "dart_rounds",
+           "episodes",
+           "beta_decay", "dart_scale", "gain_weight", "hidden", "steps", "batch_size", "lr",
+           "max_iter", "eval_episodes", "out", "cache")
+
+
+def config_from_args(args: argparse.Namespace) -> ImitationConfig:
+    """``--quick`` (or the defaults), then every flag given explicitly."""
+    base = ImitationConfig.quick() if args.quick else ImitationConfig()
+    given = {f: getattr(args, f) for f in _FIELDS if getattr(args, f, None) is not None}
+    given = {k: tuple(v) if isinstance(v, list) else v for k, v in given.items()}
+    if args.quick:
+        given.setdefault("out", "results/quick/dagger")
+        given.setdefault("cache", "results/quick/dagger/plans")
+    return dataclasses.replace(base, task=args.task, suite=args.suite,
+                               progress=not args.no_progress, **given)
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """Run from parsed arguments; one line per error."""
+    try:
+        cfg = config_from_args(args).validate()
+        summary = run(cfg)
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"arm-rod dagger: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {Path(cfg.out) / (cfg.task + '.json')}: {len(summary['records'])} models, "
+          f"{summary['wall_s']:.1f} s")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m arm_env.train.dagger [options]``."""
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    return script_main("arm-rod dagger", __doc__, add_arguments, run_from_args, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
