@@ -7,6 +7,10 @@
 # the cost (3.5) is discretized at that dt, so returns stay comparable as -J. The
 # leaderboard evaluates the policy on the dt = 1e-3 suite, holding each action 10 steps.
 # Actions are rescaled to [-1, 1] (gymnasium RescaleAction) from +-action_bound N m/s.
+# This file drives `arm-rod ppo` and the leaderboard's ppo row on ArmHoldingRod-v0; the
+# RL-ready ids' settings for every learner, in rl-zoo3's own format (loadable by
+# `python -m rl_zoo3.train`), are train/hyperparams/<algo>.yml (`arm-rod grid`,
+# docs/rl_baselines.md).
 default: &default
   n_envs: 8
   n_timesteps: !!float 3e5
