@@ -91,6 +91,15 @@ class ImitationConfig:
         max_iter: iLQR iterations per label (:class:`~arm_env.train.labeller.Labeller`).
         gain_weight: weight of the Sobolev term on the expert's gains (:func:`fit`; 0: off)
             for ``bcs``, ``dart`` and ``dagger``.
+        refuse_factor: the labeller refuses states whose remaining optimal cost exceeds this
+            many times ``J*`` (the episode's labelling stops there).
+        expert_norm: DAgger/DART standardize with the initial plans' moments (:func:`fit`'s
+            ``norm_rows``) instead of the aggregate's.
+        grow_steps: DAgger/DART fit with ``steps`` times the aggregate's size over the initial
+            data's (the same number of passes over the data as the initial fit), not a
+            fixed ``steps``.
+        tag: a variant's name: the records' methods become ``<method>-<tag>``, the models
+            ``<method>-<tag>-...``, the record ``<task>-<tag>.json``.
         suite: the evaluation suite (its instances of ``task``).
         eval_episodes: evaluate on at most this many of them (``None``: all).
         out: folder of the models and the run's JSON record.
@@ -115,6 +124,10 @@ class ImitationConfig:
     lr: float = 1e-3
     max_iter: int = 50
     gain_weight: float = 1.0
+    refuse_factor: float = 100.0
+    expert_norm: bool = False
+    grow_steps: bool = False
+    tag: str = ""
     suite: str = "train/eval_suite_v2.json"
     eval_episodes: int | None = None
     out: str = "results/models/dagger"
@@ -173,6 +186,15 @@ class ImitationConfig:
         number("beta_decay", 0.0, 1.0)
         number("dart_scale", 0.0, 1e6)
         number("gain_weight", 0.0, 1e6)
+        number("refuse_factor", 1.0, 1e12, lo_open=True)
+        if not isinstance(self.tag, str) or not all(c.isalnum() or c in "_." for c in
+                                                    self.tag):
+            raise ValueError(f"imitation setting tag must be letters, digits, '_' or '.', "
+                             f"got {self.tag!r}")
+        for flag in ("expert_norm", "grow_steps"):
+            if not isinstance(getattr(self, flag), bool):
+                raise ValueError(f"imitation setting {flag} must be a bool, got "
+                                 f"{getattr(self, flag)!r}")
         number("lr", 0.0, 1.0, lo_open=True)
         return self
 
@@ -295,7 +317,8 @@ def plan_data(plans: Sequence[Plan], params: Any
 
 # ---------------------------------------------------------------------- learner
 def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound: float,
-        meta: dict[str, Any], gains: np.ndarray | None = None) -> Any:
+        meta: dict[str, Any], gains: np.ndarray | None = None, norm_rows: int | None = None
+        ) -> Any:
     """Fit an MLP ``obs -> act`` (standardized MSE, Adam, cosine schedule, ``cfg.steps``
     steps) and return it as a :class:`arm_env.train.bc.BCPolicy` (actions clipped to
     ``+-bound``, the RL-ready id's bound).
@@ -308,6 +331,10 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
     Without it the learner knows the expert's action on the data but not how the action
     must change off it, and its closed loop diverges from the very states it was trained on
     (docs/imitation.md).
+
+    ``norm_rows``: standardize with the moments of the first ``norm_rows`` samples only (the
+    expert plans' states, ahead of DAgger's aggregate), so that large labels far from the
+    plans do not coarsen the scale of the states that matter.
     """
     import torch
 
@@ -317,8 +344,8 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
     torch.manual_seed(seed)
     obs = np.asarray(obs, dtype=np.float32)
     act = np.asarray(act, dtype=np.float32)
-    o_mean, o_std = _moments(obs)
-    a_mean, a_std = _moments(act)
+    o_mean, o_std = _moments(obs[:norm_rows])
+    a_mean, a_std = _moments(act[:norm_rows])
     z_obs = torch.from_numpy((obs - o_mean) / o_std)
     z_act = torch.from_numpy((act - a_mean) / a_std)
     net = build_mlp(obs.shape[1], act.shape[1], cfg.hidden)
@@ -330,7 +357,8 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
         # K in standardized units: dz_u/dz_x = diag(1/a_std) K diag(o_std[:9])
         z_gain = np.asarray(gains, np.float32) * (o_std[:9][None, None, :] /
                                                   a_std[None, :, None])
-        g_scale = np.maximum(z_gain.std(0), 1e-6 * max(float(z_gain.std()), 1e-12))
+        g_ref = z_gain[:norm_rows]
+        g_scale = np.maximum(g_ref.std(0), 1e-6 * max(float(g_ref.std()), 1e-12))
         z_gain_t = torch.from_numpy((z_gain / g_scale).astype(np.float32))
         g_scale_t = torch.from_numpy(g_scale.astype(np.float32))
     net.train()
@@ -430,9 +458,9 @@ def evaluate_policy(policy: Any, suite: dict[str, Any], episodes: Sequence[dict[
         ratios.append(score_episode(res["return"], refs[ep["id"]])["cost_ratio"])
         succ.append(bool(res["success"]))
     agg = metrics.aggregate(np.asarray(ratios)[None], np.asarray(succ)[None], rng=0)
-    return {"ratios": ratios, "success": succ, **{k: agg[k] for k in (
-        "median_ratio", "median_ratio_ci", "iqm_ratio", "iqm_ratio_ci", "success",
-        "success_ci", "n_diverged")}, "success_rate": agg["success"]}
+    return {"ratios": ratios, "successes": succ, **{k: agg[k] for k in (
+        "median_ratio", "median_ratio_ci", "iqm_ratio", "iqm_ratio_ci", "success_ci",
+        "n_diverged")}, "success_rate": agg["success"]}
 
 
 def references_for(suite: dict[str, Any], episodes: Sequence[dict[str, Any]]
@@ -456,7 +484,7 @@ class _Run:
         self.params = ArmParams(dt=self.suite["env"]["dt"], horizon=self.suite["env"]["horizon"])
         self.bound = float(RL_ACTION_BOUNDS[cfg.task])
         self.refs = references_for(self.suite, self.episodes)
-        self.labeller_kw = {"max_iter": cfg.max_iter}
+        self.labeller_kw = {"max_iter": cfg.max_iter, "refuse_factor": cfg.refuse_factor}
         self.out = Path(cfg.out)
         self.t0 = time.perf_counter()
         self.records: list[dict[str, Any]] = []
@@ -472,6 +500,9 @@ class _Run:
 
     def record(self, method: str, seed: int, policy: Any, name: str, **fields: Any) -> None:
         t0 = time.perf_counter()
+        if self.cfg.tag:
+            method = f"{method}-{self.cfg.tag}"
+            name = name.replace("-", f"-{self.cfg.tag}-", 1)
         ev = evaluate_policy(policy, self.suite, self.episodes, self.refs)
         path = self.out / self.cfg.task / f"{name}-s{seed}.pt"
         policy.save(path)
@@ -547,6 +578,7 @@ class _Run:
         cfg = self.cfg
         t0 = time.perf_counter()
         policy, data = self._bc(seed, cfg.init_demos, sobolev=cfg.gain_weight > 0)
+        n_expert = len(data[0])
         used = set(self._subset(seed, cfg.init_demos))
         labels = refused = 0
         rng = np.random.default_rng([seed, METHODS.index(method)])
@@ -582,9 +614,12 @@ class _Run:
             used |= ep_used
             labels += s
             refused += r
-            policy = fit(data[0], data[1], cfg, seed, self.bound,
+            fit_cfg = cfg if not cfg.grow_steps else dataclasses.replace(
+                cfg, steps=min(10**7, round(cfg.steps * len(data[0]) / n_expert)))
+            policy = fit(data[0], data[1], fit_cfg, seed, self.bound,
                          self.meta(method, seed, round=rnd, gain_weight=cfg.gain_weight,
-                                   **extra), gains=data[2])
+                                   **extra), gains=data[2],
+                         norm_rows=n_expert if cfg.expert_norm else None)
             self.record(method, seed, policy, f"{method}-r{rnd}", round=rnd, **extra,
                         expert_plans=len(used), expert_labels=labels, refused=refused,
                         transitions=len(data[0]), train_wall_s=time.perf_counter() - t0)
@@ -594,6 +629,11 @@ class _Run:
 
     def dart(self, seed: int) -> None:
         self._iterate(seed, "dart")
+
+
+def record_path(cfg: ImitationConfig) -> Path:
+    """``out/<task>.json`` (``out/<task>-<tag>.json`` for a variant)."""
+    return Path(cfg.out) / (f"{cfg.task}-{cfg.tag}.json" if cfg.tag else f"{cfg.task}.json")
 
 
 def run(cfg: ImitationConfig) -> dict[str, Any]:
@@ -609,7 +649,7 @@ def run(cfg: ImitationConfig) -> dict[str, Any]:
                "suite": repo_path(cfg.suite), "eval_episodes": len(state.episodes),
                "expert_plan_solve_s": state.plan_solve_s, "plan_wall_s": state.plan_wall,
                "wall_s": time.perf_counter() - t0, "records": state.records}
-    write_json(Path(cfg.out) / f"{cfg.task}.json", summary)
+    write_json(record_path(cfg), summary)
     return summary
 
 
@@ -654,6 +694,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--gain-weight", type=float_arg(0.0, 1e6), default=None,
                         help=f"Sobolev weight on the expert's gains, 0: off (default "
                              f"{d.gain_weight})")
+    parser.add_argument("--refuse-factor", type=float_arg(1.0, 1e12, low_open=True),
+                        default=None, help=f"refuse states whose remaining optimal cost "
+                                           f"exceeds this times J* (default {d.refuse_factor})")
+    parser.add_argument("--expert-norm", action="store_true", default=None,
+                        help="DAgger/DART: standardize with the initial plans' moments")
+    parser.add_argument("--grow-steps", action="store_true", default=None,
+                        help="DAgger/DART: Adam steps grow with the aggregate's size")
     parser.add_argument("--max-iter", type=int_arg(1), default=None,
                         help=f"iLQR iterations per label (default {d.max_iter})")
     parser.add_argument("--eval-episodes", type=int_arg(1), default=None,
@@ -662,6 +709,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--out", default=None, help=f"models and record (default {d.out})")
     parser.add_argument("--cache", default=None,
                         help=f"expert plans of the training instances (default {d.cache})")
+    parser.add_argument("--tag", default=None,
+                        help="a variant's name (methods <method>-<tag>, record <task>-<tag>.json)")
     parser.add_argument("--quick", action="store_true", help="seconds-long smoke run")
     parser.add_argument("--no-progress", action="store_true")
     return parser
@@ -670,7 +719,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
 _FIELDS = ("methods", "demos", "pool", "seeds", "init_demos", "rounds", "dart_rounds",
            "episodes",
            "beta_decay", "dart_scale", "gain_weight", "hidden", "steps", "batch_size", "lr",
-           "max_iter", "eval_episodes", "out", "cache")
+           "max_iter", "refuse_factor", "expert_norm", "grow_steps",
+           "tag", "eval_episodes", "out", "cache")
 
 
 def config_from_args(args: argparse.Namespace) -> ImitationConfig:
@@ -693,7 +743,7 @@ def run_from_args(args: argparse.Namespace) -> int:
     except (FileNotFoundError, ValueError) as exc:
         print(f"arm-rod dagger: error: {exc}", file=sys.stderr)
         return 2
-    print(f"wrote {Path(cfg.out) / (cfg.task + '.json')}: {len(summary['records'])} models, "
+    print(f"wrote {record_path(cfg)}: {len(summary['records'])} models, "
           f"{summary['wall_s']:.1f} s")
     return 0
 

@@ -1,0 +1,324 @@
+"""Report of the imitation runs (``arm-rod dagger``): results/imitation.md, .json and .png.
+
+``python scripts/imitation_report.py [--runs results/models/dagger] [--out results/imitation]``
+
+Reads the run records ``RUNS/<task>.json`` written by :func:`arm_env.train.dagger.run` (every
+model's per-episode ``J / J*`` and success on suite v2's instances of the task, with the
+expert plans and labels it used and its wall time), and writes
+
+* ``OUT.md``: per task and model the geometric median ``J / J*`` and the success rate, each
+  with the 95 % interval of the stratified bootstrap of :func:`arm_env.train.metrics.
+  aggregate` (over the models' seeds and the suite's instances), the expert plans and
+  labels, and the wall time; and per method its best model pooled over the tasks;
+* ``OUT.json``: the same numbers;
+* ``OUT.png``: the curves, median ``J / J*`` (log) and success against the expert
+  transitions each model learned from (BC: ``100 N`` plan steps; DAgger/DART: those of the
+  initial plans plus one per label), one panel per task.
+
+Every file is written atomically.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from arm_env.atomic import write_text
+from arm_env.tasks import TASK_NAMES
+from arm_env.train import metrics
+from arm_env.train.common import repo_path, save_figure, write_json
+
+STEPS_PER_PLAN = 100
+LABELS = {"bc": "BC", "bcs": "BC + Sobolev (gains)", "dart": "DART (+ Sobolev)",
+          "dagger": "DAgger (+ Sobolev)"}
+COLORS = {"bc": "#999999", "bcs": "#0072B2", "dart": "#E69F00", "dagger": "#D55E00"}
+EXTRA_COLORS = ("#009E73", "#CC79A7", "#56B4E9", "#000000")
+
+
+def methods_of(rows: list[dict[str, Any]]) -> list[str]:
+    """The methods of ``rows``: the four of :data:`LABELS`, then variants (``--tag``)."""
+    found = list(dict.fromkeys(r["method"] for r in rows))
+    return [m for m in LABELS if m in found] + [m for m in found if m not in LABELS]
+
+
+def label_of(method: str) -> str:
+    base, _, tag = method.partition("-")
+    return LABELS.get(method) or f"{LABELS.get(base, base)}, variant {tag}"
+
+
+def color_of(method: str, methods: list[str]) -> str:
+    extra = [m for m in methods if m not in COLORS]
+    return COLORS.get(method) or EXTRA_COLORS[extra.index(method) % len(EXTRA_COLORS)]
+
+
+def model_key(rec: dict[str, Any]) -> str:
+    """``bc-50``, ``bcs-200``, ``dagger-r3``, ``dart-r1``: the model, seeds pooled."""
+    if rec["method"].split("-")[0] in ("bc", "bcs"):
+        return f"{rec['method']}-{rec['demos']}"
+    return f"{rec['method']}-r{rec['round']}"
+
+
+def load_runs(folder: Path) -> dict[str, dict[str, Any]]:
+    """The run record of every task found in ``folder`` (``<task>.json``)."""
+    runs = {}
+    for task in TASK_NAMES:
+        path = folder / f"{task}.json"
+        if path.is_file():
+            runs[task] = json.loads(path.read_text())
+            # variants (``--tag``): their records join the task's, with their own methods
+            runs[task]["variants"] = []
+            for extra in sorted(folder.glob(f"{task}-*.json")):
+                var = json.loads(extra.read_text())
+                # a variant's initial BC(+Sobolev) model is the main run's: not repeated
+                runs[task]["records"] += [r for r in var["records"]
+                                          if r["method"].split("-")[0] not in ("bc", "bcs")]
+                runs[task]["variants"].append({"tag": var["config"]["tag"],
+                                               "config": var["config"],
+                                               "wall_s": var["wall_s"]})
+    if not runs:
+        raise FileNotFoundError(f"no run record <task>.json in {folder}")
+    return runs
+
+
+def summarize(runs: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per task and model: seeds x instances aggregated with bootstrap intervals."""
+    rows = []
+    for task, run in runs.items():
+        groups: dict[str, list[dict[str, Any]]] = {}
+        for rec in run["records"]:
+            groups.setdefault(model_key(rec), []).append(rec)
+        for key, recs in groups.items():
+            ratios = np.array([r["ratios"] for r in recs])
+            succ = np.array([r["successes"] for r in recs])
+            agg = metrics.aggregate(ratios, succ, rng=0)
+            first = recs[0]
+            is_bc = first["method"].split("-")[0] in ("bc", "bcs")
+            transitions = (STEPS_PER_PLAN * first["expert_plans"] if is_bc else int(np.mean([
+                               r["transitions"] for r in recs])))
+            rows.append({
+                "task": task, "model": key, "method": first["method"],
+                "demos": first.get("demos"), "round": first.get("round"),
+                "seeds": [r["seed"] for r in recs], "episodes": int(ratios.shape[1]),
+                "median_ratio": agg["median_ratio"], "median_ratio_ci": agg["median_ratio_ci"],
+                "iqm_ratio": agg["iqm_ratio"], "success": agg["success"],
+                "success_ci": agg["success_ci"], "n_diverged": agg["n_diverged"],
+                "expert_plans": int(np.mean([r["expert_plans"] for r in recs])),
+                "expert_labels": int(np.mean([r["expert_labels"] for r in recs])),
+                "transitions": transitions,
+                "refused": int(np.mean([r.get("refused", 0) for r in recs])),
+                "train_wall_s": float(np.mean([r["train_wall_s"] for r in recs])),
+                "plan_solve_s": float(np.mean([
+                    r.get("plan_solve_s", 0.0) for r in recs])),
+                "ratios": ratios.tolist(), "success_matrix": succ.tolist()})
+    return rows
+
+
+def best_per_method(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per method the model of each task with the lowest median ``J / J*`` (the last
+    round/largest ``N`` on ties), pooled over tasks: stratified bootstrap, strata = tasks."""
+    out = []
+    for method in methods_of(rows):
+        picks = {}
+        for r in rows:
+            if r["method"] != method:
+                continue
+            old = picks.get(r["task"])
+            if old is None or r["median_ratio"] <= old["median_ratio"]:
+                picks[r["task"]] = r
+        if not picks:
+            continue
+        n_runs = min(len(p["ratios"]) for p in picks.values())
+        ratios = np.concatenate([np.array(p["ratios"])[:n_runs] for p in picks.values()], 1)
+        succ = np.concatenate([np.array(p["success_matrix"])[:n_runs]
+                               for p in picks.values()], 1)
+        strata = np.concatenate([[t] * len(p["ratios"][0]) for t, p in picks.items()])
+        agg = metrics.aggregate(ratios, succ, strata, rng=0)
+        out.append({"method": method, "models": {t: p["model"] for t, p in picks.items()},
+                    **{k: agg[k] for k in ("median_ratio", "median_ratio_ci", "success",
+                                           "success_ci", "n_episodes", "n_runs")}})
+    return out
+
+
+def fmt_ratio(row: dict[str, Any]) -> str:
+    return metrics.format_interval(row["median_ratio"], *row["median_ratio_ci"])
+
+
+def fmt_success(row: dict[str, Any]) -> str:
+    return metrics.format_interval(row["success"], *row["success_ci"], scale=100)
+
+
+def plot(rows: list[dict[str, Any]], path: Path) -> Path:
+    """Median ``J / J*`` and success against the expert transitions, one column per task."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = [t for t in TASK_NAMES if any(r["task"] == t for r in rows)]
+    methods = methods_of(rows)
+    fig, axes = plt.subplots(2, len(tasks), figsize=(3.6 * len(tasks), 6.4), dpi=110,
+                             squeeze=False)
+    try:
+        for j, task in enumerate(tasks):
+            ax, bx = axes[0, j], axes[1, j]
+            for method in methods:
+                label, color = label_of(method), color_of(method, methods)
+                rs = [r for r in rows if r["task"] == task and r["method"] == method]
+                if method.split("-")[0] in ("dart", "dagger"):
+                    start = [r for r in rows if r["task"] == task and r["method"] == "bcs"
+                             and r["expert_plans"] == max([x["expert_plans"] for x in rs],
+                                                          default=-1)]
+                    rs = start[:1] + sorted(rs, key=lambda r: r["round"])
+                else:
+                    rs = sorted(rs, key=lambda r: r["transitions"])
+                if not rs:
+                    continue
+                x = np.array([r["transitions"] for r in rs])
+                med = np.array([r["median_ratio"] for r in rs])
+                lo = np.array([r["median_ratio_ci"][0] for r in rs])
+                hi = np.array([r["median_ratio_ci"][1] for r in rs])
+                ax.plot(x, med, "o-", color=color, label=label, ms=4)
+                ax.fill_between(x, lo, hi, color=color, alpha=0.15, lw=0)
+                s = 100 * np.array([r["success"] for r in rs])
+                slo = 100 * np.array([r["success_ci"][0] for r in rs])
+                shi = 100 * np.array([r["success_ci"][1] for r in rs])
+                bx.plot(x, s, "o-", color=color, ms=4)
+                bx.fill_between(x, slo, shi, color=color, alpha=0.15, lw=0)
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.axhline(1.05, color="k", lw=0.8, ls="--")
+            ax.set_title(task)
+            bx.set_xscale("log")
+            bx.set_ylim(-3, 103)
+            bx.axhline(95, color="k", lw=0.8, ls="--")
+            bx.set_xlabel("expert-labelled transitions")
+            if j == 0:
+                ax.set_ylabel("median J / J* (suite v2)")
+                bx.set_ylabel("success %")
+            ax.grid(True, which="both", alpha=0.3)
+            bx.grid(True, alpha=0.3)
+        axes[0, 0].legend(fontsize=8, loc="lower left")
+        fig.suptitle("Imitation of the iLQR expert on suite v2 (nominal track): median "
+                     "J/J* and success, 95 % bootstrap bands; dashed: the issue's targets",
+                     fontsize=10)
+        fig.tight_layout()
+        return save_figure(fig, path)
+    finally:
+        plt.close(fig)
+
+
+def variant_command(task: str, cfg: dict[str, Any]) -> str:
+    """The command line of a variant run from its config (the flags that differ)."""
+    flags = [f"--task {task}"]
+    base = {"methods": ["bc", "bcs", "dart", "dagger"], "seeds": [0, 1], "pool": 200,
+            "rounds": 4, "episodes": 50, "refuse_factor": 100.0, "init_demos": 200}
+    for key in ("methods", "seeds", "pool", "init_demos", "rounds", "episodes",
+                "refuse_factor"):
+        if cfg.get(key) != base[key]:
+            v = cfg[key]
+            flags.append(f"--{key.replace('_', '-')} "
+                         + (" ".join(map(str, v)) if isinstance(v, list) else f"{v:g}"
+                            if isinstance(v, float) else str(v)))
+    flags += [f"--{k.replace('_', '-')}" for k in ("expert_norm", "grow_steps") if cfg.get(k)]
+    return "arm-rod dagger " + " ".join(flags) + f" --tag {cfg['tag']}"
+
+
+def markdown(runs: dict[str, dict[str, Any]], rows: list[dict[str, Any]],
+             best: list[dict[str, Any]], png: Path, command: str) -> str:
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True).stdout.strip()
+    lines = [
+        "# Imitation of the expert: BC over N, BC + Sobolev, DART and DAgger",
+        "",
+        f"`{command}` from the run records of `arm-rod dagger` (commands below); "
+        f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, commit {commit}. "
+        "What the learner predicts, the labeller and what failed: "
+        "[docs/imitation.md](../docs/imitation.md).",
+        "",
+        f"![curves]({png.name})",
+        "",
+        "Evaluation: each model on the task's instances of suite v2 "
+        "(`train/eval_suite_v2.json`, `J*` stored), nominal track, through the leaderboard's "
+        "`run_episode`; median = geometric median of `J / J*`, success = final gripper within "
+        "5 cm; `[lo, hi]`: 95 % stratified bootstrap over seeds x instances "
+        "(`train/metrics.py`). Target of issue 9: median <= 1.05 and success >= 95 % on "
+        "every task.",
+        "",
+        "## Best model per method, pooled over the tasks run",
+        "",
+        "| method | median J/J* | success % | episodes x seeds | models |",
+        "|---|---|---|---|---|",
+    ]
+    for b in best:
+        lines.append(f"| {label_of(b['method'])} | {fmt_ratio(b)} | {fmt_success(b)} | "
+                     f"{b['n_episodes']} x {b['n_runs']} | "
+                     f"{', '.join(f'{t}: {m}' for t, m in b['models'].items())} |")
+    lines += ["", "## Per task and model", ""]
+    for task, run in runs.items():
+        cfg = run["config"]
+        lines += [f"### {task}", "",
+                  f"Command: `{run.get('command', 'arm-rod dagger --task ' + task)}`; "
+                  f"pool {cfg['pool']} expert plans (wide search, "
+                  f"{run['expert_plan_solve_s']:.0f} s of solves, cached), MLP "
+                  f"{cfg['hidden']}, {cfg['steps']} Adam steps per fit, Sobolev weight "
+                  f"{cfg['gain_weight']}, DAgger beta_r = {cfg['beta_decay']}^r, "
+                  f"{cfg['episodes']} labelled episodes per round, seeds {cfg['seeds']}; "
+                  f"run wall time {run['wall_s']:.0f} s on a shared 2-core CPU."] + [
+                  f"Variant `{v['tag']}`: `{variant_command(task, v['config'])}` "
+                  f"({v['wall_s']:.0f} s)." for v in run.get("variants", [])] + ["",
+                  "| model | median J/J* | success % | expert plans | expert labels | "
+                  "transitions | refused | train wall s |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for r in [r for r in rows if r["task"] == task]:
+            lines.append(f"| {r['model']} | {fmt_ratio(r)} | {fmt_success(r)} | "
+                         f"{r['expert_plans']} | {r['expert_labels']} | {r['transitions']} | "
+                         f"{r['refused']} | {r['train_wall_s']:.0f} |")
+        lines.append("")
+    lines += ["Columns: expert plans = `solve_expert` plans of training instances the model "
+              "saw (BC: its N demonstrations); expert labels = re-solves of the remaining "
+              "horizon from visited states (`train/labeller.py`); transitions = the "
+              "training set's size; refused = visited states the labeller refused (beyond "
+              "recovery); train wall s = the cumulative wall time of the method up to that "
+              "model (fits, labelling, evaluations), excluding the expert plans.", ""]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--runs", default="results/models/dagger",
+                        help="folder of the run records (default %(default)s)")
+    parser.add_argument("--out", default="results/imitation",
+                        help="output stem (default %(default)s)")
+    args = parser.parse_args(argv)
+    try:
+        runs = load_runs(Path(args.runs))
+    except FileNotFoundError as exc:
+        print(f"imitation_report: error: {exc}", file=sys.stderr)
+        return 2
+    rows = summarize(runs)
+    best = best_per_method(rows)
+    out = Path(args.out)
+    png = plot(rows, out.with_suffix(".png"))
+    command = "python scripts/imitation_report.py" + (
+        f" --runs {args.runs}" if args.runs != "results/models/dagger" else "") + (
+        f" --out {args.out}" if args.out != "results/imitation" else "")
+    write_text(out.with_suffix(".md"), markdown(runs, rows, best, png, command))
+    write_json(out.with_suffix(".json"), {
+        "command": command, "runs": {t: {k: v for k, v in r.items() if k != "records"}
+                                     for t, r in runs.items()},
+        "best": best, "models": [{k: v for k, v in r.items() if k not in (
+            "ratios", "success_matrix")} for r in rows]})
+    print(f"wrote {repo_path(out.with_suffix('.md'))}, .json, .png")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
