@@ -58,7 +58,9 @@ per try (as the straight-segment placement had), some 50 us, nothing from the ex
   (:data:`FRACTION`), bulge :data:`BULGE_COEF`. Draws: ``u``, then ``r``.
 
 ``results/obstacle_relevance.md`` measures how often the barrier-free optimum enters the
-obstacle and how much the obstacle raises ``J*``.
+obstacle and how much the obstacle raises ``J*``: with ``"approach"`` on 100 instances of a
+seed the fit did not see, it enters 89 % (the misses are targets above the shoulder whose
+optimum passes it on the left) and the median ``J*`` increase is 35 %.
 """
 
 from __future__ import annotations
