@@ -252,10 +252,16 @@ class Task:
         return np.sqrt((d * d).sum(-1)) - r
 
     def goal(self) -> np.ndarray:
-        """Goal vector for goal-conditioned observations: ``[e_x, e_y, v_x, v_y, c_x, c_y, r]``.
+        """Goal vector for goal-conditioned observations (:data:`GOAL_DIM` values).
 
-        Absent parts are zero (no velocity target, no obstacle).
+        Point tasks: ``[e_x, e_y, v_x, v_y, c_x, c_y, r]`` (gripper target, target gripper
+        velocity, obstacle; absent parts are zero). ``reach_state``, whose target is a whole
+        state (4.14): ``[theta_final (3), dtheta_final (3), 0]``; its target torques are not
+        in the goal (:func:`sample_task` draws them zero; a task with non-zero ones is not
+        fully observed by a goal observation, docs/tasks.md#the-environments-reward).
         """
+        if self.name == "reach_state":
+            return np.array([*self.target_state[:6], 0.0], dtype=np.float64)
         v = self.target_velocity or (0.0, 0.0)
         o = self.obstacle or (0.0, 0.0, 0.0)
         return np.array([*self.target_point, *v, *o], dtype=np.float64)

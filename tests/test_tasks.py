@@ -308,6 +308,17 @@ def test_distance_speed_and_clearance():
     np.testing.assert_array_equal(ob.goal(), [1.6, 1.2, 0.0, 0.0, 2.0, 0.0, 0.5])
 
 
+def test_reach_state_goal_identifies_the_target_state() -> None:
+    """Two reach_state instances differing only in the target rates (the gripper target is
+    the same) have different goals: the goal observation tells them apart."""
+    xf = np.array([-0.5, 1.1, 1.4, -5.0, -5.0, -5.0, 0, 0, 0])
+    a = make_task("reach_state", target_state=xf)
+    b = make_task("reach_state", target_state=xf + np.r_[0, 0, 0, 0.5, -0.5, 0.2, 0, 0, 0])
+    assert a.target_point == b.target_point
+    np.testing.assert_array_equal(a.goal(), [*xf[:6], 0.0])
+    assert not np.array_equal(a.goal(), b.goal()) and len(a.goal()) == tasks.GOAL_DIM
+
+
 def test_random_targets_scale_with_the_arm() -> None:
     small = ArmParams(lengths=(0.3, 0.3, 0.3))
     rng = np.random.default_rng(0)
