@@ -65,25 +65,38 @@ def model_key(rec: dict[str, Any]) -> str:
     return f"{rec['method']}-r{rec['round']}"
 
 
-def load_runs(folder: Path) -> dict[str, dict[str, Any]]:
-    """The run record of every task found in ``folder`` (``<task>.json``)."""
-    runs = {}
-    for task in TASK_NAMES:
-        path = folder / f"{task}.json"
-        if path.is_file():
-            runs[task] = json.loads(path.read_text())
-            # variants (``--tag``): their records join the task's, with their own methods
-            runs[task]["variants"] = []
+def load_runs(folders: list[Path]) -> dict[str, dict[str, Any]]:
+    """The run record of every task found in ``folders`` (``<task>.json``, and variants
+    ``<task>-<tag>.json``); a task's records from several folders (other seeds) are merged,
+    a (model, seed) pair kept once."""
+    runs: dict[str, dict[str, Any]] = {}
+    for folder in folders:
+        for task in TASK_NAMES:
+            path = folder / f"{task}.json"
+            if not path.is_file():
+                continue
+            run = json.loads(path.read_text())
+            records = run["records"]
+            # variants (``--tag``): their records join the task's, with their own methods;
+            # a variant's initial BC(+Sobolev) model is the main run's: not repeated
+            variants = []
             for extra in sorted(folder.glob(f"{task}-*.json")):
                 var = json.loads(extra.read_text())
-                # a variant's initial BC(+Sobolev) model is the main run's: not repeated
-                runs[task]["records"] += [r for r in var["records"]
-                                          if r["method"].split("-")[0] not in ("bc", "bcs")]
-                runs[task]["variants"].append({"tag": var["config"]["tag"],
-                                               "config": var["config"],
-                                               "wall_s": var["wall_s"]})
+                records += [r for r in var["records"]
+                            if r["method"].split("-")[0] not in ("bc", "bcs")]
+                variants.append({"tag": var["config"]["tag"], "config": var["config"],
+                                 "wall_s": var["wall_s"]})
+            if task not in runs:
+                runs[task] = {**run, "records": [], "variants": [], "more_runs": []}
+            else:
+                runs[task]["more_runs"].append({"config": run["config"],
+                                                "wall_s": run["wall_s"]})
+            seen = {(model_key(r), r["seed"]) for r in runs[task]["records"]}
+            runs[task]["records"] += [r for r in records
+                                      if (model_key(r), r["seed"]) not in seen]
+            runs[task]["variants"] += variants
     if not runs:
-        raise FileNotFoundError(f"no run record <task>.json in {folder}")
+        raise FileNotFoundError(f"no run record <task>.json in {[str(f) for f in folders]}")
     return runs
 
 
@@ -204,30 +217,43 @@ def plot(rows: list[dict[str, Any]], path: Path) -> Path:
                 bx.set_ylabel("success %")
             ax.grid(True, which="both", alpha=0.3)
             bx.grid(True, alpha=0.3)
-        axes[0, 0].legend(fontsize=8, loc="lower left")
+        handles: dict[str, Any] = {}
+        for ax in axes[0]:
+            for h, lab in zip(*ax.get_legend_handles_labels()):
+                handles.setdefault(lab, h)
+        fig.legend(list(handles.values()), list(handles), loc="lower center",
+                   ncol=len(handles), fontsize=9, frameon=False)
         fig.suptitle("Imitation of the iLQR expert on suite v2 (nominal track): median "
                      "J/J* and success, 95 % bootstrap bands; dashed: the issue's targets",
                      fontsize=10)
-        fig.tight_layout()
+        fig.tight_layout(rect=(0, 0.05, 1, 1))
         return save_figure(fig, path)
     finally:
         plt.close(fig)
 
 
-def variant_command(task: str, cfg: dict[str, Any]) -> str:
-    """The command line of a variant run from its config (the flags that differ)."""
+def run_command(task: str, cfg: dict[str, Any]) -> str:
+    """The ``arm-rod dagger`` command line of a run, from its recorded config (the flags
+    whose values differ from the defaults of :class:`arm_env.train.dagger.ImitationConfig`)."""
+    import dataclasses
+
+    from arm_env.train.dagger import ImitationConfig
+
+    base = json.loads(json.dumps(dataclasses.asdict(ImitationConfig()),
+                                 default=lambda o: list(o)))
     flags = [f"--task {task}"]
-    base = {"methods": ["bc", "bcs", "dart", "dagger"], "seeds": [0, 1], "pool": 200,
-            "rounds": 4, "episodes": 50, "refuse_factor": 100.0, "init_demos": 200}
-    for key in ("methods", "seeds", "pool", "init_demos", "rounds", "episodes",
-                "refuse_factor"):
-        if cfg.get(key) != base[key]:
+    for key in ("methods", "demos", "sobolev_demos", "seeds", "pool", "init_demos", "rounds",
+                "dart_rounds", "episodes", "beta_decay", "dart_scale", "gain_weight",
+                "hidden", "steps", "batch_size", "lr", "max_iter", "refuse_factor"):
+        if key in cfg and cfg[key] != base.get(key):
             v = cfg[key]
             flags.append(f"--{key.replace('_', '-')} "
                          + (" ".join(map(str, v)) if isinstance(v, list) else f"{v:g}"
                             if isinstance(v, float) else str(v)))
     flags += [f"--{k.replace('_', '-')}" for k in ("expert_norm", "grow_steps") if cfg.get(k)]
-    return "arm-rod dagger " + " ".join(flags) + f" --tag {cfg['tag']}"
+    if cfg.get("tag"):
+        flags.append(f"--tag {cfg['tag']}")
+    return "arm-rod dagger " + " ".join(flags)
 
 
 def markdown(runs: dict[str, dict[str, Any]], rows: list[dict[str, Any]],
@@ -253,6 +279,11 @@ def markdown(runs: dict[str, dict[str, Any]], rows: list[dict[str, Any]],
         "",
         "## Best model per method, pooled over the tasks run",
         "",
+        "Per method and task the model (round or N) with the lowest median, chosen on these "
+        "very instances (so optimistic), pooled over the tasks where the method ran "
+        "(stratified bootstrap, strata = tasks); the tasks differ between rows, so compare "
+        "rows per task below.",
+        "",
         "| method | median J/J* | success % | episodes x seeds | models |",
         "|---|---|---|---|---|",
     ]
@@ -264,15 +295,18 @@ def markdown(runs: dict[str, dict[str, Any]], rows: list[dict[str, Any]],
     for task, run in runs.items():
         cfg = run["config"]
         lines += [f"### {task}", "",
-                  f"Command: `{run.get('command', 'arm-rod dagger --task ' + task)}`; "
+                  f"Command: `{run_command(task, cfg)}`; "
                   f"pool {cfg['pool']} expert plans (wide search, "
                   f"{run['expert_plan_solve_s']:.0f} s of solves, cached), MLP "
                   f"{cfg['hidden']}, {cfg['steps']} Adam steps per fit, Sobolev weight "
                   f"{cfg['gain_weight']}, DAgger beta_r = {cfg['beta_decay']}^r, "
                   f"{cfg['episodes']} labelled episodes per round, seeds {cfg['seeds']}; "
                   f"run wall time {run['wall_s']:.0f} s on a shared 2-core CPU."] + [
-                  f"Variant `{v['tag']}`: `{variant_command(task, v['config'])}` "
-                  f"({v['wall_s']:.0f} s)." for v in run.get("variants", [])] + ["",
+                  f"Variant `{v['tag']}`: `{run_command(task, v['config'])}` "
+                  f"({v['wall_s']:.0f} s)." for v in run.get("variants", [])] + [
+                  f"More runs (merged): `{run_command(task, m['config'])} --out ...` "
+                  f"({m['wall_s']:.0f} s)."
+                  for m in run.get("more_runs", [])] + ["",
                   "| model | median J/J* | success % | expert plans | expert labels | "
                   "transitions | refused | train wall s |",
                   "|---|---|---|---|---|---|---|---|"]
@@ -293,13 +327,13 @@ def markdown(runs: dict[str, dict[str, Any]], rows: list[dict[str, Any]],
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--runs", default="results/models/dagger",
-                        help="folder of the run records (default %(default)s)")
+    parser.add_argument("--runs", nargs="+", default=["results/models/dagger"],
+                        help="folders of the run records, merged (default %(default)s)")
     parser.add_argument("--out", default="results/imitation",
                         help="output stem (default %(default)s)")
     args = parser.parse_args(argv)
     try:
-        runs = load_runs(Path(args.runs))
+        runs = load_runs([Path(f) for f in args.runs])
     except FileNotFoundError as exc:
         print(f"imitation_report: error: {exc}", file=sys.stderr)
         return 2
@@ -308,7 +342,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     png = plot(rows, out.with_suffix(".png"))
     command = "python scripts/imitation_report.py" + (
-        f" --runs {args.runs}" if args.runs != "results/models/dagger" else "") + (
+        f" --runs {' '.join(args.runs)}" if args.runs != ["results/models/dagger"] else "") + (
         f" --out {args.out}" if args.out != "results/imitation" else "")
     write_text(out.with_suffix(".md"), markdown(runs, rows, best, png, command))
     write_json(out.with_suffix(".json"), {

@@ -15,12 +15,28 @@ if [[ "${1:-}" == "--quick" ]]; then
 fi
 # reach_point: the full comparison (200 plans, BC curve N = 10, 50, 200, 4 DAgger rounds)
 $PY -m arm_env.train.dagger --task reach_point --seeds 0 --no-progress
-# the other tasks: 100 plans, N = 10, 50, 100, 2 DAgger rounds, 1 DART iteration
-for task in obstacle reach_speed obstacle_less; do
+# reach_point, DAgger variant "capped": refuse states beyond 5 J*, standardize with the
+# plans' moments, fit budget growing with the aggregate
+$PY -m arm_env.train.dagger --task reach_point --seeds 0 --methods dagger --rounds 3 \
+  --refuse-factor 5 --expert-norm --grow-steps --tag capped --no-progress
+# reach_point, a second seed of BC and BC + Sobolev (merged into the report)
+$PY -m arm_env.train.dagger --task reach_point --seeds 1 --methods bc bcs \
+  --out results/models/dagger/seed1 --no-progress
+# reach_point, BC + Sobolev on 400 plans (200 more expert plans; merged into the report)
+$PY -m arm_env.train.dagger --task reach_point --seeds 0 --pool 400 --demos 400 \
+  --methods bcs --out results/models/dagger/n400 --no-progress
+# obstacle: 100 plans, N = 10, 50, 100, 2 DAgger rounds, 1 DART iteration
+$PY -m arm_env.train.dagger --task obstacle --seeds 0 --pool 100 --demos 10 50 100 \
+  --init-demos 100 --rounds 2 --dart-rounds 1 --no-progress
+# reach_speed, obstacle_less (the CPU left): BC N = 10, 50, 100, BC + Sobolev N = 50, 100,
+# 1 DAgger round
+for task in reach_speed obstacle_less; do
   $PY -m arm_env.train.dagger --task "$task" --seeds 0 --pool 100 --demos 10 50 100 \
-    --init-demos 100 --rounds 2 --dart-rounds 1 --no-progress
+    --sobolev-demos 50 100 --methods bc bcs dagger --init-demos 100 --rounds 1 --no-progress
 done
-# reach_state: its goal observation lacks the target state's velocities (docs/imitation.md)
+# reach_state: its goal observation hides part of the target (docs/imitation.md)
 $PY -m arm_env.train.dagger --task reach_state --seeds 0 --pool 50 --demos 10 50 \
-  --init-demos 50 --rounds 1 --dart-rounds 1 --episodes 25 --no-progress
-$PY scripts/imitation_report.py
+  --sobolev-demos 50 --init-demos 50 --methods bc bcs --no-progress
+$PY scripts/imitation_observability.py
+$PY scripts/imitation_report.py --runs results/models/dagger results/models/dagger/seed1 \
+  results/models/dagger/n400

@@ -75,6 +75,7 @@ class ImitationConfig:
         task: task name (:data:`arm_env.tasks.TASK_NAMES`).
         methods: which of :data:`METHODS` to run.
         demos: the BC curve's numbers of demonstrations (expert plans) per task.
+        sobolev_demos: those of the BC + Sobolev curve (``None``: ``demos``).
         pool: training instances with an expert plan (>= every count used).
         seeds: training seeds (network initialization, minibatches, the demonstrations'
             subset: seed ``s`` of BC-``N`` takes plans ``s N .. s N + N - 1`` mod ``pool``).
@@ -110,6 +111,7 @@ class ImitationConfig:
     task: str = "reach_point"
     methods: tuple[str, ...] = METHODS
     demos: tuple[int, ...] = (10, 50, 200)
+    sobolev_demos: tuple[int, ...] | None = None
     pool: int = 200
     seeds: tuple[int, ...] = (0, 1)
     init_demos: int = 200
@@ -165,6 +167,8 @@ class ImitationConfig:
             raise ValueError("demos must list at least one number of demonstrations")
         for n in self.demos:
             integer("demos", n, 1, self.pool)
+        for n in self.sobolev_demos or ():
+            integer("sobolev_demos", n, 1, self.pool)
         if not self.seeds:
             raise ValueError("seeds must list at least one seed")
         for s in self.seeds:
@@ -542,7 +546,7 @@ class _Run:
             self._bc(seed, n, sobolev=False)
 
     def bcs(self, seed: int) -> None:
-        for n in self.cfg.demos:
+        for n in self.cfg.sobolev_demos or self.cfg.demos:
             self._bc(seed, n, sobolev=True)
 
     def _episode_plan(self, seed: int, rnd: int, e: int) -> int:
@@ -667,6 +671,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         help=f"learners to run (default {' '.join(METHODS)})")
     parser.add_argument("--demos", type=int_arg(1), nargs="+", default=None, metavar="N",
                         help=f"BC curve: demonstrations per task (default {d.demos})")
+    parser.add_argument("--sobolev-demos", type=int_arg(1), nargs="+", default=None,
+                        metavar="N", help="BC + Sobolev curve's demonstrations (default: "
+                                          "--demos)")
     parser.add_argument("--pool", type=int_arg(1), default=None,
                         help=f"training instances with expert plans (default {d.pool})")
     parser.add_argument("--seeds", type=int_arg(0), nargs="+", default=None,
@@ -716,11 +723,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     return parser
 
 
-_FIELDS = ("methods", "demos", "pool", "seeds", "init_demos", "rounds", "dart_rounds",
-           "episodes",
-           "beta_decay", "dart_scale", "gain_weight", "hidden", "steps", "batch_size", "lr",
-           "max_iter", "refuse_factor", "expert_norm", "grow_steps",
-           "tag", "eval_episodes", "out", "cache")
+_FIELDS = ("methods", "demos", "sobolev_demos", "pool", "seeds", "init_demos", "rounds",
+           "dart_rounds", "episodes", "beta_decay", "dart_scale", "gain_weight", "hidden",
+           "steps", "batch_size", "lr", "max_iter", "refuse_factor", "expert_norm",
+           "grow_steps", "tag", "eval_episodes", "out", "cache")
 
 
 def config_from_args(args: argparse.Namespace) -> ImitationConfig:
