@@ -48,20 +48,24 @@ def positive_float(text: str) -> float:
     return value
 
 
-def time_reference(env_id: str, steps: int) -> float:
-    """Steps/s of PPO with SB3's defaults on ``gym.make(env_id)``."""
+def time_reference(env_id: str, steps: int) -> tuple[float, float]:
+    """Steps per wall second and per CPU second of PPO with SB3's defaults on
+    ``gym.make(env_id)``."""
     import gymnasium as gym
     from stable_baselines3 import PPO
 
     model = PPO("MlpPolicy", gym.make(env_id), seed=0, device="cpu")
     model.learn(total_timesteps=256)  # warm-up: imports, first rollout buffers
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=steps, reset_num_timesteps=False)
-    return (model.num_timesteps - 256) / (time.perf_counter() - t0)
+    n = model.num_timesteps - 256
+    return n / (time.perf_counter() - t0), n / (time.process_time() - c0)
 
 
-def time_variant(algo: str, env_id: str, overrides: dict[str, Any], steps: int) -> float:
-    """Steps/s of ``algo`` built from its hyperparameter file with ``overrides``."""
+def time_variant(algo: str, env_id: str, overrides: dict[str, Any], steps: int
+                 ) -> tuple[float, float]:
+    """Steps per wall second and per CPU second of ``algo`` built from its hyperparameter
+    file with ``overrides``."""
     from arm_env.train.zoo import build_model, load_hyperparams
 
     hp = load_hyperparams(algo, env_id)
@@ -70,11 +74,12 @@ def time_variant(algo: str, env_id: str, overrides: dict[str, Any], steps: int) 
     model, venv = build_model(algo, env_id, hp, seed=0, overrides={**extra, **overrides})
     model.learn(total_timesteps=warm)
     start = model.num_timesteps
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=steps, reset_num_timesteps=False)
-    rate = (model.num_timesteps - start) / (time.perf_counter() - t0)
+    n = model.num_timesteps - start
+    rates = n / (time.perf_counter() - t0), n / (time.process_time() - c0)
     venv.close()
-    return rate
+    return rates
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -98,32 +103,37 @@ def main(argv: list[str] | None = None) -> int:
     scale = args.steps
     ref_steps = max(2048, int(REFERENCE_STEPS * scale))
     refs = [time_reference(args.env_id, ref_steps)]
-    print(f"reference PPO defaults: {refs[0]:.0f} steps/s", flush=True)
+    print(f"reference PPO defaults: {refs[0][0]:.0f} steps/s, {refs[0][1]:.0f} per CPU-s",
+          flush=True)
     rows = []
     for name, algo, overrides, steps in VARIANTS:
-        rate = time_variant(algo, args.env_id, overrides, max(64, int(steps * scale)))
-        rows.append((name, rate))
-        print(f"{name}: {rate:.0f} steps/s ({rate / refs[0]:.3f} x reference)", flush=True)
+        wall, cpu = time_variant(algo, args.env_id, overrides, max(64, int(steps * scale)))
+        rows.append((name, wall, cpu))
+        print(f"{name}: {wall:.0f} steps/s, {cpu:.0f} per CPU-s ({cpu / refs[0][1]:.3f} x "
+              f"reference)", flush=True)
     refs.append(time_reference(args.env_id, ref_steps))
-    ref = sum(refs) / len(refs)
+    ref = sum(r[0] for r in refs) / len(refs)
+    ref_cpu = sum(r[1] for r in refs) / len(refs)
     opts = f" --steps {scale}" if scale != 1 else ""
     lines = [
         "# RL training throughput",
         "",
         f"- command: `python benchmarks/rl_throughput.py{opts}` (commit {git_commit()})",
         f"- machine: {machine()}; torch 1 thread; the machine was shared with other jobs, so "
-        "the steps/s are lower bounds and the ratios (same process, reference timed before and "
-        "after) are the comparable numbers",
+        "the steps per wall second are lower bounds; steps per CPU second (the process's own "
+        "CPU time) and their ratios to the reference (same process, timed before and after) "
+        "are the comparable numbers",
         f"- env: `{args.env_id}`; learners built from `train/hyperparams/<algo>.yml` as "
         "`arm-rod grid` builds them; off-policy learners timed while updating",
         f"- reference: PPO with SB3's defaults on `gym.make(id)`, {ref_steps} steps: "
-        f"{refs[0]:.0f} steps/s before, {refs[1]:.0f} after",
+        f"{refs[0][1]:.0f} steps per CPU-s before, {refs[1][1]:.0f} after",
         "",
-        "| learner | steps/s | vs reference |",
-        "|---|---|---|",
-        f"| PPO SB3 defaults (reference) | {ref:.0f} | 1 |",
+        "| learner | steps / wall s | steps / CPU s | CPU rate vs reference |",
+        "|---|---|---|---|",
+        f"| PPO SB3 defaults (reference) | {ref:.0f} | {ref_cpu:.0f} | 1 |",
     ]
-    lines += [f"| {name} | {rate:.0f} | {rate / ref:.3f} |" for name, rate in rows]
+    lines += [f"| {name} | {wall:.0f} | {cpu:.0f} | {cpu / ref_cpu:.3f} |"
+              for name, wall, cpu in rows]
     write_text(args.out, "\n".join(lines) + "\n")
     print(f"wrote {args.out}")
     return 0

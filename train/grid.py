@@ -581,12 +581,18 @@ def plot_curves(agg: dict[tuple[str, str], dict[str, Any]], path: Path,
     order = list(RL_IDS.values())
     ids = sorted({k[0] for k in agg}, key=lambda i: (order.index(i) if i in order else 99, i))
     ids = ids or ["(no finished jobs)"]
-    fig, axes = plt.subplots(2, len(ids), figsize=(max(6.5, 5.0 * len(ids)), 6.8),
+    cols = min(3, len(ids))
+    rows = math.ceil(len(ids) / cols)
+    fig, axes = plt.subplots(2 * rows, cols, figsize=(max(6.5, 5.0 * cols), 6.4 * rows),
                              squeeze=False)
+    for idx in range(len(ids), rows * cols):
+        axes[2 * (idx // cols), idx % cols].axis("off")
+        axes[2 * (idx // cols) + 1, idx % cols].axis("off")
     colors = {"ppo": "tab:blue", "sac": "tab:orange", "td3": "tab:green", "tqc": "tab:purple"}
     kfmt = FuncFormatter(lambda v, _pos: f"{v / 1000:g}k")
-    for col, env_id in enumerate(ids):
-        top, bottom = axes[0, col], axes[1, col]
+    for idx, env_id in enumerate(ids):
+        row, col = 2 * (idx // cols), idx % cols
+        top, bottom = axes[row, col], axes[row + 1, col]
         for (eid, algo), g in sorted(agg.items()):
             if eid != env_id or not g["points"]:
                 continue
