@@ -78,12 +78,15 @@ def load_runs(folders: list[Path]) -> dict[str, dict[str, Any]]:
             run = json.loads(path.read_text())
             records = run["records"]
             # variants (``--tag``): their records join the task's, with their own methods;
-            # a variant's initial BC(+Sobolev) model is the main run's: not repeated
+            # a variant's initial BC(+Sobolev) model is the main run's: not repeated unless
+            # the variant asked for it
             variants = []
             for extra in sorted(folder.glob(f"{task}-*.json")):
                 var = json.loads(extra.read_text())
+                asked = var["config"]["methods"]
                 records += [r for r in var["records"]
-                            if r["method"].split("-")[0] not in ("bc", "bcs")]
+                            if r["method"].split("-")[0] not in ("bc", "bcs")
+                            or r["method"].split("-")[0] in asked]
                 variants.append({"tag": var["config"]["tag"], "config": var["config"],
                                  "wall_s": var["wall_s"]})
             if task not in runs:
@@ -320,7 +323,11 @@ def markdown(runs: dict[str, dict[str, Any]], rows: list[dict[str, Any]],
               "horizon from visited states (`train/labeller.py`); transitions = the "
               "training set's size; refused = visited states the labeller refused (beyond "
               "recovery); train wall s = the cumulative wall time of the method up to that "
-              "model (fits, labelling, evaluations), excluding the expert plans.", ""]
+              "model (fits, labelling, evaluations), excluding the expert plans, under a "
+              "varying machine load. Model files: `results/models/dagger/<task>/<model>-s"
+              "<seed>.pt` (BC format: `arm-rod leaderboard --policy NAME@TASK=FILE`); the "
+              "best of each method per task are committed, the commands regenerate the "
+              "others.", ""]
     return "\n".join(lines)
 
 

@@ -25,6 +25,19 @@ $PY -m arm_env.train.dagger --task reach_point --seeds 1 --methods bc bcs \
 # reach_point, BC + Sobolev on 400 plans (200 more expert plans; merged into the report)
 $PY -m arm_env.train.dagger --task reach_point --seeds 0 --pool 400 --demos 400 \
   --methods bcs --out results/models/dagger/n400 --no-progress
+# reach_point, BC + Sobolev with a 10 000-step fit (variant "long")
+$PY -m arm_env.train.dagger --task reach_point --seeds 0 --methods bcs --demos 200 \
+  --steps 10000 --tag long --no-progress
+# 10 000-step fits: DART and DAgger on reach_point (variant "dlong"), BC + Sobolev on the
+# other tasks (variant "long"), and 30 000 steps on reach_point (variant "long30")
+D="$PY -m arm_env.train.dagger --seeds 0 --steps 10000 --no-progress"
+$D --task reach_point --methods dart dagger --rounds 2 --dart-rounds 1 --tag dlong
+for task in obstacle obstacle_less reach_speed; do
+  $D --task $task --pool 100 --init-demos 100 --methods bcs --demos 100 --tag long
+done
+$D --task reach_state --pool 50 --init-demos 50 --methods bcs --demos 50 --tag long
+$PY -m arm_env.train.dagger --seeds 0 --steps 30000 --no-progress --task reach_point \
+  --methods bcs --demos 200 --tag long30
 # obstacle: 100 plans, N = 10, 50, 100, 2 DAgger rounds, 1 DART iteration
 $PY -m arm_env.train.dagger --task obstacle --seeds 0 --pool 100 --demos 10 50 100 \
   --init-demos 100 --rounds 2 --dart-rounds 1 --no-progress
