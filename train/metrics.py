@@ -431,7 +431,7 @@ def plot_performance_profiles(profiles: Mapping[str, ArrayLike], path: str | os.
     palette = list(colors) if colors is not None else [
         "#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000",
         "#F0E442"]
-    styles = ("-", "--", "-.", ":")
+    styles = ("-", "--", "-.", ":")  # shifted after each pass of the palette: no pair repeats
     # One extra threshold a little left of the axis start, so that a jump at the first tau
     # (near-optimal policies jump at tau = 1) is drawn off the axis spine.
     left = float(t.min()) / 10 ** 0.06
@@ -446,7 +446,7 @@ def plot_performance_profiles(profiles: Mapping[str, ArrayLike], path: str | os.
             color = palette[i % len(palette)]
             label = f"{name} ({r.shape[0]}\u00d7{r.shape[1]})"
             ax.step(t_plot, prof, where="post", color=color, linewidth=2.0,
-                    linestyle=styles[i % len(styles)], label=label)
+                    linestyle=styles[(i + i // len(palette)) % len(styles)], label=label)
             ax.fill_between(t_plot, lo, hi, step="post", color=color, alpha=0.15, linewidth=0)
         ax.set_xscale("log")
         ax.set_xlim(left, float(t.max()))
