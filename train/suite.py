@@ -16,8 +16,9 @@ and read back with :meth:`~arm_env.tasks.Task.from_dict`.
   references stored beside it (:func:`add_references`): ``optimal_cost`` (``J*``, the wide
   multi-start expert :func:`arm_env.baselines.expert.solve_expert` at the suite's ``dt``,
   checked against IPOPT and L-BFGS on every instance by ``scripts/verify_expert_search.py
-  --suite``) and ``zero_cost`` (``J`` of the zero policy on the same instance and reset
-  seed).
+  --suite``; where any method found a lower ``J`` (5 of 100), that one, with
+  ``optimal_source`` and ``expert_cost``) and ``zero_cost`` (``J`` of the zero policy on the
+  same instance and reset seed).
 
 **Seeds disjoint from training.** The suite's base seeds (:data:`SUITE_SEEDS`, 20 240 601 and
 20 261 215) lie far above every base seed training uses: demonstrations reset episode ``i``
