@@ -38,7 +38,6 @@ import argparse
 import dataclasses
 import json
 import math
-import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -755,8 +754,9 @@ def run_from_args(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m arm_env.train.dagger [options]``."""
-    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    """``python -m arm_env.train.dagger [options]`` (one numba and torch thread: ``run``
+    calls :func:`arm_env.train.common.limit_threads`; the ``NUMBA_NUM_THREADS`` variable is
+    not set in a running process, where numba refuses a change of it)."""
     return script_main("arm-rod dagger", __doc__, add_arguments, run_from_args, argv)
 
 
