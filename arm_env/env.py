@@ -41,6 +41,7 @@ from arm_env.tasks import (
     GOAL_DIM,
     OBSTACLE_BOUND,
     PRESETS,
+    STATE_BOUND,
     TASK_NAMES,
     Task,
     check_task,
@@ -65,7 +66,9 @@ ACTION_BOUND_MAX = 1e9  # N m / s
 DIVERGENCE_LIMIT_MAX = DIVERGENCE_LIMIT  # the model's; every state the env can be in is an
 # admissible start (tasks.STATE_BOUND)
 DIVERGENCE_PENALTY_MAX = 1e12
-GOAL_BOUND = OBSTACLE_BOUND  # |goal_i| <= 1e4 (targets, velocities, obstacles; arm_env.tasks)
+# |goal_i|: point targets, velocities and obstacles lie within 1e4, a reach_state goal (its
+# target angles and rates) within the state's 1e8 (arm_env.tasks)
+GOAL_BOUND = max(OBSTACLE_BOUND, STATE_BOUND)
 
 # keyword arguments of make_task that describe the task's geometry (not its weights)
 _GEOMETRY_KEYS = ("x_start", "target", "target_state", "target_velocity", "obstacle")
@@ -171,7 +174,7 @@ class EnvConfig:
         """``Box`` of the state (``|x_i| <= divergence_limit``), then phase and goal if asked."""
         lim = self.divergence_limit
         low, high = np.full(STATE_DIM, -lim), np.full(STATE_DIM, lim)
-        if self.observation == "goal":  # goals lie within +-1e4 (arm_env.tasks' ranges)
+        if self.observation == "goal":  # goals lie within +-GOAL_BOUND (arm_env.tasks' ranges)
             glim = max(lim, GOAL_BOUND)
             low = np.concatenate([low, [0.0], np.full(GOAL_DIM, -glim)])
             high = np.concatenate([high, [1.0], np.full(GOAL_DIM, glim)])

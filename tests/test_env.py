@@ -316,3 +316,15 @@ def test_episode_cost_is_minus_the_return() -> None:
         if k == 99:
             assert (term | trunc).all()
     venv.close()
+
+
+def test_reach_state_goal_within_the_observation_space() -> None:
+    """A reach_state goal holds the target rates, which may be as large as any state entry
+    (1e8): the goal observation's bounds cover them (found by hypothesis)."""
+    xf = np.zeros(9)
+    xf[3:6] = [1e8, -1e8, 5.0]
+    env = ArmHoldingRodEnv(task=make_task("reach_state", target_state=xf,
+                                          x_start=np.zeros(9)),
+                           observation="goal", divergence_limit=1e-3)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
