@@ -338,9 +338,10 @@ class ArmHoldingRodEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ``observation="goal"``: 17 values, the state, then the time phase ``k / N`` in ``[0, 1]``,
     then ``Task.goal()`` = ``[e_x, e_y, v_x, v_y, c_x, c_y, r]`` (gripper target [m], target
-    gripper velocity [m/s], obstacle centre and radius [m]; absent parts are 0; bounds
-    ``+-divergence_limit``); for ``reach_state`` ``[theta_final, dtheta_final, 0]`` (the
-    target angles [rad] and rates [rad/s]: its target is a state, not a point). With a fixed
+    gripper velocity [m/s], obstacle centre and radius [m]; absent parts are 0; the goal's
+    bounds ``+-max(divergence_limit, 1e8)``); for ``reach_state``
+    ``[theta_final, dtheta_final, 0]`` (the target angles [rad] and rates [rad/s]: its target
+    is a state, not a point). With a fixed
     horizon and varying goals (``random_task=True``) this is the Markov observation.
 
     ## Rewards
