@@ -206,5 +206,21 @@ def test_cli_errors(tmp_path, capsys) -> None:
     assert lb.main(["--generate-suite", "--suite", str(suite_mod.SUITE_PATH)]) == 2
     assert lb.main(["--quick", "--no-train", "--policy", "oops", "--out", str(tmp_path),
                     "--no-progress"]) == 2
-    assert "NAME=SPEC" in capsys.readouterr().err
+    assert "NAME=MODEL" in capsys.readouterr().err
     assert sys.modules["arm_env.train.leaderboard"] is lb
+
+
+def test_store_lower_optimum_only_lowers() -> None:
+    """A J* is replaced only by a lower J (beyond the tolerance); the expert's J is kept once,
+    and a later, higher or equal J (a rerun of a check) changes nothing."""
+    suite = {"episodes": [{"id": "a", "optimal_cost": 10.0, "optimal_source": "expert"},
+                          {"id": "b", "optimal_cost": 5.0, "optimal_source": "expert"}]}
+    assert suite_mod.store_lower_optimum(suite, {"a": (9.0, "ipopt:x"),
+                                                 "b": (5.0 - 1e-7, "lbfgs:y")}) == ["a"]
+    a, b = suite["episodes"]
+    assert (a["optimal_cost"], a["optimal_source"], a["expert_cost"]) == (9.0, "ipopt:x", 10.0)
+    assert b == {"id": "b", "optimal_cost": 5.0, "optimal_source": "expert"}
+    assert suite_mod.store_lower_optimum(suite, {"a": (9.5, "expert")}) == []
+    assert suite_mod.store_lower_optimum(suite, {"a": (8.0, "z"), "b": (np.nan, "w")}) == ["a"]
+    assert (a["optimal_cost"], a["optimal_source"], a["expert_cost"]) == (8.0, "z", 10.0)
+    assert "optimal_source" in suite["references"]

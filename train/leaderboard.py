@@ -12,7 +12,7 @@
    ``ilqr-open`` / ``ilqr-closed`` / ``ilqr-receding`` (:class:`arm_env.baselines.policy.
    ILQRPolicy`), ``bc-N`` (behaviour cloning from ``N`` expert demonstrations per task,
    trained here unless given) and ``ppo`` (trained here with ``ppo.yaml`` unless given).
-   ``--policy NAME=SPEC`` adds a row; SPEC is one of
+   ``--policy NAME=MODEL`` adds a row; MODEL is one of
 
    * ``path.pt``: a BC model of :mod:`arm_env.train.bc` (tensors only; loading it runs no
      code, and a file holding anything else is refused);
@@ -224,7 +224,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                              "and, unless $MINARI_DATASETS_PATH is set, the demonstration "
                              "datasets. Models found there are reused: the PPO rows' SB3 "
                              "models run code when loaded, so use a WORK only you write to")
-    parser.add_argument("--policy", action="append", default=[], metavar="NAME[@TASK]=SPEC",
+    parser.add_argument("--policy", action="append", default=[], metavar="NAME[@TASK]=MODEL",
                         help="extra row (NAME@TASK: its model for one task; a NAME given k "
                              "times: k runs of the row, e.g. training seeds): a BC model "
                              "(.pt; runs no code), an SB3 model "
@@ -278,7 +278,7 @@ def _pairs(values: Sequence[str], flag: str) -> list[tuple[str, str]]:
     for spec in values:
         name, sep, value = spec.partition("=")
         if not sep or not name.strip() or not value:
-            raise ValueError(f"{flag} needs NAME={'SPEC' if flag == '--policy' else 'PATH'}, "
+            raise ValueError(f"{flag} needs NAME={'MODEL' if flag == '--policy' else 'PATH'}, "
                              f"got {spec!r}")
         out.append((name.strip(), value))
     return out
@@ -287,7 +287,7 @@ def _pairs(values: Sequence[str], flag: str) -> list[tuple[str, str]]:
 def _extra_entries(args: argparse.Namespace, taken: Sequence[str]) -> list[PolicyEntry]:
     """The ``--policy`` rows (with their ``--vecnormalize``), checked before any training.
 
-    ``NAME=SPEC`` is a row for every task; ``NAME@TASK=SPEC`` gives a row's model for one
+    ``NAME=MODEL`` is a row for every task; ``NAME@TASK=MODEL`` gives a row's model for one
     task (one row from per-task models). A ``NAME`` (or ``NAME@TASK``) given k times is k runs
     of the row (training seeds), runs 0 .. k-1 in the order given.
     """
@@ -319,7 +319,7 @@ def _extra_entries(args: argparse.Namespace, taken: Sequence[str]) -> list[Polic
     for name, by_task in specs.items():
         counts = {len(v) for v in by_task.values()}
         if None in by_task and len(by_task) > 1:
-            raise ValueError(f"--policy {name}: give either NAME=SPEC or NAME@TASK=SPEC, "
+            raise ValueError(f"--policy {name}: give either NAME=MODEL or NAME@TASK=MODEL, "
                              f"not both")
         if len(counts) > 1:
             raise ValueError(f"--policy {name}@TASK: every task needs the same number of "

@@ -142,7 +142,7 @@ def entry_from_spec(name: str, spec: str | dict[str, str],
         from arm_env.train.bc import BCPolicy
 
         if not path.exists():
-            raise ValueError(f"policy {name}: BC model file {path} not found (SPEC is a .pt BC "
+            raise ValueError(f"policy {name}: BC model file {path} not found (MODEL is a .pt BC "
                              f"model, a .zip or folder SB3 model, or an entry point "
                              f"'module:callable')")
         try:
