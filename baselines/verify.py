@@ -299,6 +299,19 @@ def run_ipopt(task: Task, params: ArmParams, controls: np.ndarray, *, max_iter: 
 
 
 # ----------------------------------------------------------------------- entry point
+def polish(task: Task, params: ArmParams, controls: np.ndarray, *, lbfgs_iter: int = 5000,
+           ipopt_iter: int = 300) -> tuple[np.ndarray, float]:
+    """Descend from ``controls`` to the local minimum of (3.5) they lie in: L-BFGS on the
+    adjoint gradient, then IPOPT from its point (if CasADi is installed). Returns the controls
+    and their ``J`` by the package's rollout and cost."""
+    import importlib.util
+
+    u, *_ = run_lbfgs(task, params, controls, max_iter=lbfgs_iter)
+    if importlib.util.find_spec("casadi") is not None:
+        u, *_ = run_ipopt(task, params, u, max_iter=ipopt_iter)
+    return u, float(cost_and_gradient(task, params, u)[0])
+
+
 def verify_controls(task: Task, params: ArmParams, controls: np.ndarray, method: str = "lbfgs",
                     cost_expert: float | None = None, **options: Any) -> VerificationResult:
     """Re-optimize (3.5) from ``controls`` with ``method``; see :func:`verify_optimality`."""

@@ -386,39 +386,19 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def store_best(path: Path, rows: Sequence[Row]) -> None:
-    """Write the best known ``J*`` of each checked episode into the suite file (atomically):
-    ``optimal_cost`` = the lowest of the expert's and the independent optimizers' ``J``,
-    ``optimal_source`` = ``"expert"`` or the run that found it, ``expert_cost`` = the
-    expert's ``J`` where it is not the best."""
+    """Store each checked episode's lowest independent ``J`` in the suite file where it is
+    below the stored ``optimal_cost`` (:func:`arm_env.train.suite.store_lower_optimum`)."""
     import json
 
     from arm_env.train.common import write_json
+    from arm_env.train.suite import store_lower_optimum
 
     suite = json.loads(path.read_text())
-    by_id = {r.label: r for r in rows}
-    changed = 0
-    for ep in suite["episodes"]:
-        r = by_id.get(ep["id"])
-        if r is None:
-            continue
-        if rel_gap(r.j_wide, r.j_indep) > IMPROVEMENT_TOL:
-            ep["expert_cost"] = float(r.j_wide)
-            ep["optimal_cost"] = float(r.j_indep)
-            ep["optimal_source"] = r.best_run.label
-            changed += 1
-        else:
-            ep.pop("expert_cost", None)
-            ep["optimal_source"] = "expert"
-    refs = suite.setdefault("references", {})
-    refs["optimal_source"] = (
-        "'expert': optimal_cost is solve_expert's J, not beaten by IPOPT or L-BFGS by more "
-        f"than {IMPROVEMENT_TOL:g} relative; otherwise the independent run that found the "
-        "lower optimal_cost, and expert_cost is the expert's J (scripts/verify_expert_search.py "
-        "--suite --store-best)")
+    changed = store_lower_optimum(suite, {r.label: (r.j_indep, r.best_run.label)
+                                          for r in rows})
     write_json(path, suite)
-    print(f"stored the best known J* of {len(by_id)} episodes in {path} ({changed} below the "
-          f"expert's)", file=sys.stderr)
-
+    print(f"checked {len(rows)} episodes of {path}: lower J* stored for {changed}",
+          file=sys.stderr)
 
 if __name__ == "__main__":
     raise SystemExit(main())

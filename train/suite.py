@@ -118,6 +118,7 @@ def add_references(suite: dict[str, Any], progress: bool = True,
         t0 = time.perf_counter()
         sol = solve_expert(task, params, cache=False)
         ep["optimal_cost"] = float(sol.cost)
+        ep["optimal_source"] = "expert"
         ep["optimal_wall_s"] = round(time.perf_counter() - t0, 2)
         ep["zero_cost"] = -float(run_episode(zero, task, ep["seed"], "nominal",
                                              suite["env"])["return"])
@@ -132,10 +133,41 @@ def add_references(suite: dict[str, Any], progress: bool = True,
                         "multi-start iLQR/DDP) at the suite's dt; checked against IPOPT and "
                         "L-BFGS on every instance by scripts/verify_expert_search.py --suite "
                         f"(results/expert_search_suite_v{suite['version']}.md)",
+        "optimal_source": OPTIMAL_SOURCE,
         "zero_cost": "J of the zero policy (no torque change) on the instance and reset seed",
         "wall_s": suite.get("references", {}).get("wall_s", 0.0)
         + (time.perf_counter() - t_all)}
     return suite
+
+
+OPTIMAL_SOURCE = (
+    "'expert': optimal_cost is solve_expert's J; otherwise the method that found a lower J "
+    "(IPOPT or L-BFGS from some start; store_lower_optimum), and expert_cost is the "
+    "expert's J")
+"""What an episode's ``optimal_source`` says (stored in ``suite["references"]``)."""
+LOWER_TOL = 1e-6
+"""Relative margin by which a ``J`` must be below the stored ``optimal_cost`` to replace it."""
+
+
+def store_lower_optimum(suite: dict[str, Any], found: dict[str, tuple[float, str]]
+                        ) -> list[str]:
+    """Lower the stored ``J*`` of the episodes in ``found`` (id -> ``(J, source)``) where
+    ``J`` is below ``optimal_cost`` by more than :data:`LOWER_TOL` relative (in place; never
+    raises one): ``optimal_cost = J``, ``optimal_source = source``, ``expert_cost`` keeps the
+    expert's. Returns the ids changed. The caller writes the file (``write_json``)."""
+    changed = []
+    for ep in suite["episodes"]:
+        if ep["id"] not in found:
+            continue
+        J, source = found[ep["id"]]
+        stored = float(ep["optimal_cost"])
+        if np.isfinite(J) and (stored - J) / stored > LOWER_TOL:
+            if ep.get("optimal_source", "expert") == "expert":
+                ep["expert_cost"] = stored
+            ep["optimal_cost"], ep["optimal_source"] = float(J), source
+            changed.append(ep["id"])
+    suite.setdefault("references", {})["optimal_source"] = OPTIMAL_SOURCE
+    return changed
 
 
 def has_references(suite: dict[str, Any]) -> bool:

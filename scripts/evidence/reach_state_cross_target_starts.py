@@ -20,14 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-from arm_env.baselines.adjoint import cost_and_gradient
 from arm_env.baselines.expert import solve_expert
-from arm_env.baselines.verify import run_ipopt, run_lbfgs
+from arm_env.baselines.verify import polish
 from arm_env.tasks import Task
 from arm_env.train import suite as suite_mod
 from arm_env.train.common import write_json
-
-TOL = 1e-6  # relative, as scripts/verify_expert_search.py
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -37,7 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     suite = json.loads(args.suite.read_text())
     params = suite_mod.suite_params(suite)
-    found = 0
+    found: dict[str, tuple[float, str]] = {}
     for ep in suite["episodes"]:
         if ep["task"]["name"] != "reach_state":
             continue
@@ -45,22 +42,16 @@ def main(argv: list[str] | None = None) -> int:
         target = np.asarray(task.target_state)
         other = task.replace(target_state=tuple(np.r_[target[:3], -5.0, -5.0, -5.0,
                                                       target[6:]]))
-        start = solve_expert(other, params, search="standard", cache=False).controls
-        u, *_ = run_lbfgs(task, params, start, max_iter=5000)
-        u, *_ = run_ipopt(task, params, u, max_iter=300)
-        J = float(cost_and_gradient(task, params, u)[0])
-        stored = float(ep["optimal_cost"])
-        lower = (stored - J) / stored > TOL
-        print(f"{ep['id']}: stored J* {stored:.10g}, from the mean-rate plan {J:.10g}"
-              + (" LOWER" if lower else ""), flush=True)
-        if lower:
-            found += 1
-            ep.setdefault("expert_cost", stored)
-            ep["optimal_cost"] = J
-            ep["optimal_source"] = "ipopt:cross-target (mean-rate plan, L-BFGS, IPOPT)"
-    if args.store and found:
+        _, J = polish(task, params, solve_expert(other, params, search="standard",
+                                                 cache=False).controls)
+        found[ep["id"]] = (J, "ipopt:cross-target (mean-rate plan, L-BFGS, IPOPT)")
+        print(f"{ep['id']}: stored J* {ep['optimal_cost']:.10g}, from the mean-rate plan "
+              f"{J:.10g}", flush=True)
+    changed = suite_mod.store_lower_optimum(suite, found)
+    print(f"lower J* on {changed}")
+    if args.store and changed:
         write_json(args.suite, suite)
-        print(f"stored {found} lower J* in {args.suite}")
+        print(f"stored them in {args.suite}")
     return 0
 
 
