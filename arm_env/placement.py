@@ -71,11 +71,13 @@ import numpy as np
 
 from arm_env.params import ArmParams
 
-PLACEMENTS = ("approach", "path")
+PLACEMENTS = ("close", "approach", "path")
 FRACTION = (0.4, 0.5)  # "path": u ~ U(FRACTION), how far along the path the centre lies
-FRACTION_MIN = 0.4  # "approach": the centre at least this far along the path
+FRACTION_MIN = 0.4  # "close", "approach": the centre at least this far along the path
 APPROACH = (1.0 / 60.0, 1.0 / 15.0)  # "approach": delta ~ U(APPROACH) * reach
-RADIUS = (1.0 / 15.0, 1.0 / 10.0)  # r ~ U(RADIUS) * reach
+RADIUS = (1.0 / 15.0, 1.0 / 10.0)  # "approach", "path": r ~ U(RADIUS) * reach
+CLOSE_APPROACH = (0.0, 1.0 / 40.0)  # "close": delta ~ U(CLOSE_APPROACH) * reach
+CLOSE_RADIUS = (1.0 / 12.0, 1.0 / 9.0)  # "close": r ~ U(CLOSE_RADIUS) * reach
 CLEARANCE = 1.0 / 30.0  # start gripper and target at least r + CLEARANCE * reach from the centre
 MAX_DRAWS = 1000
 
@@ -128,7 +130,9 @@ BULGE_COEF_WIDE = np.array([
     -8.524457e-03,  # phi th2
     -6.589587e-03,  # phi th3
 ])
-COEFS = {"approach": BULGE_COEF_WIDE, "path": BULGE_COEF}
+COEFS = {"close": BULGE_COEF_WIDE, "approach": BULGE_COEF_WIDE, "path": BULGE_COEF}
+# (radius range, delta range) of the placements that end on the approach (u from delta)
+ON_APPROACH = {"close": (CLOSE_RADIUS, CLOSE_APPROACH), "approach": (RADIUS, APPROACH)}
 
 
 
@@ -184,7 +188,7 @@ def approximate_path(params: ArmParams, x_start, target, u,
 
 def place_obstacle(params: ArmParams, x_start, target, rng: np.random.Generator,
                    max_draws: int = MAX_DRAWS,
-                   placement: str = "approach") -> tuple[float, float, float]:
+                   placement: str = "close") -> tuple[float, float, float]:
     """Draw an obstacle ``(cx, cy, r)`` on the approximate barrier-free optimal path.
 
     Args:
@@ -193,8 +197,8 @@ def place_obstacle(params: ArmParams, x_start, target, rng: np.random.Generator,
         target: gripper target ``(x, y)`` [m].
         rng: the random generator (two draws per try).
         max_draws: tries before giving up.
-        placement: ``"approach"`` (the default of :func:`arm_env.tasks.sample_task`, suite
-            v2) or ``"path"`` (an earlier fit), module docstring.
+        placement: ``"close"`` (the default of :func:`arm_env.tasks.sample_task`, suite
+            v3), ``"approach"`` (suite v2) or ``"path"`` (an earlier fit), module docstring.
 
     Raises:
         ValueError: an unknown ``placement``, or no draw in ``max_draws`` leaves the start and
@@ -215,8 +219,9 @@ def place_obstacle(params: ArmParams, x_start, target, rng: np.random.Generator,
             u = rng.uniform(*FRACTION)
             r = rng.uniform(*RADIUS) * reach
         else:
-            r = rng.uniform(*RADIUS) * reach
-            delta = rng.uniform(*APPROACH) * reach
+            radius, approach = ON_APPROACH[placement]
+            r = rng.uniform(*radius) * reach
+            delta = rng.uniform(*approach) * reach
             u = max(FRACTION_MIN, 1.0 - (r + margin + delta) / length) if length > 0 else 0.5
         w = 4.0 * u * (1.0 - u) * c
         cx, cy = s[0] + u * d[0] + w * nx, s[1] + u * d[1] + w * ny

@@ -59,7 +59,7 @@ TWIST_WEIGHT = 1e-5  # Remark 6
 TASK_NAMES = ("reach_state", "reach_point", "reach_speed", "obstacle", "obstacle_less")
 PRESETS = ("default", "thesis")
 # sample_task's obstacle placements: the default (suite v2), an earlier fit, suite v1's
-OBSTACLE_PLACEMENTS = ("approach", "path", "segment")
+OBSTACLE_PLACEMENTS = ("close", "approach", "path", "segment")
 
 # ---------------------------------------------------------------------- accepted ranges
 # Chosen so that no accepted combination can overflow float64 anywhere in the cost (3.5)
@@ -523,7 +523,7 @@ def _check_params(params: Any) -> ArmParams:
 
 # ---------------------------------------------------------------------- random tasks
 def sample_task(name: str, rng: np.random.Generator, params: ArmParams | None = None,
-                preset: str = "default", *, obstacle_placement: str = "approach",
+                preset: str = "default", *, obstacle_placement: str = "close",
                 **overrides: Any) -> Task:
     """Draw a task instance from the documented distribution (docs/tasks.md#random-tasks).
 

@@ -28,7 +28,7 @@ bulge coefficients (:data:`arm_env.placement.BULGE_COEF`) fitted to the barrier-
 saved runs.
 
 Usage: ``NUMBA_NUM_THREADS=1 python scripts/obstacle_relevance.py [--n 100] [--seed 0]
-[--out results/obstacle_relevance.md] [--placement approach|path] [--quick] [--no-cross-starts]
+[--out results/obstacle_relevance.md] [--placement close|approach|path] [--quick] [--no-cross-starts]
 [--no-figure] [--save run.npz]``; ``python scripts/obstacle_relevance.py --fit run.npz [...]``.
 """
 
@@ -62,7 +62,7 @@ ROOT = Path(__file__).resolve().parent.parent
 FIT_U = np.linspace(0.3, 0.7, 9)  # fractions at which the bulge is fitted
 TARGET_ENTER = 0.9
 TARGET_INCREASE = 0.05
-DEFAULT_PLACEMENT = "approach"
+DEFAULT_PLACEMENT = "close"
 ANGLE_BINS = ((-60, 0), (0, 30), (30, 55), (55, 70), (70, 91))  # [deg], for the report
 QUICK_EXPERT = {"starts": ("tuned",), "methods": ("ddp",)}  # --quick: one start, one method
 
@@ -352,13 +352,14 @@ def report(rows: list[Row], args: argparse.Namespace, elapsed: float, figure: Pa
     ok_enter = enter.mean() >= TARGET_ENTER
     ok_inc = med_obs >= TARGET_INCREASE
     reach = sum(ArmParams().lengths)
-    r_lo, r_hi = (v * reach for v in placement.RADIUS)
-    if args.placement == "path":
+    radius, approach = placement.ON_APPROACH.get(args.placement, (placement.RADIUS, None))
+    r_lo, r_hi = (v * reach for v in radius)
+    if approach is None:
         where = "at `u ~ U({}, {})` of the way (`BULGE_COEF`)".format(*placement.FRACTION)
     else:
-        where = ("with its edge `delta ~ U({:.2f}, {:.2f})` m beyond the least clearance from "
+        where = ("with its edge `delta ~ U({:.3f}, {:.3f})` m beyond the least clearance from "
                  "the target, at least {} of the way (`BULGE_COEF_WIDE`)").format(
-                     *(v * reach for v in placement.APPROACH), placement.FRACTION_MIN)
+                     *(v * reach for v in approach), placement.FRACTION_MIN)
     same = [r.same_as_sample_task for r in rows]
     same_text = (f"{sum(bool(v) for v in same)} of {n}" if None not in same
                  else f"n/a (its `obstacle_placement` has no {args.placement!r})")
