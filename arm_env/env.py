@@ -38,8 +38,10 @@ from arm_env.kernels import (
 )
 from arm_env.params import ArmParams
 from arm_env.tasks import (
+    DEFAULT_OBSTACLE_PLACEMENT,
     GOAL_DIM,
     OBSTACLE_BOUND,
+    OBSTACLE_PLACEMENTS,
     PRESETS,
     STATE_BOUND,
     TASK_NAMES,
@@ -97,7 +99,8 @@ class EnvConfig:
     parameters as keywords, each in :class:`ArmParams`'s range); ``observation`` ``"state"``
     or ``"goal"``; ``action_bound`` in ``(0, 1e9]`` N·m/s; ``divergence_limit`` in
     ``(0, 1e8]``; ``divergence_penalty`` in ``[0, 1e12]``; ``normalized_actions`` a bool;
-    task options as
+    ``obstacle_placement`` one of :data:`~arm_env.tasks.OBSTACLE_PLACEMENTS` (how
+    ``random_task`` draws obstacles, :func:`~arm_env.tasks.sample_task`); task options as
     :func:`~arm_env.tasks.make_task` takes them.
     """
 
@@ -112,6 +115,7 @@ class EnvConfig:
     divergence_penalty: float
     normalized_actions: bool = False
     default_task: Task | None = field(default=None)
+    obstacle_placement: str = DEFAULT_OBSTACLE_PLACEMENT
 
     @classmethod
     def from_kwargs(cls, task: str | Task = "reach_point", *, preset: str = "default",
@@ -119,7 +123,9 @@ class EnvConfig:
                     observation: str = "state", action_bound: float = DEFAULT_ACTION_BOUND,
                     divergence_limit: float = DEFAULT_DIVERGENCE_LIMIT,
                     divergence_penalty: float = DEFAULT_DIVERGENCE_PENALTY,
-                    normalized_actions: bool = False, **kwargs: Any) -> EnvConfig:
+                    normalized_actions: bool = False,
+                    obstacle_placement: str = DEFAULT_OBSTACLE_PLACEMENT,
+                    **kwargs: Any) -> EnvConfig:
         unknown = set(kwargs) - set(_TASK_KEYS) - set(_PARAM_KEYS)
         if unknown:
             raise TypeError(
@@ -142,6 +148,7 @@ class EnvConfig:
         divergence_penalty = check_real(divergence_penalty, "divergence_penalty", 0.0,
                                         DIVERGENCE_PENALTY_MAX)
         normalized_actions = check_bool(normalized_actions, "normalized_actions")
+        check_choice(obstacle_placement, "obstacle_placement", OBSTACLE_PLACEMENTS)
         options = {k: v for k, v in kwargs.items() if v is not None}
         default_task = None
         if isinstance(task, Task):
@@ -157,11 +164,13 @@ class EnvConfig:
                     raise ValueError(f"random_task=True draws the task's geometry; do not also "
                                      f"give {geometry}")
                 # check the weights once, so that a bad one fails at construction
-                sample_task(name, np.random.default_rng(0), params, preset, **options)
+                sample_task(name, np.random.default_rng(0), params, preset,
+                            obstacle_placement=obstacle_placement, **options)
             else:
                 default_task = make_task(name, params, preset=preset, **options)
         cfg = cls(params, name, preset, random_task, options, observation, action_bound,
-                  divergence_limit, divergence_penalty, normalized_actions, default_task)
+                  divergence_limit, divergence_penalty, normalized_actions, default_task,
+                  obstacle_placement)
         if default_task is not None:
             cfg.check_start(default_task.x_start)
         return cfg
@@ -242,7 +251,9 @@ class EnvConfig:
                 task = self.default_task  # checked at construction
             elif self.random_task and not (set(opts) & set(_GEOMETRY_KEYS)):
                 weights = {k: v for k, v in self.task_options.items() if k in _WEIGHT_KEYS}
-                task = sample_task(name, rng, self.params, self.preset, **{**weights, **opts})
+                task = sample_task(name, rng, self.params, self.preset,
+                                   obstacle_placement=self.obstacle_placement,
+                                   **{**weights, **opts})
             else:
                 base = {} if chosen is not None and chosen != self.task_name else \
                     self.task_options

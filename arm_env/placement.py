@@ -40,13 +40,24 @@ its left, and near the full reach at ``phi ~ -20 deg`` one that first swings bac
 target these families converge (they all end there), so ``"approach"`` puts the obstacle on
 the last part of the way.
 
-**The distributions** (:func:`place_obstacle`, :data:`PLACEMENTS`). Radius ``r ~ U(1/15,
-1/10)`` times the reach (:data:`RADIUS`, 0.2-0.3 m for the default arm), centre ``p(u)`` with
-no offset across the path, redrawn until the start gripper and the target are at least
+**The distributions** (:func:`place_obstacle`, :data:`PLACEMENTS`). Centre ``p(u)`` with no
+offset across the path, redrawn until the start gripper and the target are at least
 ``r + reach / 30`` (:data:`CLEARANCE`, 0.1 m) outside the circle; two ``rng.uniform`` draws
 per try (as the straight-segment placement had), some 50 us, nothing from the expert.
 
-* ``"approach"`` (the default of ``sample_task``: evaluation suite v2, the RL ids):
+* ``"close"`` (the default of ``sample_task``: evaluation suite v3, the RL ids): as
+  ``"approach"`` below, closer to the target and larger: radius ``r ~ U(1/12, 1/9)`` times
+  the reach (:data:`CLOSE_RADIUS`, 0.25-0.33 m), ``delta ~ U(0, 1/40)`` times the reach
+  (:data:`CLOSE_APPROACH`, 0-0.075 m), so the edge lies 0.1-0.175 m before the target along
+  the segment. Chosen on the barrier-free optima saved by the ``"approach"`` check (seed 2):
+  re-placing the obstacles of those 100 instances (40 draws each), they are entered with
+  probability 93 % (``"approach"``: 88 %); a smaller ``delta`` alone gave 91-93 %, a larger
+  radius alone 90-91 %, and no change of the bulge helped (the misses are optima of the other
+  families, which arrive at the target from directions up to 110 degrees apart;
+  ``scripts/evidence/placement_variants.py``). Checked on a seed used for neither choice nor
+  fit (``scripts/obstacle_relevance.py --seed 3``): entered on 93 of 100.
+* ``"approach"`` (suite v2, the retired ``-v0`` obstacle ids): radius ``r ~ U(1/15, 1/10)``
+  times the reach (:data:`RADIUS`, 0.2-0.3 m for the default arm),
   ``delta ~ U(1/60, 1/15)`` times the reach (:data:`APPROACH`, 0.05-0.2 m),
   ``u = max(0.4, 1 - (r + reach / 30 + delta) / L)`` (:data:`FRACTION_MIN`): the circle's
   edge lies ``delta`` beyond the least clearance from the target (so 0.15-0.3 m from it),
@@ -58,9 +69,11 @@ per try (as the straight-segment placement had), some 50 us, nothing from the ex
   (:data:`FRACTION`), bulge :data:`BULGE_COEF`. Draws: ``u``, then ``r``.
 
 ``results/obstacle_relevance.md`` measures how often the barrier-free optimum enters the
-obstacle and how much the obstacle raises ``J*``: with ``"approach"`` on 100 instances of a
-seed the fit did not see, it enters 89 % (the misses are targets above the shoulder whose
-optimum passes it on the left) and the median ``J*`` increase is 35 %.
+obstacle and how much the obstacle raises ``J*``: with ``"close"`` on 100 instances of a seed
+used neither by the fit nor by the choice of the ranges, it enters 93 % (100 % of those with
+the target below 30 degrees; the misses are targets above it, whose optimum may pass the
+shoulder on its left) and the median ``J*`` increase is 44 %; with ``"approach"``
+(``results/obstacle_relevance.approach.md``, another seed) 89 % and 35 %.
 """
 
 from __future__ import annotations

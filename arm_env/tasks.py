@@ -58,8 +58,10 @@ FIG3_DTHETA_FINAL = (-5.0, -5.0, -5.0)
 TWIST_WEIGHT = 1e-5  # Remark 6
 TASK_NAMES = ("reach_state", "reach_point", "reach_speed", "obstacle", "obstacle_less")
 PRESETS = ("default", "thesis")
-# sample_task's obstacle placements: the default (suite v2), an earlier fit, suite v1's
+# sample_task's obstacle placements: the default (suite v3, the RL ids), suite v2's, an
+# earlier fit, suite v1's
 OBSTACLE_PLACEMENTS = ("close", "approach", "path", "segment")
+DEFAULT_OBSTACLE_PLACEMENT = "close"
 
 # ---------------------------------------------------------------------- accepted ranges
 # Chosen so that no accepted combination can overflow float64 anywhere in the cost (3.5)
@@ -523,7 +525,7 @@ def _check_params(params: Any) -> ArmParams:
 
 # ---------------------------------------------------------------------- random tasks
 def sample_task(name: str, rng: np.random.Generator, params: ArmParams | None = None,
-                preset: str = "default", *, obstacle_placement: str = "close",
+                preset: str = "default", *, obstacle_placement: str = DEFAULT_OBSTACLE_PLACEMENT,
                 **overrides: Any) -> Task:
     """Draw a task instance from the documented distribution (docs/tasks.md#random-tasks).
 
@@ -534,12 +536,14 @@ def sample_task(name: str, rng: np.random.Generator, params: ArmParams | None = 
       the default arm; at least 5 % of the reach outside the inner workspace radius), angle
       ``U(-pi/3, pi/2)`` from ``+x``;
     * ``reach_speed``: velocity of norm ``U(0, 2)`` m/s in a uniform direction;
-    * obstacles (``obstacle_placement="approach"``, the default, suite v2): on a cheap
-      approximation of the barrier-free optimal path, on its last part where the near-optimal
-      paths converge, so the obstacle changes the optimum
-      (:func:`arm_env.placement.place_obstacle`; radius ``U(1/15, 1/10)`` times the reach,
-      the circle's edge 0.05-0.2 m beyond the least clearance from the target; start and target
-      at least ``r + reach / 30`` outside; ``results/obstacle_relevance.md``). ``"path"``: the
+    * obstacles (``obstacle_placement="close"``, the default, suite v3 and the RL ids): on a
+      cheap approximation of the barrier-free optimal path, near its end where the
+      near-optimal paths converge, so the obstacle changes the optimum
+      (:func:`arm_env.placement.place_obstacle`; radius ``U(1/12, 1/9)`` times the reach,
+      the circle's edge 0-0.075 m beyond the least clearance from the target; start and
+      target at least ``r + reach / 30`` outside; ``results/obstacle_relevance.md``).
+      ``"approach"`` (suite v2): radius ``U(1/15, 1/10)`` times the reach, the edge 0.05-0.2 m
+      beyond that clearance. ``"path"``: the
       centre at ``u ~ U(0.4, 0.5)`` of the way (an earlier fit). ``"segment"`` is the placement
       of suite v1: centre on the straight segment from the start gripper to the target at a
       fraction ``U(0.35, 0.65)`` of it, radius ``U(0.05, 0.1)`` times the reach

@@ -15,9 +15,11 @@ return of SB3's ``Monitor``. The zero policy's return on the same instances (``u
 
 Output per run: ``<out>/<env_id>-<algo>-s<seed>/curve.json`` (written atomically when the run
 has finished; ``curve.partial.json`` while it runs). A run whose ``curve.json`` exists is
-skipped, so the grid can be completed over several sessions. After every run the report
-``<out>.md`` and the figure ``<out>.png`` (``results/rl_defaults.md`` / ``.png`` for the default
-``--out``) are regenerated from all finished runs; ``--report-only`` regenerates them alone.
+skipped, so the grid can be completed over several sessions (a finished run shorter than
+``--timesteps`` is an error, not a skip: remove its folder to train it longer). After every
+run the report ``<out>.md`` and the figure ``<out>.png`` (``results/rl_defaults.md`` /
+``.png`` for the default ``--out``) are regenerated from all finished runs; ``--report-only``
+regenerates them alone.
 
     python benchmarks/rl_defaults.py --algo ppo --env-id ArmRod-ReachPoint-v0 \
         --timesteps 200000 --seed 0
@@ -320,6 +322,13 @@ def main(argv: list[str] | None = None) -> int:
     if not args.report_only:
         run_dir = out / f"{args.env_id}-{args.algo}-s{args.seed}"
         if (run_dir / "curve.json").exists():
+            done = json.loads((run_dir / "curve.json").read_text(encoding="utf-8"))
+            if int(done.get("timesteps", 0)) < args.timesteps:
+                print(f"rl_defaults: error: {run_dir / 'curve.json'} is a finished run of "
+                      f"{done.get('timesteps')} steps, fewer than --timesteps "
+                      f"{args.timesteps}; remove its folder to train it again",
+                      file=sys.stderr)
+                return 2
             print(f"{run_dir / 'curve.json'} exists: skipped")
         else:
             t0 = time.perf_counter()

@@ -28,7 +28,8 @@ bulge coefficients (:data:`arm_env.placement.BULGE_COEF`) fitted to the barrier-
 saved runs.
 
 Usage: ``NUMBA_NUM_THREADS=1 python scripts/obstacle_relevance.py [--n 100] [--seed 0]
-[--out results/obstacle_relevance.md] [--placement close|approach|path] [--quick] [--no-cross-starts]
+[--out results/obstacle_relevance.md] [--placement close|approach|path] [--quick]
+[--no-cross-starts]
 [--no-figure] [--save run.npz]``; ``python scripts/obstacle_relevance.py --fit run.npz [...]``.
 """
 

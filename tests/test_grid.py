@@ -5,6 +5,7 @@ rl-zoo3 run on an RL-ready id at that id's settings."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import shutil
 import subprocess
@@ -159,7 +160,10 @@ def test_hyperparams_files_load_in_the_grid_and_build(algo: str) -> None:
 
 def test_rl_zoo3_loads_the_sac_file_unchanged(tmp_path: Path) -> None:
     """The documented command: rl-zoo3 reads train/hyperparams/sac.yml as it is and trains."""
-    pytest.importorskip("rl_zoo3")
+    # not importorskip: importing rl_zoo3 patches Gymnasium's TimeLimit for the whole process
+    # (rl_zoo3.gym_patches), which changes other tests' truncation flags
+    if importlib.util.find_spec("rl_zoo3") is None:
+        pytest.skip("rl_zoo3 is not installed")
     cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "sac", "--env", ENV_ID,
            "--gym-packages", "arm_env", "-conf", str(ROOT / "train/hyperparams/sac.yml"),
            "-n", "300", "-f", str(tmp_path), "--eval-freq", "-1", "--seed", "0",

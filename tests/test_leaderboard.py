@@ -37,22 +37,25 @@ def test_suite_is_frozen_and_round_trips() -> None:
     assert [e["task"]["name"] for e in quick["episodes"]] == list(suite_mod.QUICK_TASKS)
 
 
-def test_suite_v2_regenerates_with_references() -> None:
-    """The default suite is v2: its draws regenerate, every instance stores a J* and a
-    zero-policy cost (not re-solved here: slow), and its seeds are not training seeds."""
+@pytest.mark.parametrize("version", [2, 3])
+def test_suite_regenerates_with_references(version) -> None:
+    """Suites v2 and v3 (the default): their draws regenerate, every instance stores a J* and
+    a zero-policy cost (not re-solved here: slow), and their seeds are not training seeds."""
     from arm_env.tasks import TASK_NAMES
     from arm_env.train.common import episode_seed
 
-    assert suite_mod.SUITE_PATH == suite_mod.SUITE_V2_PATH
-    suite = suite_mod.load_suite()
-    assert suite["version"] == 2
+    assert suite_mod.SUITE_PATH == suite_mod.SUITE_V3_PATH
+    path = {2: suite_mod.SUITE_V2_PATH, 3: suite_mod.SUITE_V3_PATH}[version]
+    suite = suite_mod.load_suite(path)
+    assert suite["version"] == version
+    assert suite["placement"] == suite_mod.SUITE_PLACEMENT[version]
     per_task = suite["per_task"]
     assert len(suite["episodes"]) == per_task * len(TASK_NAMES)
-    regenerated = suite_mod.generate_suite(2, per_task)
+    regenerated = suite_mod.generate_suite(version, per_task)
     assert [{k: ep[k] for k in ("id", "task", "seed")} for ep in suite["episodes"]] == \
         regenerated["episodes"]
     # The full 20-per-task suite starts with the same draws (a reduced file is its prefix).
-    full = {ep["id"]: ep for ep in suite_mod.generate_suite(2)["episodes"]}
+    full = {ep["id"]: ep for ep in suite_mod.generate_suite(version)["episodes"]}
     assert all(full[ep["id"]]["task"] == ep["task"] for ep in suite["episodes"])
     assert suite_mod.has_references(suite)
     for ep in suite["episodes"]:
@@ -63,13 +66,37 @@ def test_suite_v2_regenerates_with_references() -> None:
     refs = evaluation.references(suite)
     assert all(r["source"] == "suite" for r in refs.values())
     # The quick view (other tasks' budgets, a smoke test): its references are solved there.
-    quick = suite_mod.load_suite(quick=True)
+    quick = suite_mod.load_suite(path, quick=True)
     assert not suite_mod.has_references(quick)
     # Disjoint from training: no suite reset seed is a demonstration reset seed of training
     # seeds 0-9 (demos seed s + 1, 1000 episodes each).
     demo_seeds = {episode_seed(s + 1, i) for s in range(10) for i in range(1000)}
     assert not demo_seeds & {ep["seed"] for ep in suite["episodes"]}
     assert min(suite_mod.SUITE_SEEDS.values()) > 10**6
+
+
+def test_suite_v3_carries_v2_references_of_identical_instances() -> None:
+    """v3 is v2 with other obstacles: the 60 instances without one are v2's (same task and
+    reset seed) with v2's verified references; every obstacle instance is new."""
+    v2 = {ep["id"]: ep for ep in suite_mod.load_suite(suite_mod.SUITE_V2_PATH)["episodes"]}
+    v3 = suite_mod.load_suite(suite_mod.SUITE_V3_PATH)
+    carried = set(v3["carried_from"]["ids"])
+    assert v3["carried_from"]["version"] == 2 and len(carried) == 60
+    for ep in v3["episodes"]:
+        old = v2[ep["id"]]
+        if ep["task"]["name"] in ("obstacle", "obstacle_less"):
+            assert ep["id"] not in carried and ep["task"] != old["task"]
+            continue
+        assert ep["id"] in carried and (ep["task"], ep["seed"]) == (old["task"], old["seed"])
+        assert all(ep.get(k) == old.get(k) for k in suite_mod.CARRIED_KEYS)
+    # carry_references copies only what matches, and nothing at another dt
+    fresh = suite_mod.generate_suite(3, 2)
+    assert len(suite_mod.carry_references(fresh, suite_mod.load_suite(
+        suite_mod.SUITE_V2_PATH))) == 6
+    other_dt = suite_mod.generate_suite(3, 2)
+    other_dt["env"] = {**other_dt["env"], "dt": 1e-3}
+    assert suite_mod.carry_references(other_dt, suite_mod.load_suite(
+        suite_mod.SUITE_V2_PATH)) == []
 
 
 def test_load_suite_rejects_bad_references(tmp_path) -> None:

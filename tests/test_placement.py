@@ -68,7 +68,8 @@ def test_start_and_target_clear_and_radius_in_range(script, where):
     margin = placement.CLEARANCE * REACH
     for xs, target in _instances(script, 300):
         cx, cy, r = placement.place_obstacle(PARAMS, xs, target, rng, placement=where)
-        assert placement.RADIUS[0] * REACH <= r <= placement.RADIUS[1] * REACH
+        radius = placement.ON_APPROACH.get(where, (placement.RADIUS,))[0]
+        assert radius[0] * REACH <= r <= radius[1] * REACH
         start = gripper_position(PARAMS, xs)
         assert math.hypot(start[0] - cx, start[1] - cy) > r + margin
         assert math.hypot(target[0] - cx, target[1] - cy) > r + margin
@@ -89,11 +90,13 @@ def test_centre_on_the_approximate_path(script, where):
         assert np.hypot(path[k, 0] - cx, path[k, 1] - cy) < 1e-3
         start = placement.start_gripper(PARAMS, xs)
         e, n, length = script.segment_frame(start, target)
-        if where == "approach" and u[k] > placement.FRACTION_MIN + 1e-3:
-            # the circle's edge lies delta in [1/30, 1/10] reach beyond the target clearance
+        if where in placement.ON_APPROACH and u[k] > placement.FRACTION_MIN + 1e-3:
+            # the circle's edge lies delta in APPROACH (CLOSE_APPROACH) times the reach
+            # beyond the target clearance
+            approach = placement.ON_APPROACH[where][1]
             delta = (1 - u[k]) * length - r - placement.CLEARANCE * REACH
-            assert placement.APPROACH[0] * REACH - 2e-3 <= delta
-            assert delta <= placement.APPROACH[1] * REACH + 2e-3
+            assert approach[0] * REACH - 2e-3 <= delta
+            assert delta <= approach[1] * REACH + 2e-3
         # the path runs from the start gripper to the target and bulges by c L at u = 1/2
         ends = placement.approximate_path(PARAMS, xs, target, [0.0, 1.0], coef)
         np.testing.assert_allclose(ends, [gripper_position(PARAMS, xs), target], atol=1e-12)

@@ -51,3 +51,9 @@ def test_quick_run_writes_curve_and_report(tmp_path, capsys):
     assert mod.main(argv) == 0
     assert "skipped" in capsys.readouterr().out
     assert curve_path.read_text() == before
+
+    # a finished run shorter than asked is refused by name, not skipped
+    longer = [a for a in argv if a != "--quick"] + ["--timesteps", "5000"]
+    assert mod.main(longer) == 2
+    assert "fewer than --timesteps 5000" in capsys.readouterr().err
+    assert curve_path.read_text() == before

@@ -129,3 +129,56 @@ def test_vector_env_charges_divergence_as_the_single_env() -> None:
     assert info["diverged"] and info_v["diverged"][0] and not info_v["diverged"][1]
     assert info_v["cost_terminal"][0] == info["cost_terminal"]
     assert info["cost_terminal"] > single.unwrapped.divergence_penalty + 1e3  # J_0 included
+
+
+def test_obstacle_ids_versions_and_placement() -> None:
+    """The obstacle ids are -v1 ("close" placement); the retired -v0 ids stay registered with
+    suite v2's "approach" placement, and the placement is a checked gym.make keyword."""
+    from arm_env import placement
+    from arm_env.registration import RETIRED_RL_IDS, rl_id_kwargs, rl_id_task, rl_kwargs
+
+    assert RL_IDS["obstacle"] == "ArmRod-Obstacle-v1"
+    assert RL_IDS["obstacle_less"] == "ArmRod-ObstacleLess-v1"
+    for old, (task, diff) in RETIRED_RL_IDS.items():
+        assert gym.spec(old).kwargs == {**rl_kwargs(task), **diff} == rl_id_kwargs(old)
+        assert rl_id_task(old) == task and diff == {"obstacle_placement": "approach"}
+        with pytest.warns(DeprecationWarning, match="out of date"):
+            env_old = gym.make(old)
+        env_new = gym.make(RL_IDS[task])
+        for env, radius in ((env_old, placement.RADIUS), (env_new, placement.CLOSE_RADIUS)):
+            for seed in range(5):
+                env.reset(seed=seed)
+                r = env.unwrapped.task.obstacle[2]
+                assert radius[0] * 3.0 - 1e-12 <= r <= radius[1] * 3.0 + 1e-12
+    # the same reset seed: same start and target, the obstacle placed differently
+    env_old.reset(seed=7)
+    env_new.reset(seed=7)
+    a, b = env_old.unwrapped.task, env_new.unwrapped.task
+    assert a.x_start == b.x_start and a.target_point == b.target_point
+    assert a.obstacle != b.obstacle
+    with pytest.raises(ValueError, match="obstacle_placement"):
+        gym.make(RL_IDS["obstacle"], obstacle_placement="middle")
+    with pytest.raises(ValueError, match="not an RL-ready id"):
+        rl_id_kwargs("ArmHoldingRod-v0")
+    assert rl_id_task("ArmHoldingRod-v0") is None
+
+
+def test_expert_cost_cache_is_keyed_by_the_instance(tmp_path) -> None:
+    """A cached J* is read only for the same instance: the key holds a digest of the task and
+    dt, so the same seed under another distribution is solved again, not read stale."""
+    import json
+
+    pytest.importorskip("stable_baselines3")
+    from arm_env.train.grid import expert_costs
+
+    cache = tmp_path / "expert.json"
+    cache.write_text(json.dumps({"5": 123.0}))  # an old, seed-only key: dropped
+    with pytest.warns(DeprecationWarning):
+        (j_old,) = expert_costs("ArmRod-Obstacle-v0", [5], cache)
+    (j_new,) = expert_costs("ArmRod-Obstacle-v1", [5], cache)
+    keys = json.loads(cache.read_text())
+    assert len(keys) == 2 and "5" not in keys and j_old != j_new != 123.0
+    assert all(k.startswith("5:") for k in keys)
+    # cached values are read back, not re-solved
+    cache.write_text(json.dumps({k: 1.0 for k in keys}))
+    assert expert_costs("ArmRod-Obstacle-v1", [5], cache) == [1.0]

@@ -157,7 +157,8 @@ def test_sampled_tasks_are_valid(name, placement):
             start = gripper_position(PARAMS, xs)
             target = np.asarray(task.target_point)
             c, rad = np.asarray(task.obstacle[:2]), task.obstacle[2]
-            assert (0.15 if placement == "segment" else 0.2) <= rad <= 0.3
+            lo, hi = {"segment": (0.15, 0.3), "close": (0.25, 1 / 3)}.get(placement, (0.2, 0.3))
+            assert lo <= rad <= hi + 1e-12
             # neither the start gripper nor the target is inside (documented margin 0.1 m)
             assert np.hypot(*(start - c)) > rad + 0.1
             assert np.hypot(*(target - c)) > rad + 0.1
@@ -166,14 +167,15 @@ def test_sampled_tasks_are_valid(name, placement):
                 path = approximate_path(PARAMS, xs, task.target_point, np.linspace(0.4, 0.5, 2001))
                 assert np.min(np.hypot(*(path - c).T)) < 1e-3
                 continue
-            if placement == "approach":  # on its last part: u >= 0.4, the edge 0.15-0.3 m
-                u = np.linspace(0.4, 1.0, 60001)  # before the target along the segment
-                path = approximate_path(PARAMS, xs, task.target_point, u,
-                                        coef=placement_mod.COEFS["approach"])
+            if placement in ("approach", "close"):  # on its last part: u >= 0.4, the edge
+                u = np.linspace(0.4, 1.0, 60001)  # 0.15-0.3 m ("close": 0.1-0.175 m) before
+                path = approximate_path(PARAMS, xs, task.target_point, u,  # the target
+                                        coef=placement_mod.COEFS[placement])
                 j = np.argmin(np.hypot(*(path - c).T))
                 assert np.hypot(*(path[j] - c)) < 1e-3
                 before = (1.0 - u[j]) * np.hypot(*(target - start)) - rad
-                assert u[j] < 0.4 + 1e-4 or 0.15 - 1e-3 <= before <= 0.3 + 1e-3
+                lo, hi = (0.15, 0.3) if placement == "approach" else (0.1, 0.175)
+                assert u[j] < 0.4 + 1e-4 or lo - 1e-3 <= before <= hi + 1e-3
                 continue
             # the centre is on the segment start -> target, at a fraction in [0.35, 0.65]
             d = target - start

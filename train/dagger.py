@@ -27,7 +27,7 @@ instances (``solve_expert``, the wide search of ``J*``) are counted apart.
 
 Training instances come from ``sample_task(task, default_rng([POOL_SEED, t, i]))`` (the
 suite's draws use base seed 20 261 215; disjoint). Evaluation: the task's instances of suite
-v2 (``train/eval_suite_v2.json``, ``J*`` stored) through the leaderboard's own
+v3 (``train/eval_suite_v3.json``, ``J*`` stored) through the leaderboard's own
 :func:`arm_env.train.evaluation.run_episode` on the nominal track, aggregated with
 :mod:`arm_env.train.metrics` (geometric median ``J / J*``, success, stratified bootstrap).
 """
@@ -129,7 +129,7 @@ class ImitationConfig:
     expert_norm: bool = False
     grow_steps: bool = False
     tag: str = ""
-    suite: str = "train/eval_suite_v2.json"
+    suite: str = "train/eval_suite_v3.json"
     eval_episodes: int | None = None
     out: str = "results/models/dagger"
     cache: str = "results/models/dagger/plans"
@@ -468,7 +468,7 @@ def evaluate_policy(policy: Any, suite: dict[str, Any], episodes: Sequence[dict[
 
 def references_for(suite: dict[str, Any], episodes: Sequence[dict[str, Any]]
                    ) -> dict[str, Any]:
-    """``J*`` and the zero policy's return of each episode (stored in suite v2)."""
+    """``J*`` and the zero policy's return of each episode (stored in suites v2 and v3)."""
     from arm_env.train.evaluation import references
 
     return references({**suite, "episodes": list(episodes)})

@@ -163,10 +163,11 @@ class DemoConfig:
 
 
 def rl_task(env_id: str) -> str | None:
-    """The task of the RL-ready id ``env_id`` (``None`` for any other id)."""
-    from arm_env.registration import RL_IDS
+    """The task of the RL-ready id ``env_id``, current or retired (``None`` for any other
+    id)."""
+    from arm_env.registration import rl_id_task
 
-    return next((task for task, rl_id in RL_IDS.items() if rl_id == env_id), None)
+    return rl_id_task(env_id)
 
 
 def episode_steps(cfg: DemoConfig) -> int:

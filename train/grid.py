@@ -118,10 +118,22 @@ def run_episode(env: Any, seed: int, act: Any) -> tuple[float, bool]:
     return ret, bool(info.get("is_success", False))
 
 
+def instance_key(seed: int, env: Any) -> str:
+    """Cache key of the instance an environment drew at ``reset(seed=seed)``: the seed and a
+    digest of the task and ``dt`` (so a changed distribution or step never reads a stale
+    ``J*``)."""
+    import hashlib
+
+    task = env.unwrapped.task.to_dict()
+    blob = json.dumps({"task": task, "dt": env.unwrapped.params.dt}, sort_keys=True)
+    return f"{int(seed)}:{hashlib.sha256(blob.encode()).hexdigest()[:16]}"
+
+
 def expert_costs(env_id: str, seeds: Sequence[int], cache_path: Path,
                  env_kwargs: dict[str, Any] | None = None) -> list[float]:
     """``J*`` of each instance (the expert's optimum at the id's ``dt``), cached in a JSON
-    file (instance seed -> J*; only missing seeds are solved)."""
+    file (:func:`instance_key` -> J*; only missing instances are solved; keys of another
+    form, from earlier versions, are dropped)."""
     import gymnasium as gym
 
     from arm_env.atomic import write_text
@@ -132,19 +144,26 @@ def expert_costs(env_id: str, seeds: Sequence[int], cache_path: Path,
     if cache_path.is_file():
         cache = json.loads(cache_path.read_text(encoding="utf-8"))
         if not isinstance(cache, dict):
-            raise ValueError(f"{cache_path} is not a seed -> J* mapping")
-    missing = [s for s in seeds if str(s) not in cache]
-    if missing:
-        env = gym.make(env_id, **(env_kwargs or {}))
-        t0 = time.perf_counter()
-        for s in missing:
-            env.reset(seed=int(s))
-            cache[str(s)] = float(solve_expert(env.unwrapped.task, env.unwrapped.params).cost)
-        env.close()
-        print(f"expert J* of {len(missing)} instances of {env_id}: "
+            raise ValueError(f"{cache_path} is not an instance -> J* mapping")
+    stale = [k for k in cache if ":" not in k]
+    for k in stale:
+        del cache[k]
+    env = gym.make(env_id, **(env_kwargs or {}))
+    keys, solved, t0 = [], 0, time.perf_counter()
+    for s in seeds:
+        env.reset(seed=int(s))
+        key = instance_key(s, env)
+        if key not in cache:
+            cache[key] = float(solve_expert(env.unwrapped.task, env.unwrapped.params).cost)
+            solved += 1
+        keys.append(key)
+    env.close()
+    if solved:
+        print(f"expert J* of {solved} instances of {env_id}: "
               f"{time.perf_counter() - t0:.1f} s", flush=True)
+    if solved or stale:
         write_text(cache_path, json.dumps(cache, indent=1, sort_keys=True) + "\n")
-    return [float(cache[str(s)]) for s in seeds]
+    return [float(cache[k]) for k in keys]
 
 
 def evaluate(model: Any, venv: Any, env: Any, seeds: Sequence[int],
@@ -181,7 +200,7 @@ def run_job(job: Job, j_star: list[float], out: str) -> dict[str, Any]:
 
     import arm_env  # noqa: F401
     from arm_env.atomic import atomic_dir, atomic_write
-    from arm_env.registration import RL_ACTION_BOUNDS, RL_DT, rl_kwargs
+    from arm_env.registration import RL_ACTION_BOUNDS, RL_DT, rl_id_kwargs
     from arm_env.train.ppo import META_FORMAT
     from arm_env.train.zoo import build_model
 
@@ -226,7 +245,7 @@ def run_job(job: Job, j_star: list[float], out: str) -> dict[str, Any]:
     point(model.num_timesteps)  # the final point is the saved model's
     train_s = clock["train"]
     task = eval_env.unwrapped.task.name
-    env_kwargs = {**rl_kwargs(task), **(hp.get("env_kwargs") or {})}
+    env_kwargs = {**rl_id_kwargs(job.env_id), **(hp.get("env_kwargs") or {})}
     bound = float(env_kwargs.get("action_bound", RL_ACTION_BOUNDS[task]))
     from arm_env.train.zoo import normalize_kwargs
 
@@ -651,11 +670,11 @@ def _algo(text: str) -> str:
 
 
 def _env_id(text: str) -> str:
-    from arm_env.registration import RL_IDS
+    from arm_env.registration import RL_IDS, rl_id_task
 
     if text in RL_IDS:
         return RL_IDS[text]
-    if text not in RL_IDS.values():
+    if rl_id_task(text) is None:
         raise argparse.ArgumentTypeError(f"{text!r} is not an RL-ready id; choose from "
                                          f"{', '.join(RL_IDS.values())} (or a task name)")
     return text

@@ -2,11 +2,11 @@
 
 ``arm-rod leaderboard --quick`` (or ``python -m arm_env.train.leaderboard --quick``)
 
-1. **Suite.** ``train/eval_suite_v2.json`` (the default; ``--suite`` picks another, e.g.
+1. **Suite.** ``train/eval_suite_v3.json`` (the default; ``--suite`` picks another, e.g.
    ``train/eval_suite_v1.json``) lists task instances (all their parameters, so the suite does
    not move when defaults change), reset seeds and, from v2 on, each instance's optimal cost
    ``J*`` and zero-policy cost. It was generated once by :func:`arm_env.train.suite.
-   write_suite` (``--generate-suite --suite-version 2``, which refuses to overwrite a file)
+   write_suite` (``--generate-suite --suite-version 3``, which refuses to overwrite a file)
    and is committed; a new suite is a new version file.
 2. **Policies** (rows): ``zero`` (no torque change), ``random`` (uniform torque rates),
    ``ilqr-open`` / ``ilqr-closed`` / ``ilqr-receding`` (:class:`arm_env.baselines.policy.
@@ -216,7 +216,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         help="2 tasks at dt=1e-2, tiny training budgets (smoke test); "
                              "--bc-demos and --ppo-timesteps given explicitly still win")
     parser.add_argument("--suite", default=None,
-                        help="evaluation suite JSON (default train/eval_suite_v2.json; with "
+                        help="evaluation suite JSON (default train/eval_suite_v3.json; with "
                              "--generate-suite: train/eval_suite_vV.json of --suite-version)")
     parser.add_argument("--out", default="results", help="output folder")
     parser.add_argument("--work", default=None,
@@ -260,11 +260,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                              "references J* and J_zero per instance (slow: one wide expert "
                              "search per instance; checkpointed to SUITE.partial and resumed) "
                              "and exit")
-    parser.add_argument("--suite-version", type=int, choices=sorted(SUITE_SEEDS), default=2,
-                        help="version drawn by --generate-suite (default 2)")
+    parser.add_argument("--suite-version", type=int, choices=sorted(SUITE_SEEDS),
+                        default=max(SUITE_SEEDS),
+                        help=f"version drawn by --generate-suite (default {max(SUITE_SEEDS)})")
     parser.add_argument("--suite-per-task", type=int_arg(1), default=None, metavar="N",
                         help="instances per task for --generate-suite (default: the "
-                             "version's, 20 for v2)")
+                             "version's, 20 for v2 and v3)")
     parser.add_argument("--redraw", action="store_true",
                         help="rewrite the reports from WORK/records.npz of an earlier run "
                              "and exit (loads no model)")

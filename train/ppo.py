@@ -535,14 +535,13 @@ def _zoo_env_kwargs(zoo: dict[str, Any]) -> dict[str, Any]:
     the RL-ready id its ``env`` names (``registration.rl_kwargs``: dt, observation, action
     bound), so that a model trained with ``--env ArmRod-ReachPoint-v0`` and no
     ``env_kwargs`` is scored at that id's settings."""
-    from arm_env.registration import RL_IDS, rl_kwargs
+    from arm_env.registration import rl_id_kwargs, rl_id_task
 
     args = zoo.get("args", {})
     given = args.get("env_kwargs") or {}
     given = given if isinstance(given, dict) else {}
-    tasks = {env_id: task for task, env_id in RL_IDS.items()}
     env = args.get("env")
-    base = rl_kwargs(tasks[env]) if isinstance(env, str) and env in tasks else {}
+    base = rl_id_kwargs(env) if isinstance(env, str) and rl_id_task(env) else {}
     return {**base, **given}
 
 

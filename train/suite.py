@@ -10,20 +10,29 @@ and read back with :meth:`~arm_env.tasks.Task.from_dict`.
 * ``train/eval_suite_v1.json``: 4 instances per task at ``dt = 1e-3``, obstacles drawn on the
   start-target segment (``obstacle_placement="segment"``), no stored references. Still
   loadable.
-* ``train/eval_suite_v2.json`` (:data:`SUITE_PATH`, the leaderboard's default): 20 instances
-  per task of the current distribution (obstacles on the last part of the approximate optimal
-  path, ``obstacle_placement="approach"``) at the RL-ready ids' ``dt = 1e-2``, each with its
-  references stored beside it (:func:`add_references`): ``optimal_cost`` (``J*``, the wide
-  multi-start expert :func:`arm_env.baselines.expert.solve_expert` at the suite's ``dt``,
-  checked against IPOPT and L-BFGS on every instance by ``scripts/verify_expert_search.py
-  --suite``; where any method found a lower ``J`` (5 of 100), that one, with
-  ``optimal_source`` and ``expert_cost``) and ``zero_cost`` (``J`` of the zero policy on the
-  same instance and reset seed).
+* ``train/eval_suite_v2.json``: 20 instances per task at the RL-ready ids' ``dt = 1e-2``,
+  obstacles on the last part of the approximate optimal path (``obstacle_placement=
+  "approach"``; the barrier-free optimum enters 89 % of them,
+  ``results/obstacle_relevance.approach.md``), each with its references stored beside it
+  (:func:`add_references`): ``optimal_cost`` (``J*``, the wide multi-start expert
+  :func:`arm_env.baselines.expert.solve_expert` at the suite's ``dt``, checked against IPOPT
+  and L-BFGS on every instance by ``scripts/verify_expert_search.py --suite``; where any
+  method found a lower ``J`` (5 of 100), that one, with ``optimal_source`` and
+  ``expert_cost``) and ``zero_cost`` (``J`` of the zero policy on the same instance and reset
+  seed). Still loadable.
+* ``train/eval_suite_v3.json`` (:data:`SUITE_PATH`, the leaderboard's default): v2 with the
+  obstacles placed closer to the target and larger (``obstacle_placement="close"``, entered
+  by the barrier-free optimum more often: ``results/obstacle_relevance.md``). It is drawn
+  with v2's base seed, so its 60 instances without an obstacle are v2's, and their verified
+  references are carried over (:data:`SUITE_CARRY`: an instance whose task and reset seed
+  equal the earlier version's keeps that version's ``optimal_cost``, ``optimal_source``,
+  ``expert_cost`` and ``zero_cost``); the 40 obstacle instances are new, with references
+  computed and verified as v2's were (``results/expert_search_suite_v3.md``).
 
 **Seeds disjoint from training.** The suite's base seeds (:data:`SUITE_SEEDS`, 20 240 601 and
-20 261 215) lie far above every base seed training uses: demonstrations reset episode ``i``
-with ``SeedSequence([s + 1, i])`` for the training seed ``s`` (``--seed``, default 0), PPO
-seeds its ``n_envs`` training envs ``s .. s + n_envs - 1`` and its evaluation env
+20 261 215 (v2 and v3)) lie far above every base seed training uses: demonstrations reset
+episode ``i`` with ``SeedSequence([s + 1, i])`` for the training seed ``s`` (``--seed``,
+default 0), PPO seeds its ``n_envs`` training envs ``s .. s + n_envs - 1`` and its evaluation env
 ``s + 10 000``. A suite instance is drawn from ``default_rng([suite_seed, task, i])`` and
 reset with ``SeedSequence([suite_seed, 1000 task + i])``; no training seed below 10^6 shares
 a base seed with a suite, and the test of the suite checks that no suite reset seed equals a
@@ -44,19 +53,24 @@ from arm_env.train.common import episode_seed, require_file
 
 SUITE_V1_PATH = Path(__file__).with_name("eval_suite_v1.json")
 SUITE_V2_PATH = Path(__file__).with_name("eval_suite_v2.json")
-SUITE_PATH = SUITE_V2_PATH
+SUITE_V3_PATH = Path(__file__).with_name("eval_suite_v3.json")
+SUITE_PATH = SUITE_V3_PATH
 """The leaderboard's default suite."""
-SUITE_SEEDS = {1: 20_240_601, 2: 20_261_215}
+SUITE_SEEDS = {1: 20_240_601, 2: 20_261_215, 3: 20_261_215}
 """Base seed of each suite version."""
-SUITE_PER_TASK = {1: 4, 2: 20}
+SUITE_PER_TASK = {1: 4, 2: 20, 3: 20}
 QUICK_TASKS = ("reach_point", "obstacle")
 QUICK_DT = 1e-2
-SUITE_DT = {1: 1e-3, 2: 1e-2}
+SUITE_DT = {1: 1e-3, 2: 1e-2, 3: 1e-2}
 """Control step of each suite version [s]: v2 acts at the RL-ready ids' ``dt = 1e-2``, so a
 policy trained there is scored on the problem it learned."""
 SUITE_HORIZON = 1.0
-SUITE_PLACEMENT = {1: "segment", 2: "approach"}
+SUITE_PLACEMENT = {1: "segment", 2: "approach", 3: "close"}
 """Obstacle placement (:func:`arm_env.tasks.sample_task`) of each suite version."""
+SUITE_CARRY = {3: 2}
+"""Version whose references a version carries over for identical instances (same task and
+reset seed): v3 keeps v2's verified ``J*`` of the 60 instances without an obstacle."""
+CARRIED_KEYS = ("optimal_cost", "optimal_source", "expert_cost", "optimal_wall_s", "zero_cost")
 
 
 def generate_suite(version: int = 2, per_task: int | None = None, seed: int | None = None
@@ -224,6 +238,25 @@ def first_instances(suite: dict[str, Any]) -> dict[str, dict[str, Any]]:
     return firsts
 
 
+def carry_references(suite: dict[str, Any], earlier: dict[str, Any]) -> list[str]:
+    """Copy :data:`CARRIED_KEYS` from ``earlier`` into every episode of ``suite`` whose task
+    and reset seed equal an ``earlier`` episode's at the same ``env`` (in place). Returns the
+    ids carried; the suite's ``carried_from`` names the version and those ids."""
+    if earlier.get("env") != suite["env"]:
+        return []
+    old = {(json.dumps(ep["task"], sort_keys=True), ep["seed"]): ep
+           for ep in earlier["episodes"]}
+    carried = []
+    for ep in suite["episodes"]:
+        match = old.get((json.dumps(ep["task"], sort_keys=True), ep["seed"]))
+        if match is not None and "optimal_cost" in match and "zero_cost" in match:
+            ep.update({k: match[k] for k in CARRIED_KEYS if k in match})
+            carried.append(ep["id"])
+    if carried:
+        suite["carried_from"] = {"version": earlier["version"], "ids": carried}
+    return carried
+
+
 def write_suite(path: str | Path, version: int = 2, per_task: int | None = None,
                 seed: int | None = None, progress: bool = True) -> Path:
     """Generate a suite with its references and write it to ``path`` atomically (refuses
@@ -235,6 +268,12 @@ def write_suite(path: str | Path, version: int = 2, per_task: int | None = None,
     if path.exists():
         raise FileExistsError(f"{path} exists; a new suite needs a new version file")
     suite = generate_suite(version, per_task, seed)
+    if version in SUITE_CARRY:
+        carried = carry_references(suite, load_suite(path.with_name(
+            f"eval_suite_v{SUITE_CARRY[version]}.json")))
+        if progress:
+            print(f"carried the references of {len(carried)} identical instances from suite "
+                  f"v{SUITE_CARRY[version]}", flush=True)
     partial = path.with_name(path.name + ".partial")
     if partial.is_file():
         done = {ep["id"]: ep for ep in json.loads(partial.read_text())["episodes"]}

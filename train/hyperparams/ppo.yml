@@ -26,5 +26,7 @@ ArmRod-ReachPoint-v0: &ppo
     net_arch: {pi: [128, 128], vf: [128, 128]}
 ArmRod-ReachState-v0: *ppo
 ArmRod-ReachSpeed-v0: *ppo
-ArmRod-Obstacle-v0: *ppo
-ArmRod-ObstacleLess-v0: *ppo
+ArmRod-Obstacle-v1: *ppo
+ArmRod-Obstacle-v0: *ppo  # retired id (suite v2 placement)
+ArmRod-ObstacleLess-v1: *ppo
+ArmRod-ObstacleLess-v0: *ppo  # retired id (suite v2 placement)

@@ -21,5 +21,7 @@ ArmRod-ReachPoint-v0: &sac
     net_arch: [256, 256]
 ArmRod-ReachState-v0: *sac
 ArmRod-ReachSpeed-v0: *sac
-ArmRod-Obstacle-v0: *sac
-ArmRod-ObstacleLess-v0: *sac
+ArmRod-Obstacle-v1: *sac
+ArmRod-Obstacle-v0: *sac  # retired id (suite v2 placement)
+ArmRod-ObstacleLess-v1: *sac
+ArmRod-ObstacleLess-v0: *sac  # retired id (suite v2 placement)

@@ -19,5 +19,7 @@ ArmRod-ReachPoint-v0: &td3
     net_arch: [256, 256]
 ArmRod-ReachState-v0: *td3
 ArmRod-ReachSpeed-v0: *td3
-ArmRod-Obstacle-v0: *td3
-ArmRod-ObstacleLess-v0: *td3
+ArmRod-Obstacle-v1: *td3
+ArmRod-Obstacle-v0: *td3  # retired id (suite v2 placement)
+ArmRod-ObstacleLess-v1: *td3
+ArmRod-ObstacleLess-v0: *td3  # retired id (suite v2 placement)

@@ -23,5 +23,7 @@ ArmRod-ReachPoint-v0: &tqc
     net_arch: [256, 256]
 ArmRod-ReachState-v0: *tqc
 ArmRod-ReachSpeed-v0: *tqc
-ArmRod-Obstacle-v0: *tqc
-ArmRod-ObstacleLess-v0: *tqc
+ArmRod-Obstacle-v1: *tqc
+ArmRod-Obstacle-v0: *tqc  # retired id (suite v2 placement)
+ArmRod-ObstacleLess-v1: *tqc
+ArmRod-ObstacleLess-v0: *tqc  # retired id (suite v2 placement)
