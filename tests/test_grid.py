@@ -92,6 +92,51 @@ def test_ray_gives_the_serial_curves_and_rerun_skips(serial_grid: Path, tmp_path
     assert result["ran"] == [] and result["stale"] == [f"{ENV_ID}/ppo/s0"]
 
 
+def test_extend_continues_a_finished_ppo_job(serial_grid: Path, tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    """``--extend`` continues a finished PPO job to a larger budget: its points so far are
+    kept, the new ones follow, the segment is recorded, the same extension gives the same
+    curve, and without ``--extend`` (or for SAC, which would need its replay buffer) the
+    job is skipped with a message."""
+    from arm_env.train.grid import SEGMENT_SEED_STRIDE, main
+
+    copies = []
+    for name in ("a", "b"):
+        out = tmp_path / name
+        shutil.copytree(serial_grid, out)
+        copies.append(out)
+    base = ["--quick", "--backend", "serial", "--algos", "ppo", "--seeds", "0",
+            "--no-progress"]
+    capsys.readouterr()
+    assert main([*base, "--out", str(copies[0]), "--timesteps", "512"]) == 0
+    err = capsys.readouterr().err
+    assert "finished with a smaller budget" in err and "--extend" in err
+    assert _points(copies[0], "ppo", 0) == _points(serial_grid, "ppo", 0)  # untouched
+    for out in copies:
+        assert main([*base, "--out", str(out), "--timesteps", "512", "--extend"]) == 0
+    first = _points(serial_grid, "ppo", 0)
+    extended = _points(copies[0], "ppo", 0)
+    assert extended[:len(first)] == first
+    steps = [p["timesteps"] for p in extended]
+    assert steps == sorted(set(steps)) and steps[-1] >= 512 > steps[len(first) - 1]
+    assert extended == _points(copies[1], "ppo", 0)  # deterministic
+    curve = json.loads((copies[0] / "runs" / ENV_ID / "ppo" / "s0" / "curve.json").read_text())
+    assert curve["segments"] == [{"start": 0, "env_seed": 0},
+                                 {"start": first[-1]["timesteps"],
+                                  "env_seed": SEGMENT_SEED_STRIDE}]
+    # the extended job is finished at its budget: a rerun skips it
+    capsys.readouterr()
+    assert main([*base, "--out", str(copies[0]), "--timesteps", "512", "--extend"]) == 0
+    assert "0 jobs ran, 1 skipped" in capsys.readouterr().out
+    # SAC is not extendable: finished with other settings
+    assert main(["--quick", "--backend", "serial", "--algos", "sac", "--seeds", "0",
+                 "--no-progress", "--out", str(copies[0]), "--timesteps", "512",
+                 "--extend"]) == 0
+    captured = capsys.readouterr()
+    assert "finished with other settings" in captured.err
+    assert "0 jobs ran" in captured.out
+
+
 def test_grid_model_scores_the_same_through_sb3policy(serial_grid: Path) -> None:
     import gymnasium as gym
 

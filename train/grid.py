@@ -99,6 +99,30 @@ class Job:
         text = json.dumps(asdict(self), sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
+    @property
+    def base_key(self) -> str:
+        """A digest of every setting but the budget (:func:`base_key`)."""
+        return base_key(asdict(self))
+
+
+EXTENDABLE = ("ppo",)
+"""Algorithms whose finished job can be continued to a larger budget (``--extend``): on-policy
+learners keep nothing between updates but the model and the normalization statistics, which
+the job folder holds; an off-policy learner would also need its replay buffer."""
+SEGMENT_SEED_STRIDE = 100_003
+"""Segment ``k`` of an extended job seeds its training environments ``seed + k * stride``."""
+
+
+def base_key(record: dict[str, Any]) -> str:
+    """Digest of a job's settings without its budget (``timesteps`` and the hyperparameters'
+    ``n_timesteps``): equal for a job and the same job with a larger budget."""
+    settings = {k: v for k, v in record.items()
+                if k not in ("timesteps", "key", "base_key", "segments")}
+    settings["hyperparams"] = {k: v for k, v in (settings.get("hyperparams") or {}).items()
+                               if k != "n_timesteps"}
+    text = json.dumps(settings, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
 
 # ---------------------------------------------------------------------- evaluation
 def eval_seeds(n: int) -> list[int]:
@@ -189,8 +213,16 @@ def evaluate(model: Any, venv: Any, env: Any, seeds: Sequence[int],
 
 
 # ---------------------------------------------------------------------- one job
-def run_job(job: Job, j_star: list[float], out: str) -> dict[str, Any]:
+def run_job(job: Job, j_star: list[float], out: str, extend: bool = False
+            ) -> dict[str, Any]:
     """Train ``job``, evaluate it along the way, write its folder under ``out`` atomically.
+
+    ``extend``: continue the job's finished folder (the same settings with a smaller budget,
+    :func:`job_status` ``"extend"``) to ``job.timesteps`` instead of starting afresh: the
+    model and normalization statistics are loaded from it, the training environments are
+    reseeded for the new segment (``seed + k * SEGMENT_SEED_STRIDE`` for segment ``k``) and
+    the points so far are kept; ``segments`` in ``curve.json`` and ``job.json`` records
+    where each segment started. The folder is replaced whole when the segment is done.
 
     Returns the job's summary (``curve.json`` without the points)."""
     limit_threads(1)
@@ -205,14 +237,25 @@ def run_job(job: Job, j_star: list[float], out: str) -> dict[str, Any]:
     from arm_env.train.zoo import build_model
 
     hp = dict(job.hyperparams)
-    model, venv = build_model(job.algo, job.env_id, hp, job.seed)
+    folder = Path(out) / "runs" / job.rel_dir
+    partial = folder.with_name(f"{folder.name}.partial.json")
+    points: list[dict[str, Any]] = []
+    clock = {"train": 0.0, "eval": 0.0, "mark": time.perf_counter()}
+    segments = [{"start": 0, "env_seed": job.seed}]
+    if extend:
+        model, venv, before = _resume(job, folder)
+        points = before["points"]
+        clock["train"] = float(before["train_wall_s"])
+        clock["eval"] = float(before["eval_wall_s"])
+        segments = list(before.get("segments") or [{"start": 0, "env_seed": job.seed}])
+        segments.append({"start": int(model.num_timesteps),
+                         "env_seed": job.seed + len(segments) * SEGMENT_SEED_STRIDE})
+        model.set_random_seed(segments[-1]["env_seed"])
+    else:
+        model, venv = build_model(job.algo, job.env_id, hp, job.seed)
     model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-<date> folders
     eval_env = gym.make(job.env_id, **(hp.get("env_kwargs") or {}))
     seeds = eval_seeds(job.eval_episodes)
-    points: list[dict[str, Any]] = []
-    clock = {"train": 0.0, "eval": 0.0, "mark": time.perf_counter()}
-    folder = Path(out) / "runs" / job.rel_dir
-    partial = folder.with_name(f"{folder.name}.partial.json")
 
     def point(step: int) -> None:
         now = time.perf_counter()
@@ -228,7 +271,7 @@ def run_job(job: Job, j_star: list[float], out: str) -> dict[str, Any]:
     class Every(BaseCallback):
         """Evaluates at the first step at or past each multiple of ``eval_every``."""
 
-        next_at = job.eval_every
+        next_at = (int(model.num_timesteps) // job.eval_every + 1) * job.eval_every
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next_at:
@@ -237,9 +280,12 @@ def run_job(job: Job, j_star: list[float], out: str) -> dict[str, Any]:
                     self.next_at += job.eval_every
             return True
 
-    t_start = time.perf_counter()
-    point(0)
-    model.learn(total_timesteps=job.timesteps, callback=Every())
+    t_start = time.perf_counter() - (float(before["wall_s"]) if extend else 0.0)
+    if not extend:
+        point(0)
+    clock["mark"] = time.perf_counter()
+    model.learn(total_timesteps=job.timesteps - int(model.num_timesteps), callback=Every(),
+                reset_num_timesteps=not extend)
     if points[-1]["timesteps"] == model.num_timesteps and len(points) > 1:
         points.pop()  # taken inside the last rollout, before its update: the saved model's
     point(model.num_timesteps)  # the final point is the saved model's
@@ -260,7 +306,7 @@ def run_job(job: Job, j_star: list[float], out: str) -> dict[str, Any]:
         "best_median_j_ratio": min(p["median_j_ratio"] for p in points),
         "best_success_rate": max(p["success_rate"] for p in points),
         "eval_seeds": seeds, "j_star": j_star, "key": job.key, "quick": job.quick,
-        "eval_every": job.eval_every, "machine": _machine(),
+        "eval_every": job.eval_every, "machine": _machine(), "segments": segments,
     }
     with atomic_dir(folder) as tmp:
         atomic_write(tmp / "model.zip", lambda p: model.save(p))
@@ -274,11 +320,35 @@ def run_job(job: Job, j_star: list[float], out: str) -> dict[str, Any]:
             "timesteps": int(model.num_timesteps), "seed": job.seed,
             "trained_by": "arm-rod grid"})
         write_json(tmp / "curve.json", {**summary, "points": points})
-        write_json(tmp / "job.json", {**asdict(job), "key": job.key})
+        write_json(tmp / "job.json", {**asdict(job), "key": job.key,
+                                      "base_key": job.base_key, "segments": segments})
     partial.unlink(missing_ok=True)
     venv.close()
     eval_env.close()
     return summary
+
+
+def _resume(job: Job, folder: Path) -> tuple[Any, Any, dict[str, Any]]:
+    """The model, training ``VecEnv`` and curve of the finished job in ``folder``, to be
+    continued (files this grid wrote; ``model.zip`` and ``vecnormalize.pkl`` are SB3's
+    formats). The training environments are rebuilt as :func:`~arm_env.train.zoo.
+    build_model` builds them, seeded for the new segment."""
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from arm_env.train.zoo import algorithm, normalize_kwargs
+
+    before = json.loads((folder / "curve.json").read_text(encoding="utf-8"))
+    hp = job.hyperparams
+    k = len(before.get("segments") or [None])
+    venv = make_vec_env(job.env_id, n_envs=int(hp.get("n_envs", 1)),
+                        seed=job.seed + k * SEGMENT_SEED_STRIDE,
+                        env_kwargs=hp.get("env_kwargs") or None, vec_env_cls=DummyVecEnv)
+    if normalize_kwargs(hp.get("normalize", False)) is not None:
+        venv = VecNormalize.load(str(folder / "vecnormalize.pkl"), venv)
+        venv.training = True
+    model = algorithm(job.algo).load(folder / "model.zip", env=venv, device="cpu")
+    return model, venv, before
 
 
 def _machine() -> str:
@@ -304,9 +374,10 @@ def _machine() -> str:
         ", ".join(versions)
 
 
-def _run_job_remote(job: Job, j_star: list[float], out: str) -> dict[str, Any]:
+def _run_job_remote(job: Job, j_star: list[float], out: str, extend: bool = False
+                    ) -> dict[str, Any]:
     """:func:`run_job` in a Ray worker (the same function; Ray wraps it)."""
-    return run_job(job, j_star, out)
+    return run_job(job, j_star, out, extend)
 
 
 # ---------------------------------------------------------------------- the grid
@@ -329,8 +400,10 @@ def make_jobs(algos: Sequence[str], env_ids: Sequence[str], seeds: Sequence[int]
 
 
 def job_status(job: Job, out: Path) -> str:
-    """``"todo"``, ``"done"`` (finished with these settings) or ``"stale"`` (finished with
-    other settings: kept, and skipped, until removed)."""
+    """``"todo"``, ``"done"`` (finished with these settings, or extended to this budget),
+    ``"extend"`` (finished with these settings and a smaller budget, by an algorithm of
+    :data:`EXTENDABLE`: ``--extend`` continues it) or ``"stale"`` (finished with other
+    settings: kept, and skipped, until removed)."""
     from arm_env.atomic import recover_dir
 
     folder = out / "runs" / job.rel_dir
@@ -339,16 +412,28 @@ def job_status(job: Job, out: Path) -> str:
     if not record.is_file():
         return "todo"
     try:
-        key = json.loads(record.read_text(encoding="utf-8")).get("key")
+        done = json.loads(record.read_text(encoding="utf-8"))
     except (ValueError, UnicodeDecodeError):
         return "stale"
-    return "done" if key == job.key else "stale"
+    if not isinstance(done, dict):
+        return "stale"
+    if done.get("key") == job.key:
+        return "done"
+    if base_key(done) != job.base_key or not isinstance(done.get("timesteps"), int):
+        return "stale"
+    if done["timesteps"] == job.timesteps:
+        return "done"  # extended to this budget
+    if done["timesteps"] < job.timesteps and job.algo in EXTENDABLE:
+        return "extend"
+    return "stale"
 
 
 def run_grid(jobs: Sequence[Job], out: str | Path, backend: str = "ray", workers: int = 2,
              address: str | None = None, progress: bool = True,
-             report: bool = True) -> dict[str, Any]:
+             report: bool = True, extend: bool = False) -> dict[str, Any]:
     """Run the unfinished ``jobs``; regenerate the report after each finished one.
+    ``extend``: also continue finished jobs of a smaller budget (:func:`job_status`
+    ``"extend"``) to theirs.
 
     Returns:
         ``{"ran": [...summaries], "skipped": [rel_dir...], "stale": [rel_dir...]}``.
@@ -357,12 +442,19 @@ def run_grid(jobs: Sequence[Job], out: str | Path, backend: str = "ray", workers
 
     out = Path(out)
     status = {job: job_status(job, out) for job in jobs}
-    todo = [j for j in jobs if status[j] == "todo"]
+    if not extend:
+        for job in jobs:
+            if status[job] == "extend":
+                print(f"{out / 'runs' / job.rel_dir} finished with a smaller budget: skipped "
+                      f"(--extend continues it to {job.timesteps} steps)", file=sys.stderr)
+                status[job] = "short"
+    todo = [j for j in jobs if status[j] in ("todo", "extend")]
     stale = [j.rel_dir for j in jobs if status[j] == "stale"]
     for rel in stale:
         print(f"{out / 'runs' / rel} finished with other settings: skipped (remove it to "
               f"rerun)", file=sys.stderr)
-    skipped = [j.rel_dir for j in jobs if status[j] != "todo"]
+    skipped = [j.rel_dir for j in jobs if j not in todo]
+    extending = {j for j in todo if status[j] == "extend"}
     j_stars = {}
     for job in todo:
         k = (job.env_id, job.eval_episodes)
@@ -387,9 +479,10 @@ def run_grid(jobs: Sequence[Job], out: str | Path, backend: str = "ray", workers
     try:
         if backend == "serial":
             for job in todo:
-                landed(run_job(job, j_stars[(job.env_id, job.eval_episodes)], str(out)))
+                landed(run_job(job, j_stars[(job.env_id, job.eval_episodes)], str(out),
+                               job in extending))
         elif todo:
-            _run_ray(todo, j_stars, out, workers, address, landed)
+            _run_ray(todo, j_stars, out, workers, address, landed, extending)
     finally:
         bar.close()
     if report and not ran:
@@ -398,7 +491,8 @@ def run_grid(jobs: Sequence[Job], out: str | Path, backend: str = "ray", workers
 
 
 def _run_ray(todo: Sequence[Job], j_stars: dict[tuple[str, int], list[float]], out: Path,
-             workers: int, address: str | None, landed: Any) -> None:
+             workers: int, address: str | None, landed: Any,
+             extending: set[Job] | frozenset[Job] = frozenset()) -> None:
     """The jobs as Ray tasks of one CPU each; ``landed`` is called as each one finishes."""
     try:
         import ray
@@ -417,8 +511,8 @@ def _run_ray(todo: Sequence[Job], j_stars: dict[tuple[str, int], list[float]], o
         started = True
     try:
         remote = ray.remote(num_cpus=1, max_retries=0)(_run_job_remote)
-        pending = [remote.remote(job, j_stars[(job.env_id, job.eval_episodes)], str(out))
-                   for job in todo]
+        pending = [remote.remote(job, j_stars[(job.env_id, job.eval_episodes)], str(out),
+                                 job in extending) for job in todo]
         for _ in range(len(pending)):  # bounded: one job lands per pass
             done, pending = ray.wait(pending, num_returns=1)
             landed(ray.get(done[0]))
@@ -711,6 +805,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         help="tiny grid in seconds: tiny networks, 256 steps, 2 instances")
     parser.add_argument("--report-only", action="store_true",
                         help="only regenerate the report from finished jobs")
+    parser.add_argument("--extend", action="store_true",
+                        help="continue finished PPO jobs of a smaller budget to --timesteps "
+                             "(their model and normalization statistics; the training envs "
+                             "reseeded for the new segment) instead of skipping them")
     parser.add_argument("--no-progress", action="store_true")
     return parser
 
@@ -735,7 +833,7 @@ def run_from_args(args: argparse.Namespace) -> int:
                          args.eval_episodes or (2 if args.quick else 20), args.quick,
                          args.hyperparams)
         result = run_grid(jobs, out, args.backend, args.workers, args.address,
-                          progress=not args.no_progress)
+                          progress=not args.no_progress, extend=args.extend)
     except (ValueError, FileNotFoundError) as exc:
         print(f"arm-rod grid: error: {exc}", file=sys.stderr)
         return 2
