@@ -156,6 +156,13 @@ def test_obstacle_ids_versions_and_placement() -> None:
     a, b = env_old.unwrapped.task, env_new.unwrapped.task
     assert a.x_start == b.x_start and a.target_point == b.target_point
     assert a.obstacle != b.obstacle
+    # the native vector env draws as the single env does, placement included
+    for env_id, single in ((old, env_old), (RL_IDS["obstacle_less"], env_new)):
+        vec = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
+        vec.reset(seed=11)
+        single.reset(seed=11)
+        assert vec.unwrapped.tasks[0].obstacle == single.unwrapped.task.obstacle
+        vec.close()
     with pytest.raises(ValueError, match="obstacle_placement"):
         gym.make(RL_IDS["obstacle"], obstacle_placement="middle")
     with pytest.raises(ValueError, match="not an RL-ready id"):
