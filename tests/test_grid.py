@@ -87,9 +87,13 @@ def test_ray_gives_the_serial_curves_and_rerun_skips(serial_grid: Path, tmp_path
     assert result["ran"] == [] and len(result["skipped"]) == 4
     assert model.stat().st_mtime_ns == before
     # other settings: the finished job is kept and reported stale, not rerun
-    other = make_jobs(["ppo"], [ENV_ID], [0], 512, 128, 2, quick=True)
+    other = make_jobs(["ppo"], [ENV_ID], [0], 256, 64, 2, quick=True)
     result = run_grid(other, out, backend="serial", progress=False, report=False)
     assert result["ran"] == [] and result["stale"] == [f"{ENV_ID}/ppo/s0"]
+    # a larger budget alone: skipped (continued only with extend=True), not stale
+    longer = make_jobs(["ppo"], [ENV_ID], [0], 512, 128, 2, quick=True)
+    result = run_grid(longer, out, backend="serial", progress=False, report=False)
+    assert result["ran"] == [] and result["stale"] == [] and len(result["skipped"]) == 1
 
 
 def test_extend_continues_a_finished_ppo_job(serial_grid: Path, tmp_path: Path,
