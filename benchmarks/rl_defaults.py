@@ -220,6 +220,42 @@ def write_report(out: Path) -> None:
         "",
         "- J0/J = the zero policy's cost over the policy's, per instance (median): above 1 "
         "the policy beats doing nothing; J0/J* is the most it can reach",
+    ]
+    from arm_env.registration import RETIRED_RL_IDS, RL_IDS
+
+    retired = sorted({c["env_id"] for c in runs} & set(RETIRED_RL_IDS))
+    if retired:
+        lines.append(f"- retired ids ({', '.join(f'`{i}`' for i in retired)}): the obstacle "
+                     "placement of suite v2; their runs are kept, the current ids are "
+                     f"{', '.join(f'`{RL_IDS[RETIRED_RL_IDS[i][0]]}`' for i in retired)}")
+    lines += [
+        "",
+        "## What each curve reaches",
+        "",
+        "Per id and algorithm, the longest run: its final and best median J/J* over the "
+        "eval instances, and its final J0/J (above 1: better than doing nothing).",
+        "",
+        "| id | algo | steps | median J/J* (final) | best median J/J* (at step) "
+        "| J0/J (final) | success (final) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    longest: dict[tuple[str, str], dict] = {}
+    for c in runs:
+        k = (c["env_id"], c["algo"])
+        if k not in longest or c["total_timesteps"] > longest[k]["total_timesteps"]:
+            longest[k] = c
+    for (env_id, algo), c in sorted(longest.items()):
+        last, ref = c["points"][-1], c["reference"]
+        ratios = [(p["median_j_ratio"], p["timesteps"]) for p in c["points"]
+                  if "median_j_ratio" in p]
+        best = f"{_fmt(min(ratios)[0])} ({min(ratios)[1]})" if ratios else "-"
+        gain = float(np.median(np.asarray(ref["zero"]["returns"]) / np.asarray(last["returns"])))
+        lines.append(f"| {env_id} | {algo} | {c['total_timesteps']} "
+                     f"| {_fmt(last.get('median_j_ratio'))} | {best} | {_fmt(gain)} "
+                     f"| {last['success_rate']:.0%} |")
+    lines += [
+        "",
+        "## Every run",
         "",
         "| id | algo | seed | steps | train wall [s] | steps/s | median return (final) "
         "| zero policy | random policy | optimum | median J/J* (final) "
