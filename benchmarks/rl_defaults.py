@@ -14,7 +14,17 @@ return of SB3's ``Monitor``. The zero policy's return on the same instances (``u
 ``<out>/expert/<env_id>.json``.
 
 Output per run: ``<out>/<env_id>-<algo>-s<seed>/curve.json`` (written atomically when the run
-has finished; ``curve.partial.json`` while it runs). A run whose ``curve.json`` exists is
+has finished; ``curve.partial.json`` while it runs). At every evaluation the run also writes a
+checkpoint, ``<run>/checkpoint/`` (the model in SB3's format, SAC's replay buffer as plain
+arrays, the curve so far), and a rerun of an unfinished run resumes from it: a run killed with
+its session loses at most ``--eval-every`` steps (a resumed run also lacks the checkpoint
+step's own transition and update: SB3 calls the callback before it stores them). A resumed
+run starts a new episode and
+reseeds the model and its environment (``seed + k * 100003`` for segment ``k``); ``segments``
+in ``curve.json`` records where each segment began. The checkpoint is removed when the run
+finishes; being a pickle, ``model.zip`` is only ever read from that folder.
+
+A run whose ``curve.json`` exists is
 skipped, so the grid can be completed over several sessions (a finished run shorter than
 ``--timesteps`` is an error, not a skip: remove its folder to train it longer). After every
 run the report ``<out>.md`` and the figure ``<out>.png`` (``results/rl_defaults.md`` /
@@ -31,6 +41,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -57,6 +68,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--no-expert", action="store_true", help="skip J* (no J/J* column)")
     p.add_argument("--report-only", action="store_true",
                    help="only regenerate <out>.md and <out>.png from finished runs")
+    p.add_argument("--stop-after", type=int, default=None, metavar="STEP",
+                   help="stop after the checkpoint at the first evaluation at or past STEP, "
+                        "as a session's end would (a rerun resumes; for tests)")
     p.add_argument("--quick", action="store_true",
                    help="smoke test: 300 steps (PPO collects one 2048-step rollout), 2 eval "
                         "episodes, eval every 1000 steps")
@@ -121,13 +135,42 @@ def train(args: argparse.Namespace, run_dir: Path) -> dict:
 
     env = gym.make(env_id)
     cls = {"ppo": PPO, "sac": SAC}[algo]
-    model = cls("MlpPolicy", env, seed=seed)  # SB3 defaults
-    curve: dict = {"env_id": env_id, "algo": algo, "seed": seed, "timesteps": args.timesteps,
-                   "eval_every": args.eval_every, "eval_seeds": eval_seeds,
-                   "hyperparameters": "SB3 defaults", "sb3": _version("stable_baselines3"),
-                   "reference": reference, "points": [], "finished": False}
-    partial = run_dir / "curve.partial.json"
+    settings = {k: getattr(args, k.replace("-", "_")) for k in
+                ("env_id", "algo", "seed", "timesteps", "eval_every", "eval_episodes",
+                 "no_expert")}
+    ckpt = run_dir / "checkpoint"
     clock = {"train": 0.0, "eval": 0.0, "mark": time.perf_counter()}
+    resumed = _load_checkpoint(ckpt, settings, cls, env)
+    if resumed is None:
+        model = cls("MlpPolicy", env, seed=seed)  # SB3 defaults
+        curve: dict = {"env_id": env_id, "algo": algo, "seed": seed,
+                       "timesteps": args.timesteps, "eval_every": args.eval_every,
+                       "eval_seeds": eval_seeds, "hyperparameters": "SB3 defaults",
+                       "sb3": _version("stable_baselines3"), "reference": reference,
+                       "points": [], "finished": False,
+                       "segments": [{"start": 0, "env_seed": seed}]}
+    else:
+        model, curve, was = resumed
+        clock["train"], clock["eval"] = was["train"], was["eval"]
+        env_seed = seed + len(curve["segments"]) * RESUME_SEED_STRIDE
+        curve["segments"].append({"start": int(model.num_timesteps), "env_seed": env_seed})
+        model.set_random_seed(env_seed)
+        print(f"{env_id} {algo} s{seed}: resumed from {ckpt} at step {model.num_timesteps}",
+              flush=True)
+    partial = run_dir / "curve.partial.json"
+
+    def save_checkpoint() -> None:
+        from arm_env.atomic import atomic_dir, write_text
+        from arm_env.train.checkpoint import save_replay_buffer
+
+        with atomic_dir(ckpt) as tmp:
+            model.save(tmp / "model.zip")
+            if getattr(model, "replay_buffer", None) is not None:
+                save_replay_buffer(model.replay_buffer, tmp / "buffer.npz")
+            write_text(tmp / "state.json", json.dumps(
+                {"settings": settings, "timesteps": int(model.num_timesteps),
+                 "clock": {"train": clock["train"], "eval": clock["eval"]},
+                 "curve": curve}, indent=1) + "\n")
 
     def evaluate(step: int) -> None:
         now = time.perf_counter()
@@ -143,11 +186,15 @@ def train(args: argparse.Namespace, run_dir: Path) -> dict:
         clock["eval"] += time.perf_counter() - now
         point["eval_wall_s"] = round(clock["eval"], 2)
         write_text(partial, json.dumps(curve, indent=1) + "\n")
+        if 0 < step < args.timesteps:
+            save_checkpoint()
         ratio = point.get("median_j_ratio", float("nan"))
         print(f"{env_id} {algo} s{seed} step {step:>8d} train {clock['train']:7.1f} s "
               f"({step / max(clock['train'], 1e-9):6.0f} steps/s)  median return "
               f"{point['median_return']:11.4g}  median J/J* {ratio:9.4g}  success "
               f"{point['success_rate']:.0%}", flush=True)
+        if args.stop_after is not None and step >= args.stop_after:
+            raise _Stopped(step)
         clock["mark"] = time.perf_counter()
 
     class EvalCallback(BaseCallback):
@@ -156,8 +203,16 @@ def train(args: argparse.Namespace, run_dir: Path) -> dict:
                 evaluate(self.num_timesteps)
             return True
 
-    evaluate(0)
-    model.learn(total_timesteps=args.timesteps, callback=EvalCallback())
+    try:
+        if resumed is None:
+            evaluate(0)
+        clock["mark"] = time.perf_counter()
+        model.learn(total_timesteps=args.timesteps - int(model.num_timesteps),
+                    callback=EvalCallback(), reset_num_timesteps=resumed is None)
+    except _Stopped as stop:
+        print(f"{env_id} {algo} s{seed}: stopped after the checkpoint at step {stop.step} "
+              f"(--stop-after); rerun to resume", flush=True)
+        return curve
     if not curve["points"] or curve["points"][-1]["timesteps"] != model.num_timesteps:
         evaluate(model.num_timesteps)
     curve["finished"] = True
@@ -167,7 +222,45 @@ def train(args: argparse.Namespace, run_dir: Path) -> dict:
     curve["steps_per_s"] = round(model.num_timesteps / max(clock["train"], 1e-9), 1)
     write_text(run_dir / "curve.json", json.dumps(curve, indent=1) + "\n")
     partial.unlink(missing_ok=True)
+    shutil.rmtree(ckpt, ignore_errors=True)
     return curve
+
+
+RESUME_SEED_STRIDE = 100_003
+"""Segment ``k`` of a resumed run reseeds the model and its environment ``seed + k * stride``."""
+
+
+class _Stopped(Exception):
+    """``--stop-after``: the run stops after a checkpoint, as if its session had ended."""
+
+    def __init__(self, step: int) -> None:
+        super().__init__(step)
+        self.step = step
+
+
+def _load_checkpoint(ckpt: Path, settings: dict, cls, env) -> tuple | None:
+    """``(model, curve, clock)`` from a run's checkpoint, or ``None`` if there is none.
+
+    The checkpoint is this script's own output (``<out>/<run>/checkpoint/``: ``model.zip``
+    in SB3's format, which unpickles when loaded, so keep that folder private; the replay
+    buffer as plain arrays, :mod:`arm_env.train.checkpoint`). One written with other
+    settings is refused by name."""
+    from arm_env.train.checkpoint import load_replay_buffer
+
+    state_path = ckpt / "state.json"
+    if not state_path.is_file():
+        return None
+    state = json.loads(state_path.read_text(encoding="utf-8"))
+    if state.get("settings") != settings:
+        raise ValueError(f"{ckpt} is a checkpoint of other settings ({state.get('settings')}); "
+                         f"remove it to start this run afresh")
+    model = cls.load(ckpt / "model.zip", env=env, device="cpu")
+    if getattr(model, "replay_buffer", None) is not None:
+        load_replay_buffer(model.replay_buffer, ckpt / "buffer.npz")
+    if int(model.num_timesteps) != int(state["timesteps"]):
+        raise ValueError(f"{ckpt}: model at step {model.num_timesteps}, state at "
+                         f"{state['timesteps']}")
+    return model, state["curve"], state["clock"]
 
 
 def _version(module: str) -> str:
@@ -368,7 +461,13 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{run_dir / 'curve.json'} exists: skipped")
         else:
             t0 = time.perf_counter()
-            curve = train(args, run_dir)
+            try:
+                curve = train(args, run_dir)
+            except ValueError as exc:
+                print(f"rl_defaults: error: {exc}", file=sys.stderr)
+                return 2
+            if not curve["finished"]:
+                return 0
             print(f"finished {run_dir.name}: {curve['total_timesteps']} steps, train "
                   f"{curve['train_wall_s']:.0f} s, total {time.perf_counter() - t0:.0f} s")
     write_report(out)

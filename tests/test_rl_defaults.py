@@ -57,3 +57,61 @@ def test_quick_run_writes_curve_and_report(tmp_path, capsys):
     assert mod.main(longer) == 2
     assert "fewer than --timesteps 5000" in capsys.readouterr().err
     assert curve_path.read_text() == before
+
+
+def test_an_interrupted_sac_run_resumes_from_its_checkpoint(tmp_path, capsys):
+    """A run stopped after a checkpoint (as at a session's end) resumes on rerun: the points
+    before the stop are kept as they were, SAC's replay buffer comes back whole, the
+    segment is recorded, and the checkpoint is gone once the run finishes."""
+    import numpy as np
+
+    mod = _load()
+    out = tmp_path / "rl_defaults"
+    argv = ["--algo", "sac", "--env-id", "ArmRod-ReachPoint-v0", "--timesteps", "400",
+            "--eval-every", "200", "--eval-episodes", "2", "--no-expert", "--out", str(out)]
+    run = out / "ArmRod-ReachPoint-v0-sac-s0"
+    assert mod.main([*argv, "--stop-after", "200"]) == 0
+    assert not (run / "curve.json").exists()
+    state = json.loads((run / "checkpoint" / "state.json").read_text())
+    assert state["timesteps"] == 200
+    assert [p["timesteps"] for p in state["curve"]["points"]] == [0, 200]
+    with np.load(run / "checkpoint" / "buffer.npz") as f:
+        # SB3 calls the callback before it stores the step's transition: 199 rows
+        assert int(f["pos"]) == 199 and f["observations"].shape[0] == 199
+    # another run's settings do not resume from it
+    capsys.readouterr()
+    assert mod.main([*argv, "--eval-every", "100"]) == 2
+    assert "checkpoint of other settings" in capsys.readouterr().err
+    assert mod.main(argv) == 0
+    assert "resumed from" in capsys.readouterr().out
+    curve = json.loads((run / "curve.json").read_text())
+    assert [p["timesteps"] for p in curve["points"]] == [0, 200, 400]
+    assert curve["points"][:2] == state["curve"]["points"]
+    assert curve["segments"] == [{"start": 0, "env_seed": 0},
+                                 {"start": 200, "env_seed": mod.RESUME_SEED_STRIDE}]
+    assert curve["finished"] and not (run / "checkpoint").exists()
+
+
+def test_replay_buffer_round_trips_without_pickle(tmp_path):
+    import gymnasium as gym
+    import numpy as np
+    from stable_baselines3 import SAC
+
+    from arm_env.train.checkpoint import load_replay_buffer, save_replay_buffer
+
+    env = gym.make("ArmRod-ReachPoint-v0")
+    a = SAC("MlpPolicy", env, seed=0, buffer_size=500, learning_starts=50)
+    a.learn(120)
+    path = save_replay_buffer(a.replay_buffer, tmp_path / "buf.npz")
+    b = SAC("MlpPolicy", env, seed=1, buffer_size=500)
+    assert load_replay_buffer(b.replay_buffer, path) == 120
+    for name in ("observations", "next_observations", "actions", "rewards", "dones"):
+        np.testing.assert_array_equal(getattr(a.replay_buffer, name),
+                                      getattr(b.replay_buffer, name))
+    assert (b.replay_buffer.pos, b.replay_buffer.full) == (120, False)
+    small = SAC("MlpPolicy", env, seed=1, buffer_size=100)
+    with pytest.raises(ValueError, match="buffer size"):
+        load_replay_buffer(small.replay_buffer, path)
+    np.savez(tmp_path / "other.npz", x=np.zeros(3))
+    with pytest.raises(ValueError, match="not a saved replay buffer"):
+        load_replay_buffer(b.replay_buffer, tmp_path / "other.npz")
