@@ -98,6 +98,30 @@ def test_quick_run_writes_models_the_leaderboard_loads(tmp_path) -> None:
     assert np.abs(action).max() <= 150.0
 
 
+def test_ray_labelling_gives_the_serial_records(tmp_path) -> None:
+    """DAgger's and DART's labelled episodes run as independent Ray jobs (2 workers) give
+    the same data, labels and models as in this process (each episode draws from its own
+    stream)."""
+    pytest.importorskip("ray")
+    out = {}
+    for backend in ("serial", "ray"):
+        folder = tmp_path / backend
+        argv = ["--quick", "--no-progress", "--methods", "dagger", "dart", "--out",
+                str(folder), "--cache", str(tmp_path / "plans"), "--backend", backend,
+                "--workers", "2"]
+        assert dagger.main(argv) == 0
+        recs = json.loads((folder / "reach_point.json").read_text())["records"]
+        out[backend] = [{k: r[k] for k in ("method", "round", "transitions", "expert_labels",
+                                           "refused", "ratios") if k in r} for r in recs]
+        assert json.loads((folder / "reach_point.json").read_text())["config"]["backend"] \
+            == backend
+    assert out["serial"] == out["ray"]
+    assert any(r["method"] == "dart" and r["expert_labels"] > 0 for r in out["ray"])
+    job = dagger.LabelJob(None, PARAMS, {}, 150.0, "other", (0,))
+    with pytest.raises(ValueError, match="labelling mode"):
+        dagger.label_episode(job)
+
+
 @pytest.mark.parametrize("argv, what", [
     (["--rounds", "-1"], "rounds"), (["--beta-decay", "1.5"], "beta-decay"),
     (["--lr", "nan"], "lr"), (["--steps", "x"], "steps"),
@@ -114,4 +138,8 @@ def test_config_checks() -> None:
         dagger.ImitationConfig(demos=(300,), pool=200).validate()
     with pytest.raises(ValueError, match="unknown task"):
         dagger.ImitationConfig(task="nope").validate()
+    with pytest.raises(ValueError, match="backend"):
+        dagger.ImitationConfig(backend="dask").validate()
+    with pytest.raises(ValueError, match="workers"):
+        dagger.ImitationConfig(workers=0).validate()
     assert dagger.main(["--quick", "--task", "nope", "--no-progress"]) == 2

@@ -104,6 +104,11 @@ class ImitationConfig:
         eval_episodes: evaluate on at most this many of them (``None``: all).
         out: folder of the models and the run's JSON record.
         cache: folder of the expert plans of the training instances (reused by reruns).
+        backend: where a round's labelled episodes run: ``"serial"`` (this process) or
+            ``"ray"`` (independent Ray tasks, :mod:`arm_env.train.parallel`); the same
+            records either way.
+        workers: Ray CPUs of a local instance.
+        address: a Ray cluster to join instead (``None``: local).
         progress: tqdm bars.
     """
 
@@ -133,6 +138,9 @@ class ImitationConfig:
     eval_episodes: int | None = None
     out: str = "results/models/dagger"
     cache: str = "results/models/dagger/plans"
+    backend: str = "serial"
+    workers: int = 2
+    address: str | None = None
     progress: bool = True
 
     @classmethod
@@ -199,6 +207,15 @@ class ImitationConfig:
                 raise ValueError(f"imitation setting {flag} must be a bool, got "
                                  f"{getattr(self, flag)!r}")
         number("lr", 0.0, 1.0, lo_open=True)
+        from arm_env.train.parallel import BACKENDS
+
+        if self.backend not in BACKENDS:
+            raise ValueError(f"imitation setting backend must be one of {list(BACKENDS)}, got "
+                             f"{self.backend!r}")
+        integer("workers", self.workers, 1, 1024)
+        if self.address is not None and not isinstance(self.address, str):
+            raise ValueError(f"imitation setting address must be a string, got "
+                             f"{self.address!r}")
         return self
 
 
@@ -428,6 +445,41 @@ def collect(plan: Plan, params: Any, labeller_kw: dict[str, Any], bound: float,
             np.asarray(gains).reshape(-1, 3, 9), lab.solves, lab.refused)
 
 
+@dataclasses.dataclass(frozen=True)
+class LabelJob:
+    """One labelled episode of a DAgger round or DART iteration, as an independent job.
+
+    ``mode`` ``"dagger"``: at each step execute the expert's label with probability ``beta``,
+    else ``policy``'s action; ``"dart"``: the label plus Gaussian noise ``chol @ z``. The
+    random draws come from ``default_rng(rng_seed)``, the episode's own stream, so the
+    episode does not depend on which worker runs it or in what order."""
+
+    plan: Plan
+    params: Any
+    labeller_kw: dict[str, Any]
+    bound: float
+    mode: str
+    rng_seed: tuple[int, ...]
+    policy: Any = None
+    beta: float = 0.0
+    chol: np.ndarray | None = None
+
+
+def label_episode(job: LabelJob) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int]:
+    """:func:`collect` of one :class:`LabelJob` (run in this process or a Ray worker)."""
+    limit_threads(1)
+    rng = np.random.default_rng(list(job.rng_seed))
+    if job.mode == "dagger":
+        def act(o: np.ndarray, k: int, label: np.ndarray) -> np.ndarray:
+            return label if rng.random() < job.beta else job.policy.predict(o)[0]
+    elif job.mode == "dart":
+        def act(o: np.ndarray, k: int, label: np.ndarray) -> np.ndarray:
+            return label + job.chol @ rng.standard_normal(3)
+    else:
+        raise ValueError(f"unknown labelling mode {job.mode!r}")
+    return collect(job.plan, job.params, job.labeller_kw, job.bound, act)
+
+
 # ---------------------------------------------------------------------- evaluation
 def suite_instances(cfg: ImitationConfig) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """The suite and its episodes of ``cfg.task`` (at most ``cfg.eval_episodes``)."""
@@ -555,26 +607,23 @@ class _Run:
         return (seed * cfg.init_demos + cfg.init_demos + (rnd - 1) * cfg.episodes + e) \
             % cfg.pool
 
-    def _labelled(self, seed: int, rnd: int, name: str,
-                  act_for: Callable[[int], Callable[..., Any]]
+    def _labelled(self, seed: int, rnd: int, method: str, **mode: Any
                   ) -> tuple[tuple[np.ndarray, ...], int, int, set[int]]:
-        from tqdm.auto import tqdm
+        """The round's labelled episodes, run as independent jobs (``cfg.backend``)."""
+        from arm_env.train.parallel import map_jobs
 
         cfg = self.cfg
-        parts: list[tuple[np.ndarray, ...]] = []
-        solves = refused = 0
-        used: set[int] = set()
-        for e in tqdm(range(cfg.episodes), desc=f"{cfg.task} {name} r{rnd} s{seed}",
-                      unit="ep", disable=not cfg.progress, leave=False, dynamic_ncols=True):
-            i = self._episode_plan(seed, rnd, e)
-            used.add(i)
-            o, a, g, s, r = collect(self.plans[i], self.params, self.labeller_kw, self.bound,
-                                    act_for(e))
-            parts.append((o, a, g))
-            solves += s
-            refused += r
-        data = tuple(np.concatenate([p[j] for p in parts]) for j in range(3))
-        return data, solves, refused, used
+        idx = [self._episode_plan(seed, rnd, e) for e in range(cfg.episodes)]
+        jobs = [LabelJob(self.plans[i], self.params, self.labeller_kw, self.bound, method,
+                         (seed, METHODS.index(method), rnd, e), **mode)
+                for e, i in enumerate(idx)]
+        t0 = time.perf_counter()
+        results = map_jobs(label_episode, jobs, cfg.backend, cfg.workers, cfg.address)
+        if cfg.progress:
+            print(f"  {cfg.task} {method} r{rnd} s{seed}: {len(jobs)} labelled episodes "
+                  f"({cfg.backend}) in {time.perf_counter() - t0:.1f} s", flush=True)
+        data = tuple(np.concatenate([r[j] for r in results]) for j in range(3))
+        return data, sum(r[3] for r in results), sum(r[4] for r in results), set(idx)
 
     def _iterate(self, seed: int, method: str) -> None:
         """DAgger (``method="dagger"``) or DART from BC(-Sobolev) on ``init_demos`` plans."""
@@ -584,33 +633,22 @@ class _Run:
         n_expert = len(data[0])
         used = set(self._subset(seed, cfg.init_demos))
         labels = refused = 0
-        rng = np.random.default_rng([seed, METHODS.index(method)])
         # DART's noise: the learner's error covariance on held-out expert states (the next
         # plans of the pool), then on the latest noisy-expert data
         held = plan_data([self.plans[self._episode_plan(seed, 1, e)]
                           for e in range(min(10, cfg.pool))], self.params)[:2]
         n_rounds = cfg.rounds if method == "dagger" else cfg.dart_rounds
         for rnd in range(1, n_rounds + 1):
-            current = policy
             if method == "dagger":
                 beta = cfg.beta_decay ** rnd
-
-                def act_for(e: int, current: Any = current, beta: float = beta) -> Callable:
-                    def act(o: np.ndarray, k: int, label: np.ndarray) -> np.ndarray:
-                        return label if rng.random() < beta else current.predict(o)[0]
-                    return act
+                mode: dict[str, Any] = {"policy": policy, "beta": beta}
                 extra: dict[str, Any] = {"beta": beta}
             else:
-                err = current.predict(held[0].astype(np.float32))[0] - held[1]
+                err = policy.predict(held[0].astype(np.float32))[0] - held[1]
                 cov = cfg.dart_scale * np.cov(err.T) + 1e-9 * np.eye(3)
-                chol = np.linalg.cholesky(cov)
-
-                def act_for(e: int, chol: np.ndarray = chol) -> Callable:
-                    def act(o: np.ndarray, k: int, label: np.ndarray) -> np.ndarray:
-                        return label + chol @ rng.standard_normal(3)
-                    return act
+                mode = {"chol": np.linalg.cholesky(cov)}
                 extra = {"noise_std": np.sqrt(np.diag(cov)).tolist()}
-            new, s, r, ep_used = self._labelled(seed, rnd, method, act_for)
+            new, s, r, ep_used = self._labelled(seed, rnd, method, **mode)
             if method == "dart":
                 held = new[:2]
             data = tuple(np.concatenate([a, b]) for a, b in zip(data, new))
@@ -641,13 +679,21 @@ def record_path(cfg: ImitationConfig) -> Path:
 
 def run(cfg: ImitationConfig) -> dict[str, Any]:
     """Run ``cfg.methods`` for every seed on ``cfg.task``; write ``out/<task>.json``."""
+    import contextlib
+
+    from arm_env.train.parallel import ray_session
+
     cfg.validate()
     limit_threads(1)
     t0 = time.perf_counter()
-    state = _Run(cfg)
-    for seed in cfg.seeds:
-        for method in cfg.methods:
-            getattr(state, method)(seed)
+    labelling = any(m in ("dagger", "dart") for m in cfg.methods)
+    session = ray_session(cfg.workers, cfg.address) if cfg.backend == "ray" and labelling \
+        else contextlib.nullcontext()
+    with session:  # one Ray instance for every round's labelling jobs
+        state = _Run(cfg)
+        for seed in cfg.seeds:
+            for method in cfg.methods:
+                getattr(state, method)(seed)
     summary = {"task": cfg.task, "config": _jsonable(dataclasses.asdict(cfg)),
                "suite": repo_path(cfg.suite), "eval_episodes": len(state.episodes),
                "expert_plan_solve_s": state.plan_solve_s, "plan_wall_s": state.plan_wall,
@@ -717,6 +763,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         help=f"expert plans of the training instances (default {d.cache})")
     parser.add_argument("--tag", default=None,
                         help="a variant's name (methods <method>-<tag>, record <task>-<tag>.json)")
+    parser.add_argument("--backend", choices=("serial", "ray"), default=None,
+                        help="where the labelled episodes of a round run: in this process "
+                             f"or as Ray jobs (default {d.backend}; the same records)")
+    parser.add_argument("--workers", type=int_arg(1), default=None,
+                        help=f"CPUs of a local Ray instance (default {d.workers})")
+    parser.add_argument("--address", default=None,
+                        help="join this Ray cluster instead of starting a local instance")
     parser.add_argument("--quick", action="store_true", help="seconds-long smoke run")
     parser.add_argument("--no-progress", action="store_true")
     return parser
@@ -725,7 +778,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
 _FIELDS = ("methods", "demos", "sobolev_demos", "pool", "seeds", "init_demos", "rounds",
            "dart_rounds", "episodes", "beta_decay", "dart_scale", "gain_weight", "hidden",
            "steps", "batch_size", "lr", "max_iter", "refuse_factor", "expert_norm",
-           "grow_steps", "tag", "eval_episodes", "out", "cache")
+           "grow_steps", "tag", "eval_episodes", "out", "cache", "backend", "workers",
+           "address")
 
 
 def config_from_args(args: argparse.Namespace) -> ImitationConfig:

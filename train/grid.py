@@ -494,31 +494,15 @@ def _run_ray(todo: Sequence[Job], j_stars: dict[tuple[str, int], list[float]], o
              workers: int, address: str | None, landed: Any,
              extending: set[Job] | frozenset[Job] = frozenset()) -> None:
     """The jobs as Ray tasks of one CPU each; ``landed`` is called as each one finishes."""
-    try:
-        import ray
-    except ImportError:
-        raise ValueError("--backend ray needs ray (pip install 'ray>=2.60'); or use "
-                         "--backend serial") from None
-    started = False
-    if not ray.is_initialized():
-        env = {"env_vars": {v: "1" for v in ("OMP_NUM_THREADS", "MKL_NUM_THREADS",
-                                             "NUMBA_NUM_THREADS")}}
-        if address:
-            ray.init(address=address, runtime_env=env, log_to_driver=False)
-        else:
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
-                     runtime_env=env)
-        started = True
-    try:
+    from arm_env.train.parallel import ray_session
+
+    with ray_session(workers, address) as ray:
         remote = ray.remote(num_cpus=1, max_retries=0)(_run_job_remote)
         pending = [remote.remote(job, j_stars[(job.env_id, job.eval_episodes)], str(out),
                                  job in extending) for job in todo]
         for _ in range(len(pending)):  # bounded: one job lands per pass
             done, pending = ray.wait(pending, num_returns=1)
             landed(ray.get(done[0]))
-    finally:
-        if started:
-            ray.shutdown()
 
 
 # ---------------------------------------------------------------------- report
