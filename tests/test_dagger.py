@@ -99,15 +99,15 @@ def test_quick_run_writes_models_the_leaderboard_loads(tmp_path) -> None:
 
 
 def test_ray_labelling_gives_the_serial_records(tmp_path) -> None:
-    """DAgger's and DART's labelled episodes run as independent Ray jobs (2 workers) give
-    the same data, labels and models as in this process (each episode draws from its own
-    stream)."""
+    """The expert plans and DAgger's and DART's labelled episodes run as independent Ray jobs
+    (2 workers) give the same plans, data, labels and models as in this process (each
+    episode draws from its own stream)."""
     pytest.importorskip("ray")
     out = {}
     for backend in ("serial", "ray"):
         folder = tmp_path / backend
         argv = ["--quick", "--no-progress", "--methods", "dagger", "dart", "--out",
-                str(folder), "--cache", str(tmp_path / "plans"), "--backend", backend,
+                str(folder), "--cache", str(folder / "plans"), "--backend", backend,
                 "--workers", "2"]
         assert dagger.main(argv) == 0
         recs = json.loads((folder / "reach_point.json").read_text())["records"]
@@ -116,6 +116,9 @@ def test_ray_labelling_gives_the_serial_records(tmp_path) -> None:
         assert json.loads((folder / "reach_point.json").read_text())["config"]["backend"] \
             == backend
     assert out["serial"] == out["ray"]
+    plans = [np.load(tmp_path / b / "plans" / "reach_point-dt0.01.npz") for b in ("serial", "ray")]
+    for key in ("controls", "states", "gains", "cost"):
+        np.testing.assert_array_equal(plans[0][key], plans[1][key])
     assert any(r["method"] == "dart" and r["expert_labels"] > 0 for r in out["ray"])
     job = dagger.LabelJob(None, PARAMS, {}, 150.0, "other", (0,))
     with pytest.raises(ValueError, match="labelling mode"):

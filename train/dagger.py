@@ -104,9 +104,9 @@ class ImitationConfig:
         eval_episodes: evaluate on at most this many of them (``None``: all).
         out: folder of the models and the run's JSON record.
         cache: folder of the expert plans of the training instances (reused by reruns).
-        backend: where a round's labelled episodes run: ``"serial"`` (this process) or
-            ``"ray"`` (independent Ray tasks, :mod:`arm_env.train.parallel`); the same
-            records either way.
+        backend: where the expert plans and a round's labelled episodes run: ``"serial"``
+            (this process) or ``"ray"`` (independent Ray tasks,
+            :mod:`arm_env.train.parallel`); the same records either way.
         workers: Ray CPUs of a local instance.
         address: a Ray cluster to join instead (``None``: local).
         progress: tqdm bars.
@@ -254,18 +254,34 @@ class Plan:
                             self.cost, {}, [self.cost], 0, "cached", self.wall_s)
 
 
+def solve_plan(job: tuple[Any, Any]) -> Plan:
+    """The expert plan (``solve_expert``, wide search) of one ``(task, params)``: a job of
+    :func:`expert_plans` (in this process or a Ray worker)."""
+    from arm_env.baselines.expert import solve_expert
+
+    limit_threads(1)
+    task, params = job
+    t0 = time.perf_counter()
+    sol = solve_expert(task, params, cache=False)
+    return Plan(task, sol.controls, sol.states, sol.gains, float(sol.cost),
+                time.perf_counter() - t0)
+
+
 def expert_plans(task: str, n: int, params: Any, cache: str | Path | None,
-                 progress: bool = True) -> list[Plan]:
+                 progress: bool = True, backend: str = "serial", workers: int = 2,
+                 address: str | None = None) -> list[Plan]:
     """Expert plans (``solve_expert``, wide search) of the first ``n`` training instances,
     read from / added to ``cache/<task>.npz`` (plain arrays, ``allow_pickle=False``; a
-    cached plan is used only if its stored task equals the instance)."""
+    cached plan is used only if its stored task equals the instance). Missing plans are
+    solved as independent jobs (:func:`solve_plan`; ``backend`` ``"serial"`` or ``"ray"``,
+    :mod:`arm_env.train.parallel`), a chunk at a time, the cache written after each chunk."""
     from tqdm.auto import tqdm
 
-    from arm_env.baselines.expert import solve_expert
     from arm_env.tasks import Task
+    from arm_env.train.parallel import map_jobs
 
     tasks = training_tasks(task, n, params)
-    cached: dict[int, Plan] = {}
+    known: dict[int, Plan] = {}
     path = Path(cache) / f"{task}-dt{params.dt:g}.npz" if cache else None
     if path is not None and path.is_file():
         with np.load(path, allow_pickle=False) as z:
@@ -273,28 +289,28 @@ def expert_plans(task: str, n: int, params: Any, cache: str | Path | None,
                 stored = json.loads(str(z["tasks"]))
                 for i, d in enumerate(stored[:n]):
                     if Task.from_dict(d, params) == tasks[i]:
-                        cached[i] = Plan(tasks[i], z["controls"][i], z["states"][i],
-                                         z["gains"][i], float(z["cost"][i]),
-                                         float(z["wall_s"][i]))
-    plans: list[Plan] = []
-    missing = [i for i in range(n) if i not in cached]
+                        known[i] = Plan(tasks[i], z["controls"][i], z["states"][i],
+                                        z["gains"][i], float(z["cost"][i]),
+                                        float(z["wall_s"][i]))
+    missing = [i for i in range(n) if i not in known]
+    chunk = 10 if backend == "serial" else max(10, 2 * workers)
     bar = tqdm(total=len(missing), desc=f"expert plans {task}", unit="plan",
                disable=not progress or not missing, dynamic_ncols=True)
-    for i in range(n):
-        if i in cached:
-            plans.append(cached[i])
-            continue
-        t0 = time.perf_counter()
-        sol = solve_expert(tasks[i], params, cache=False)
-        plans.append(Plan(tasks[i], sol.controls, sol.states, sol.gains, float(sol.cost),
-                          time.perf_counter() - t0))
-        bar.update(1)
-        if path is not None and (bar.n % 10 == 0 or bar.n == len(missing)):
-            _save_plans(path, plans)
+    for start in range(0, len(missing), chunk):
+        part = missing[start:start + chunk]
+        for i, plan in zip(part, map_jobs(solve_plan, [(tasks[i], params) for i in part],
+                                          backend, workers, address)):
+            known[i] = plan
+        bar.update(len(part))
+        if path is not None:
+            prefix = []
+            for i in range(n):  # the cache holds the first plans without a gap
+                if i not in known:
+                    break
+                prefix.append(known[i])
+            _save_plans(path, prefix)
     bar.close()
-    if path is not None and missing:
-        _save_plans(path, plans)
-    return plans
+    return [known[i] for i in range(n)]
 
 
 def _save_plans(path: Path, plans: Sequence[Plan]) -> None:
@@ -545,7 +561,8 @@ class _Run:
         self.records: list[dict[str, Any]] = []
         self._fits: dict[tuple[int, int, bool], tuple[Any, tuple[np.ndarray, ...]]] = {}
         t0 = time.perf_counter()
-        self.plans = expert_plans(cfg.task, cfg.pool, self.params, cfg.cache, cfg.progress)
+        self.plans = expert_plans(cfg.task, cfg.pool, self.params, cfg.cache, cfg.progress,
+                                  cfg.backend, cfg.workers, cfg.address)
         self.plan_wall = time.perf_counter() - t0
         self.plan_solve_s = float(sum(p.wall_s for p in self.plans))
 
@@ -686,10 +703,9 @@ def run(cfg: ImitationConfig) -> dict[str, Any]:
     cfg.validate()
     limit_threads(1)
     t0 = time.perf_counter()
-    labelling = any(m in ("dagger", "dart") for m in cfg.methods)
-    session = ray_session(cfg.workers, cfg.address) if cfg.backend == "ray" and labelling \
+    session = ray_session(cfg.workers, cfg.address) if cfg.backend == "ray" \
         else contextlib.nullcontext()
-    with session:  # one Ray instance for every round's labelling jobs
+    with session:  # one Ray instance for the plans and every round's labelling jobs
         state = _Run(cfg)
         for seed in cfg.seeds:
             for method in cfg.methods:
