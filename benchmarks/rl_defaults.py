@@ -339,10 +339,7 @@ def write_report(out: Path) -> None:
             longest[k] = c
     for (env_id, algo), c in sorted(longest.items()):
         last, ref = c["points"][-1], c["reference"]
-        ratios = [(p["median_j_ratio"], p["timesteps"]) for p in c["points"]
-                  if "median_j_ratio" in p]
-        best = f"{_fmt(min(ratios)[0])} ({min(ratios)[1]})" if ratios else "-"
-        gain = float(np.median(np.asarray(ref["zero"]["returns"]) / np.asarray(last["returns"])))
+        best, gain = _best_and_gain(c)
         lines.append(f"| {env_id} | {algo} | {c['total_timesteps']} "
                      f"| {_fmt(last.get('median_j_ratio'))} | {best} | {_fmt(gain)} "
                      f"| {last['success_rate']:.0%} |")
@@ -357,14 +354,11 @@ def write_report(out: Path) -> None:
     ]
     for c in runs:
         last, ref = c["points"][-1], c["reference"]
-        ratios = [(p["median_j_ratio"], p["timesteps"]) for p in c["points"]
-                  if "median_j_ratio" in p]
-        best = f"{_fmt(min(ratios)[0])} ({min(ratios)[1]})" if ratios else "-"
+        best, gain = _best_and_gain(c)
         opt = ref.get("optimum", {}).get("median_return")
         rand = random_reference(c["env_id"], c["eval_seeds"],
                                 out / "reference" / f"{c['env_id']}-random.json")
         c["reference"]["random"] = rand
-        gain = float(np.median(np.asarray(ref["zero"]["returns"]) / np.asarray(last["returns"])))
         lines.append(
             f"| {c['env_id']} | {c['algo']} | {c['seed']} | {c['total_timesteps']} "
             f"| {c['train_wall_s']:.0f} | {c['steps_per_s']:.0f} | {_fmt(last['median_return'])} "
@@ -381,6 +375,16 @@ def write_report(out: Path) -> None:
     _plot(runs, png_path, atomic_path)
     write_text(md_path, "\n".join(lines) + "\n")
     print(f"wrote {md_path} and {png_path} ({len(runs)} finished runs)")
+
+
+def _best_and_gain(curve: dict) -> tuple[str, float]:
+    """A run's best median J/J* with its step (text) and its final J0/J (median over the
+    eval instances of the zero policy's cost over the run's)."""
+    ratios = [(p["median_j_ratio"], p["timesteps"]) for p in curve["points"]
+              if "median_j_ratio" in p]
+    best = f"{_fmt(min(ratios)[0])} ({min(ratios)[1]})" if ratios else "-"
+    zero = np.asarray(curve["reference"]["zero"]["returns"])
+    return best, float(np.median(zero / np.asarray(curve["points"][-1]["returns"])))
 
 
 def _plot(runs: list[dict], png_path: Path, atomic_path) -> None:

@@ -331,22 +331,14 @@ def run_job(job: Job, j_star: list[float], out: str, extend: bool = False
 def _resume(job: Job, folder: Path) -> tuple[Any, Any, dict[str, Any]]:
     """The model, training ``VecEnv`` and curve of the finished job in ``folder``, to be
     continued (files this grid wrote; ``model.zip`` and ``vecnormalize.pkl`` are SB3's
-    formats). The training environments are rebuilt as :func:`~arm_env.train.zoo.
-    build_model` builds them, seeded for the new segment."""
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
-
-    from arm_env.train.zoo import algorithm, normalize_kwargs
+    formats). The training environments are :func:`~arm_env.train.zoo.build_venv`'s, seeded
+    for the new segment, with the job's normalization statistics."""
+    from arm_env.train.zoo import algorithm, build_venv
 
     before = json.loads((folder / "curve.json").read_text(encoding="utf-8"))
-    hp = job.hyperparams
     k = len(before.get("segments") or [None])
-    venv = make_vec_env(job.env_id, n_envs=int(hp.get("n_envs", 1)),
-                        seed=job.seed + k * SEGMENT_SEED_STRIDE,
-                        env_kwargs=hp.get("env_kwargs") or None, vec_env_cls=DummyVecEnv)
-    if normalize_kwargs(hp.get("normalize", False)) is not None:
-        venv = VecNormalize.load(str(folder / "vecnormalize.pkl"), venv)
-        venv.training = True
+    venv = build_venv(job.env_id, job.hyperparams, job.seed + k * SEGMENT_SEED_STRIDE,
+                      folder / "vecnormalize.pkl")
     model = algorithm(job.algo).load(folder / "model.zip", env=venv, device="cpu")
     return model, venv, before
 

@@ -133,6 +133,30 @@ def _schedule(value: Any) -> Any:
     return value
 
 
+def build_venv(env_id: str, hp: dict[str, Any], seed: int, stats: Path | None = None) -> Any:
+    """The training ``VecEnv`` of ``hp`` as rl-zoo3 builds it: ``n_envs`` seeded copies in a
+    ``DummyVecEnv``, wrapped in ``VecNormalize`` if ``normalize`` is set (fresh, or with the
+    statistics saved at ``stats``, SB3's own file format; ``stats`` is ignored without
+    ``normalize``)."""
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    import arm_env  # noqa: F401  (registers the ids)
+
+    venv = make_vec_env(env_id, n_envs=int(hp.get("n_envs", 1)), seed=seed,
+                        env_kwargs=hp.get("env_kwargs") or None, vec_env_cls=DummyVecEnv)
+    norm = normalize_kwargs(hp.get("normalize", False))
+    if norm is None:
+        return venv
+    if stats is not None:
+        venv = VecNormalize.load(str(stats), venv)
+        venv.training = True
+        return venv
+    if "gamma" in hp:
+        norm["gamma"] = hp["gamma"]
+    return VecNormalize(venv, **norm)
+
+
 def build_model(algo: str, env_id: str, hp: dict[str, Any], seed: int,
                 overrides: dict[str, Any] | None = None) -> tuple[Any, Any]:
     """The SB3 model and its training ``VecEnv`` for ``hp`` (an entry of the hyperparameter
@@ -142,22 +166,14 @@ def build_model(algo: str, env_id: str, hp: dict[str, Any], seed: int,
         (model, venv): ``venv`` is the ``VecNormalize`` wrapper if ``normalize`` is set.
     """
     import numpy as np
-    from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     import arm_env  # noqa: F401  (registers the ids)
 
     hp = {**hp, **(overrides or {})}
     cls = algorithm(algo)
     kwargs = {k: v for k, v in hp.items() if k not in ZOO_KEYS}
-    venv = make_vec_env(env_id, n_envs=int(hp.get("n_envs", 1)), seed=seed,
-                        env_kwargs=hp.get("env_kwargs") or None, vec_env_cls=DummyVecEnv)
-    norm = normalize_kwargs(hp.get("normalize", False))
-    if norm is not None:
-        if "gamma" in hp:
-            norm["gamma"] = hp["gamma"]
-        venv = VecNormalize(venv, **norm)
+    venv = build_venv(env_id, hp, seed)
     if hp.get("noise_type") is not None:
         n = venv.action_space.shape[0]
         noise_cls = NormalActionNoise if hp["noise_type"] == "normal" else \
