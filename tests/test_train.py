@@ -85,9 +85,20 @@ def test_process_backend_matches_serial(minari_root: str, dataset: str) -> None:
 
 def test_ray_backend_matches_process(minari_root: str, dataset: str) -> None:
     pytest.importorskip("ray")
+    import subprocess
+    import sys
+
     import minari
 
-    demos.generate(_cfg(workers=2, backend="ray", dataset_id="arm/test-reach-ray-v0"))
+    # Ray runs in a child process: a process that has started Ray must not fork later, and the
+    # Minari writer of the other tests in this worker forks (a SIGSEGV, seen once)
+    code = ("from arm_env.train import demos; demos.generate(demos.DemoConfig("
+            f"task='reach_point', episodes=3, seed=7, horizon={HORIZON}, workers=2, "
+            "progress=False, backend='ray', dataset_id='arm/test-reach-ray-v0'))")
+    env = {**os.environ, "MINARI_DATASETS_PATH": minari_root}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                          text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
     a, b = minari.load_dataset(dataset), minari.load_dataset("arm/test-reach-ray-v0")
     for ea, eb in zip(a.iterate_episodes(), b.iterate_episodes(), strict=True):
         np.testing.assert_array_equal(ea.observations, eb.observations)
