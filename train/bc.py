@@ -47,6 +47,7 @@ from arm_env.train.common import (
     limit_threads,
     script_main,
 )
+from arm_env.train.features import check_features, feature_net
 
 BC_FORMAT = "arm-rod-bc-v2"
 """``format`` entry of a model file written by :meth:`BCPolicy.save`."""
@@ -362,11 +363,17 @@ class BCPolicy:
                 raise bad(f"{key} is not JSON text") from None
             if not isinstance(texts[key], dict):
                 raise bad(f"{key} is not a JSON object")
-        net = build_mlp(obs_dim, act_dim, hidden)
+        try:
+            features = check_features(texts["meta_json"].get("features"), "meta 'features'")
+            net = feature_net(features, build_mlp, obs_dim, act_dim, hidden,
+                              vectors["obs_mean"], vectors["obs_std"])
+        except ValueError as exc:
+            raise bad(str(exc)) from None
         try:
             net.load_state_dict(state)
         except RuntimeError as exc:
-            raise bad(f"weights do not fit an MLP {obs_dim} -> {hidden} -> {act_dim}: "
+            raise bad(f"weights do not fit an MLP {obs_dim} -> {hidden} -> {act_dim}"
+                      f"{' with kinematic features' if features else ''}: "
                       f"{str(exc).splitlines()[0]}") from None
         return cls(net, vectors["obs_mean"].astype(np.float32),
                    vectors["obs_std"].astype(np.float32), vectors["act_mean"].astype(np.float32),

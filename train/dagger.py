@@ -91,6 +91,9 @@ class ImitationConfig:
         max_iter: iLQR iterations per label (:class:`~arm_env.train.labeller.Labeller`).
         gain_weight: weight of the Sobolev term on the expert's gains (:func:`fit`; 0: off)
             for ``bcs``, ``dart`` and ``dagger``.
+        features: ``"none"`` (the MLP reads the standardized observation) or
+            ``"kinematic"`` (also the gripper, its velocity and their errors to the goal:
+            :mod:`arm_env.train.features`).
         refuse_factor: the labeller refuses states whose remaining optimal cost exceeds this
             many times ``J*`` (the episode's labelling stops there).
         expert_norm: DAgger/DART standardize with the initial plans' moments (:func:`fit`'s
@@ -130,6 +133,7 @@ class ImitationConfig:
     lr: float = 1e-3
     max_iter: int = 50
     gain_weight: float = 1.0
+    features: str = "none"
     refuse_factor: float = 100.0
     expert_norm: bool = False
     grow_steps: bool = False
@@ -207,6 +211,11 @@ class ImitationConfig:
                 raise ValueError(f"imitation setting {flag} must be a bool, got "
                                  f"{getattr(self, flag)!r}")
         number("lr", 0.0, 1.0, lo_open=True)
+        from arm_env.train.features import FEATURE_KINDS
+
+        if self.features not in FEATURE_KINDS:
+            raise ValueError(f"imitation setting features must be one of {list(FEATURE_KINDS)}, "
+                             f"got {self.features!r}")
         from arm_env.train.parallel import BACKENDS
 
         if self.backend not in BACKENDS:
@@ -375,6 +384,7 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
     import torch
 
     from arm_env.train.bc import BCPolicy, _moments, build_mlp
+    from arm_env.train.features import feature_net
 
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)
@@ -384,7 +394,13 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
     a_mean, a_std = _moments(act[:norm_rows])
     z_obs = torch.from_numpy((obs - o_mean) / o_std)
     z_act = torch.from_numpy((act - a_mean) / a_std)
-    net = build_mlp(obs.shape[1], act.shape[1], cfg.hidden)
+    features = None
+    if cfg.features == "kinematic":
+        from arm_env.params import ArmParams
+
+        features = {"kind": "kinematic", "lengths": list(ArmParams(dt=meta["dt"]).lengths)}
+    net = feature_net(features, build_mlp, obs.shape[1], act.shape[1], cfg.hidden, o_mean,
+                      o_std, obs[:norm_rows])
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.steps)
     n = len(obs)
@@ -414,7 +430,7 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
         sched.step()
     net.eval()
     env_kwargs = {"observation": "goal", "dt": float(meta["dt"]), "horizon": 1.0}
-    meta = {**meta, "hidden": list(cfg.hidden), "transitions": int(n),
+    meta = {**meta, "hidden": list(cfg.hidden), "transitions": int(n), "features": features,
             "final_train_loss": float(loss.item())}
     return BCPolicy(net, o_mean, o_std, a_mean, a_std, np.full(3, -bound),
                     np.full(3, bound), env_kwargs, meta)
@@ -762,6 +778,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--gain-weight", type=float_arg(0.0, 1e6), default=None,
                         help=f"Sobolev weight on the expert's gains, 0: off (default "
                              f"{d.gain_weight})")
+    parser.add_argument("--features", choices=("none", "kinematic"), default=None,
+                        help="MLP inputs: the observation, or also task-space features "
+                             f"(docs/imitation.md#features; default {d.features})")
     parser.add_argument("--refuse-factor", type=float_arg(1.0, 1e12, low_open=True),
                         default=None, help=f"refuse states whose remaining optimal cost "
                                            f"exceeds this times J* (default {d.refuse_factor})")
@@ -792,8 +811,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 
 _FIELDS = ("methods", "demos", "sobolev_demos", "pool", "seeds", "init_demos", "rounds",
-           "dart_rounds", "episodes", "beta_decay", "dart_scale", "gain_weight", "hidden",
-           "steps", "batch_size", "lr", "max_iter", "refuse_factor", "expert_norm",
+           "dart_rounds", "episodes", "beta_decay", "dart_scale", "gain_weight", "features",
+           "hidden", "steps", "batch_size", "lr", "max_iter", "refuse_factor", "expert_norm",
            "grow_steps", "tag", "eval_episodes", "out", "cache", "backend", "workers",
            "address")
 

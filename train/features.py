@@ -1,0 +1,110 @@
+"""Task-space input features for the imitation learners' MLP (docs/imitation.md#features).
+
+The goal observation (docs/benchmark.md#rl-ready-ids) gives the joint state, the time phase
+and the goal in task space (gripper target, target velocity, obstacle). What the expert's
+action depends on most is the gap between the two spaces: where the gripper is and where it
+must go. An MLP on the raw observation has to learn the forward kinematics (2.1) from the
+demonstrations first; :class:`KinematicFeatures` computes them instead, in the network, so
+that the same saved model still takes the plain observation:
+
+* ``sin theta_i``, ``cos theta_i`` (3 + 3);
+* the gripper ``e = sum_i l_i (cos theta_i, sin theta_i)`` (2.1) and its velocity
+  ``de/dt = sum_i l_i dtheta_i (-sin theta_i, cos theta_i)`` (2 + 2);
+* the target error ``e_final - e`` and velocity error ``v_final - de/dt`` (2 + 2);
+* the obstacle centre relative to the gripper ``c - e`` and the clearance ``|c - e| - r``
+  (2 + 1; zero goal entries for tasks without an obstacle give ``-e`` and ``|e|``).
+
+17 features, standardized with moments of the training data (buffers of the module, saved
+with the weights), appended to the standardized observation. Everything is differentiable, so
+the Sobolev term on the expert's gains (:func:`arm_env.train.dagger.fit`) passes through.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+FEATURE_KINDS = ("none", "kinematic")
+N_FEATURES = 17
+OBS_DIM = 17  # goal observation: state (9), phase (1), goal (7)
+
+
+def check_features(spec: Any, where: str = "features") -> dict[str, Any] | None:
+    """A feature specification (``None`` or ``{"kind": "kinematic", "lengths": [l1, l2,
+    l3]}``), checked: kind known, three finite positive lengths [m]."""
+    if spec is None:
+        return None
+    if not isinstance(spec, dict) or spec.get("kind") != "kinematic":
+        raise ValueError(f"{where} must be None or {{'kind': 'kinematic', 'lengths': [...]}}, "
+                         f"got {spec!r}")
+    lengths = spec.get("lengths")
+    if not isinstance(lengths, list | tuple) or len(lengths) != 3 or not all(
+            isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v)
+            and 0 < v <= 100 for v in lengths):
+        raise ValueError(f"{where}['lengths'] must be three segment lengths in (0, 100] m, "
+                         f"got {lengths!r}")
+    return {"kind": "kinematic", "lengths": [float(v) for v in lengths]}
+
+
+def kinematic_features(obs: Any, lengths: Any) -> Any:
+    """The 17 features of goal observations ``(..., 17)`` (torch tensors)."""
+    import torch
+
+    theta, dtheta, goal = obs[..., 0:3], obs[..., 3:6], obs[..., 10:17]
+    s, c = torch.sin(theta), torch.cos(theta)
+    e = torch.stack(((lengths * c).sum(-1), (lengths * s).sum(-1)), -1)
+    lw = lengths * dtheta
+    de = torch.stack((-(lw * s).sum(-1), (lw * c).sum(-1)), -1)
+    to_obstacle = goal[..., 4:6] - e
+    clearance = torch.linalg.vector_norm(to_obstacle, dim=-1, keepdim=True) - goal[..., 6:7]
+    return torch.cat((s, c, e, de, goal[..., 0:2] - e, goal[..., 2:4] - de, to_obstacle,
+                      clearance), -1)
+
+
+def build_features(spec: dict[str, Any], o_mean: np.ndarray, o_std: np.ndarray,
+                   obs: np.ndarray | None = None) -> Any:
+    """The feature layer: standardized observation ``z -> [z, standardized features]``.
+
+    ``obs``: training observations, whose features' moments standardize them (``None``: unit
+    moments, replaced by the saved buffers when a model is loaded)."""
+    import torch
+    import torch.nn as nn
+
+    class KinematicFeatures(nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.register_buffer("o_mean", torch.as_tensor(o_mean, dtype=torch.float32))
+            self.register_buffer("o_std", torch.as_tensor(o_std, dtype=torch.float32))
+            self.register_buffer("lengths", torch.tensor(spec["lengths"], dtype=torch.float32))
+            self.register_buffer("f_mean", torch.zeros(N_FEATURES))
+            self.register_buffer("f_std", torch.ones(N_FEATURES))
+
+        def forward(self, z: Any) -> Any:
+            f = kinematic_features(z * self.o_std + self.o_mean, self.lengths)
+            return torch.cat((z, (f - self.f_mean) / self.f_std), -1)
+
+    layer = KinematicFeatures()
+    if obs is not None:
+        with torch.no_grad():
+            f = kinematic_features(torch.as_tensor(obs, dtype=torch.float32), layer.lengths)
+        std = f.std(0)
+        layer.f_mean.copy_(f.mean(0))
+        layer.f_std.copy_(torch.where(std > 1e-6, std, torch.ones_like(std)))
+    return layer
+
+
+def feature_net(spec: dict[str, Any] | None, mlp_builder: Any, in_dim: int, out_dim: int,
+                hidden: Sequence[int], o_mean: np.ndarray, o_std: np.ndarray,
+                obs: np.ndarray | None = None) -> Any:
+    """``mlp_builder(in_dim, out_dim, hidden)``, behind the feature layer if ``spec``."""
+    import torch.nn as nn
+
+    if spec is None:
+        return mlp_builder(in_dim, out_dim, hidden)
+    if in_dim != OBS_DIM:
+        raise ValueError(f"kinematic features need the goal observation ({OBS_DIM} values), "
+                         f"got {in_dim}")
+    return nn.Sequential(build_features(spec, o_mean, o_std, obs),
+                         mlp_builder(in_dim + N_FEATURES, out_dim, hidden))
