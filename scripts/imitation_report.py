@@ -3,7 +3,7 @@
 ``python scripts/imitation_report.py [--runs results/models/dagger] [--out results/imitation]``
 
 Reads the run records ``RUNS/<task>.json`` written by :func:`arm_env.train.dagger.run` (every
-model's per-episode ``J / J*`` and success on suite v2's instances of the task, with the
+model's per-episode ``J / J*`` and success on the task's instances of the suite it names, with the
 expert plans and labels it used and its wall time), and writes
 
 * ``OUT.md``: per task and model the geometric median ``J / J*`` and the success rate, each
@@ -21,6 +21,7 @@ Every file is written atomically.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import subprocess
 import sys
@@ -34,6 +35,9 @@ from arm_env.atomic import write_text
 from arm_env.tasks import TASK_NAMES
 from arm_env.train import metrics
 from arm_env.train.common import repo_path, save_figure, write_json
+from arm_env.train.suite import SUITE_PATH, load_suite
+
+REPO = Path(__file__).resolve().parents[1]
 
 STEPS_PER_PLAN = 100
 LABELS = {"bc": "BC", "bcs": "BC + Sobolev (gains)", "dart": "DART (+ Sobolev)",
@@ -76,7 +80,7 @@ def load_runs(folders: list[Path]) -> dict[str, dict[str, Any]]:
             if not path.is_file():
                 continue
             run = json.loads(path.read_text())
-            records = run["records"]
+            records = [{**r, "suite": run["suite"]} for r in run["records"]]
             # variants (``--tag``): their records join the task's, with their own methods;
             # a variant's initial BC(+Sobolev) model is the main run's: not repeated unless
             # the variant asked for it
@@ -84,7 +88,7 @@ def load_runs(folders: list[Path]) -> dict[str, dict[str, Any]]:
             for extra in sorted(folder.glob(f"{task}-*.json")):
                 var = json.loads(extra.read_text())
                 asked = var["config"]["methods"]
-                records += [r for r in var["records"]
+                records += [{**r, "suite": var["suite"]} for r in var["records"]
                             if r["method"].split("-")[0] not in ("bc", "bcs")
                             or r["method"].split("-")[0] in asked]
                 variants.append({"tag": var["config"]["tag"], "config": var["config"],
@@ -103,13 +107,31 @@ def load_runs(folders: list[Path]) -> dict[str, dict[str, Any]]:
     return runs
 
 
+@functools.cache
+def task_instances(suite_path: str, task: str) -> tuple[tuple[str, int | str], ...]:
+    """The instances of ``task`` in a suite (task JSON, reset seed; suite order), then its
+    ``env`` (dt, horizon)."""
+    path = Path(suite_path)
+    suite = load_suite(path if path.is_absolute() else REPO / path)
+    return tuple((json.dumps(ep["task"], sort_keys=True), ep["seed"])
+                 for ep in suite["episodes"] if ep["task"]["name"] == task) + (
+        ("env", json.dumps(suite["env"], sort_keys=True)),)
+
+
+def on_current_suite(suite_path: str, task: str) -> bool:
+    """Whether a record scored on ``suite_path`` is comparable with the current suite
+    (:data:`arm_env.train.suite.SUITE_PATH`): the same instances of ``task`` at the same dt
+    (suite v3 kept v2's instances of the tasks without an obstacle)."""
+    return task_instances(suite_path, task) == task_instances(str(SUITE_PATH), task)
+
+
 def summarize(runs: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
     """One row per task and model: seeds x instances aggregated with bootstrap intervals."""
     rows = []
     for task, run in runs.items():
         groups: dict[str, list[dict[str, Any]]] = {}
         for rec in run["records"]:
-            groups.setdefault(model_key(rec), []).append(rec)
+            groups.setdefault(f"{model_key(rec)}@{rec['suite']}", []).append(rec)
         for key, recs in groups.items():
             ratios = np.array([r["ratios"] for r in recs])
             succ = np.array([r["successes"] for r in recs])
@@ -119,7 +141,9 @@ def summarize(runs: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
             transitions = (STEPS_PER_PLAN * first["expert_plans"] if is_bc else int(np.mean([
                                r["transitions"] for r in recs])))
             rows.append({
-                "task": task, "model": key, "method": first["method"],
+                "task": task, "model": key.split("@")[0], "method": first["method"],
+                "suite": Path(first["suite"]).name,
+                "current": on_current_suite(first["suite"], task),
                 "demos": first.get("demos"), "round": first.get("round"),
                 "seeds": [r["seed"] for r in recs], "episodes": int(ratios.shape[1]),
                 "median_ratio": agg["median_ratio"], "median_ratio_ci": agg["median_ratio_ci"],
@@ -143,7 +167,7 @@ def best_per_method(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     for method in methods_of(rows):
         picks = {}
         for r in rows:
-            if r["method"] != method:
+            if r["method"] != method or not r["current"]:
                 continue
             old = picks.get(r["task"])
             if old is None or r["median_ratio"] <= old["median_ratio"]:
@@ -177,6 +201,7 @@ def plot(rows: list[dict[str, Any]], path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    rows = [r for r in rows if r["current"]]
     tasks = [t for t in TASK_NAMES if any(r["task"] == t for r in rows)]
     methods = methods_of(rows)
     fig, axes = plt.subplots(2, len(tasks), figsize=(3.6 * len(tasks), 6.4), dpi=110,
@@ -216,7 +241,7 @@ def plot(rows: list[dict[str, Any]], path: Path) -> Path:
             bx.axhline(95, color="k", lw=0.8, ls="--")
             bx.set_xlabel("expert-labelled transitions")
             if j == 0:
-                ax.set_ylabel("median J / J* (suite v2)")
+                ax.set_ylabel(f"median J / J* ({SUITE_PATH.name})")
                 bx.set_ylabel("success %")
             ax.grid(True, which="both", alpha=0.3)
             bx.grid(True, alpha=0.3)
@@ -226,7 +251,7 @@ def plot(rows: list[dict[str, Any]], path: Path) -> Path:
                 handles.setdefault(lab, h)
         fig.legend(list(handles.values()), list(handles), loc="lower center",
                    ncol=len(handles), fontsize=9, frameon=False)
-        fig.suptitle("Imitation of the iLQR expert on suite v2 (nominal track): median "
+        fig.suptitle(f"Imitation of the iLQR expert on {SUITE_PATH.name} (nominal track): median "
                      "J/J* and success, 95 % bootstrap bands; dashed: the issue's targets",
                      fontsize=10)
         fig.tight_layout(rect=(0, 0.05, 1, 1))
@@ -247,7 +272,7 @@ def run_command(task: str, cfg: dict[str, Any]) -> str:
     flags = [f"--task {task}"]
     for key in ("methods", "demos", "sobolev_demos", "seeds", "pool", "init_demos", "rounds",
                 "dart_rounds", "episodes", "beta_decay", "dart_scale", "gain_weight",
-                "hidden", "steps", "batch_size", "lr", "max_iter", "refuse_factor"):
+                "features", "hidden", "steps", "batch_size", "lr", "max_iter", "refuse_factor"):
         if key in cfg and cfg[key] != base.get(key):
             v = cfg[key]
             flags.append(f"--{key.replace('_', '-')} "
@@ -273,9 +298,13 @@ def markdown(runs: dict[str, dict[str, Any]], rows: list[dict[str, Any]],
         "",
         f"![curves]({png.name})",
         "",
-        "Evaluation: each model on the task's instances of suite v2 "
-        "(`train/eval_suite_v2.json`, `J*` stored), nominal track, through the leaderboard's "
-        "`run_episode`; median = geometric median of `J / J*`, success = final gripper within "
+        "Evaluation: each model on the task's instances of the suite its run names (column "
+        f"`suite`; `J*` stored), nominal track, through the leaderboard's `run_episode`. The "
+        f"current suite is `train/{SUITE_PATH.name}`; a model scored on another suite counts "
+        "only where that suite's instances of the task are the current ones (suite v3 kept "
+        "v2's instances of the three tasks without an obstacle, and drew new obstacles): the "
+        "others (`current` = no) are listed per task but left out of the pooled table and "
+        "the figure. Median = geometric median of `J / J*`, success = final gripper within "
         "5 cm; `[lo, hi]`: 95 % stratified bootstrap over seeds x instances "
         "(`train/metrics.py`). Target of issue 9: median <= 1.05 and success >= 95 % on "
         "every task.",
@@ -310,11 +339,12 @@ def markdown(runs: dict[str, dict[str, Any]], rows: list[dict[str, Any]],
                   f"More runs (merged): `{run_command(task, m['config'])} --out ...` "
                   f"({m['wall_s']:.0f} s)."
                   for m in run.get("more_runs", [])] + ["",
-                  "| model | median J/J* | success % | expert plans | expert labels | "
-                  "transitions | refused | train wall s |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  "| model | suite | current | median J/J* | success % | expert plans | "
+                  "expert labels | transitions | refused | train wall s |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
         for r in [r for r in rows if r["task"] == task]:
-            lines.append(f"| {r['model']} | {fmt_ratio(r)} | {fmt_success(r)} | "
+            lines.append(f"| {r['model']} | {r['suite']} | "
+                         f"{'yes' if r['current'] else 'no'} | {fmt_ratio(r)} | {fmt_success(r)} | "
                          f"{r['expert_plans']} | {r['expert_labels']} | {r['transitions']} | "
                          f"{r['refused']} | {r['train_wall_s']:.0f} |")
         lines.append("")
