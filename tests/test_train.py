@@ -127,11 +127,32 @@ def test_overwrite_and_interrupt_leave_no_partial_dataset(minari_root: str, monk
         raise KeyboardInterrupt
 
     monkeypatch.setattr("minari.create_dataset_from_buffers", boom)
+    monkeypatch.setattr(demos, "_fork_is_safe", lambda: True)  # the child sees the patch
     with pytest.raises(KeyboardInterrupt):
         demos.generate(_cfg(episodes=1, dataset_id="arm/test-interrupted-v0"))
     root = demos.datasets_root()
     assert not (root / "arm" / "test-interrupted-v0").exists()
     assert not list(root.glob(demos.TMP_PREFIX + "*"))
+
+
+def test_writer_is_not_forked_once_ray_is_loaded(minari_root: str, dataset: str,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """Once Ray is loaded in the process the writer is spawned, not forked (a fork of a Ray
+    driver can die with SIGSEGV), and writes the same dataset."""
+    import sys
+    import types
+
+    import minari
+
+    monkeypatch.delitem(sys.modules, "ray", raising=False)
+    assert demos._writer_context().get_start_method() == "fork"
+    monkeypatch.setitem(sys.modules, "ray", types.ModuleType("ray"))
+    assert demos._writer_context().get_start_method() == "spawn"
+    demos.generate(_cfg(dataset_id="arm/test-reach-spawned-v0"))
+    a, b = minari.load_dataset(dataset), minari.load_dataset("arm/test-reach-spawned-v0")
+    for ea, eb in zip(a.iterate_episodes(), b.iterate_episodes(), strict=True):
+        np.testing.assert_array_equal(ea.observations, eb.observations)
+        np.testing.assert_array_equal(ea.actions, eb.actions)
 
 
 def test_bc_quick(dataset: str, tmp_path) -> None:

@@ -750,15 +750,24 @@ def _writer_main(conn: Any, tmp_root: str, payload: dict[str, Any]) -> None:
     conn.close()
 
 
+def _fork_is_safe() -> bool:
+    """Whether the writer may be forked: not once Ray is loaded in this process. A Ray
+    driver's native threads (gRPC, its core worker) do not survive a fork, even after
+    ``ray.shutdown()``; a child forked from a process that had run Ray was seen to die with
+    SIGSEGV. Other threads of the parent (tqdm's monitor) are not run by the child."""
+    return "ray" not in sys.modules
+
+
 def _writer_context() -> Any:
-    """``fork`` on Linux (the writer shares the episodes without a copy and starts in
-    milliseconds; it runs no threads of its parent, only minari, h5py and the environment's
-    constructor), ``spawn`` elsewhere."""
+    """``fork`` on Linux when :func:`_fork_is_safe` (the writer shares the episodes without a
+    copy and starts in milliseconds; it runs only minari, h5py and the environment's
+    constructor), ``spawn`` otherwise (a second or two to start)."""
     import multiprocessing as mp
 
-    if sys.platform.startswith("linux") and "fork" in mp.get_all_start_methods():
+    if (sys.platform.startswith("linux") and "fork" in mp.get_all_start_methods()
+            and _fork_is_safe()):
         return mp.get_context("fork")
-    return mp.get_context("spawn")  # pragma: no cover - not Linux
+    return mp.get_context("spawn")
 
 
 def _write_isolated(tmp_root: Path, payload: dict[str, Any]
@@ -793,7 +802,10 @@ def _write_isolated(tmp_root: Path, payload: dict[str, Any]
     code = proc.exitcode
     how = (f"signal {signal.Signals(-code).name}" if code is not None and code < 0
            else f"exit status {code}")
-    return None, f"the writer process died ({how}) without a report", None
+    hint = ("" if ctx.get_start_method() == "fork" else
+            " (it was spawned, as Ray is loaded in this process: a script that writes datasets"
+            " then must guard its top level with `if __name__ == '__main__':`)")
+    return None, f"the writer process died ({how}) without a report{hint}", None
 
 
 def write_dataset(cfg: DemoConfig, episodes: list[dict[str, Any]]) -> Path:
