@@ -50,6 +50,22 @@ done
 # reach_state: its goal observation hides part of the target (docs/imitation.md)
 $PY -m arm_env.train.dagger --task reach_state --seeds 0 --pool 50 --demos 10 50 \
   --sobolev-demos 50 --init-demos 50 --methods bc bcs --no-progress
+# 2026-12-20: more plans with the long fit on reach_point (variant "n1000long": 400 and 1000
+# plans, 30 000 steps, then one DAgger round from the 1000-plan model); the obstacle tasks
+# on the "close" obstacles of suite v3 and the -v1 ids (variant "close": 200 plans,
+# N = 10, 50, 200, 10 000 steps, 2 DAgger rounds, 1 DART iteration); reach_state and
+# reach_speed with 200 plans (variant "p200": BC and BC + Sobolev, N = 10, 50, 200)
+L="$PY -m arm_env.train.dagger --seeds 0 --no-progress"
+$L --task reach_point --methods bcs --demos 400 1000 --pool 1000 --steps 30000 --tag n1000long
+$L --task reach_point --methods dagger --init-demos 1000 --pool 1000 --steps 30000 --rounds 1 \
+  --tag n1000long
+for task in obstacle obstacle_less; do
+  $L --task $task --methods bc bcs dart dagger --demos 10 50 200 --pool 200 --init-demos 200 \
+    --steps 10000 --rounds 2 --dart-rounds 1 --tag close
+done
+for task in reach_state reach_speed; do
+  $L --task $task --methods bc bcs --demos 10 50 200 --pool 200 --steps 10000 --tag p200
+done
 $PY scripts/imitation_observability.py
 $PY scripts/imitation_report.py --runs results/models/dagger results/models/dagger/seed1 \
   results/models/dagger/n400

@@ -709,7 +709,7 @@ def plot_curves(agg: dict[tuple[str, str], dict[str, Any]], path: Path,
             ax.legend(fontsize=7)
     fig.suptitle("arm-rod grid: median over seeds, shaded 95 % bootstrap interval over seeds",
                  fontsize=9)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.25 / fig.get_figheight()))  # room for the title
     try:
         return save_figure(fig, path, dpi=110)
     finally:
