@@ -146,9 +146,12 @@ def test_solver_agrees_with_the_numpy_reference(name: str, second_order: bool) -
     assert a.stop_reason == b.stop_reason
     assert a.cost == pytest.approx(b.cost, rel=1e-9)
     # the early, large costs carry their round-off (1e-16 of J_0 ~ 1e6 on reach_state) into
-    # the later, small ones; numpy sums DDP's term as sum_r (dt v_r) H_r, numba as H(dt v)
+    # the later, small ones; numpy sums DDP's term as sum_r (dt v_r) H_r, numba as H(dt v).
+    # How far it grows depends on the CPU's kernels: under 1e-12 J_0 where the test was written,
+    # 1.8e-12 J_0 at iteration 17 of reach_state-ddp on an AMD EPYC (numpy dispatches other
+    # SIMD kernels there); the final cost above agrees to 1e-9 on both.
     np.testing.assert_allclose(a.cost_history, b.cost_history, rtol=1e-9,
-                               atol=1e-12 * a.cost_history[0])
+                               atol=1e-11 * a.cost_history[0])
     np.testing.assert_allclose(a.controls, b.controls, rtol=0,
                                atol=1e-6 * np.abs(a.controls).max())
 

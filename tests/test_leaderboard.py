@@ -37,6 +37,21 @@ def test_suite_is_frozen_and_round_trips() -> None:
     assert [e["task"]["name"] for e in quick["episodes"]] == list(suite_mod.QUICK_TASKS)
 
 
+def assert_same_draw(a: dict, b: dict) -> None:
+    """The same instance: id, seed and every task field equal, except the obstacle circle,
+    equal to 1e-12 relative. The obstacle placement runs through numpy routines whose
+    SIMD-dispatched kernels round differently on different CPUs (measured: up to 4e-15
+    relative between the machine that wrote suite v3 and an AMD EPYC); the suite stores its
+    instances, so the benchmark does not depend on those last bits."""
+    assert a["id"] == b["id"] and a["seed"] == b["seed"]
+    ta, tb = dict(a["task"]), dict(b["task"])
+    oa, ob = ta.pop("obstacle", None), tb.pop("obstacle", None)
+    assert ta == tb, a["id"]
+    assert (oa is None) == (ob is None), a["id"]
+    if oa is not None:
+        np.testing.assert_allclose(oa, ob, rtol=1e-12, atol=0, err_msg=a["id"])
+
+
 @pytest.mark.parametrize("version", [2, 3])
 def test_suite_regenerates_with_references(version) -> None:
     """Suites v2 and v3 (the default): their draws regenerate, every instance stores a J* and
@@ -52,11 +67,14 @@ def test_suite_regenerates_with_references(version) -> None:
     per_task = suite["per_task"]
     assert len(suite["episodes"]) == per_task * len(TASK_NAMES)
     regenerated = suite_mod.generate_suite(version, per_task)
-    assert [{k: ep[k] for k in ("id", "task", "seed")} for ep in suite["episodes"]] == \
-        regenerated["episodes"]
+    stored = [{k: ep[k] for k in ("id", "task", "seed")} for ep in suite["episodes"]]
+    assert len(stored) == len(regenerated["episodes"])
+    for a, b in zip(stored, regenerated["episodes"], strict=True):
+        assert_same_draw(a, b)
     # The full 20-per-task suite starts with the same draws (a reduced file is its prefix).
     full = {ep["id"]: ep for ep in suite_mod.generate_suite(version)["episodes"]}
-    assert all(full[ep["id"]]["task"] == ep["task"] for ep in suite["episodes"])
+    for ep in stored:
+        assert_same_draw(full[ep["id"]], ep)
     assert suite_mod.has_references(suite)
     for ep in suite["episodes"]:
         assert 0 < ep["optimal_cost"] < ep["zero_cost"]
