@@ -70,7 +70,7 @@ def test_dagger_collection_labels_every_visited_state(plan: dagger.Plan) -> None
     assert len(grown) == len(data) + n
 
 
-def test_quick_run_writes_models_the_leaderboard_loads(tmp_path) -> None:
+def test_quick_run_writes_models_the_leaderboard_loads(tmp_path, monkeypatch) -> None:
     from arm_env.train.cli import COMMANDS
     from arm_env.train.policies import entry_from_spec
 
@@ -96,6 +96,29 @@ def test_quick_run_writes_models_the_leaderboard_loads(tmp_path) -> None:
     action, _ = entry.make(None).predict(np.zeros(17))
     assert action.shape == (3,) and np.all(np.isfinite(action))
     assert np.abs(action).max() <= 150.0
+    # the cached plans load without a solve, each array of the cache read once (reading it
+    # per plan held a full copy per plan: 21 GB for 1000 plans)
+    from collections import Counter
+
+    from arm_env.params import ArmParams
+
+    reads: Counter = Counter()
+    npz_getitem = np.lib.npyio.NpzFile.__getitem__
+
+    def counted(self, key):
+        reads[key] += 1
+        return npz_getitem(self, key)
+
+    def no_solve(*args, **kwargs):
+        raise AssertionError("a cached plan was solved again")
+
+    monkeypatch.setattr(np.lib.npyio.NpzFile, "__getitem__", counted)
+    monkeypatch.setattr(dagger, "solve_plan", no_solve)
+    plans = dagger.expert_plans("reach_point", dagger.QUICK["pool"],
+                                ArmParams(dt=0.01, horizon=1.0), tmp_path / "plans",
+                                progress=False)
+    assert len(plans) == dagger.QUICK["pool"] and reads["gains"] == 1
+    assert max(reads.values()) == 1
 
 
 def test_ray_labelling_gives_the_serial_records(tmp_path) -> None:

@@ -296,11 +296,14 @@ def expert_plans(task: str, n: int, params: Any, cache: str | Path | None,
         with np.load(path, allow_pickle=False) as z:
             if str(z["format"]) == CACHE_FORMAT:
                 stored = json.loads(str(z["tasks"]))
+                # each z[key] reads the whole array anew: read each once (per plan, 1000
+                # plans held 1000 copies of the gains, 21 GB)
+                arr = {k: z[k] for k in ("controls", "states", "gains", "cost", "wall_s")}
                 for i, d in enumerate(stored[:n]):
                     if Task.from_dict(d, params) == tasks[i]:
-                        known[i] = Plan(tasks[i], z["controls"][i], z["states"][i],
-                                        z["gains"][i], float(z["cost"][i]),
-                                        float(z["wall_s"][i]))
+                        known[i] = Plan(tasks[i], arr["controls"][i], arr["states"][i],
+                                        arr["gains"][i], float(arr["cost"][i]),
+                                        float(arr["wall_s"][i]))
     missing = [i for i in range(n) if i not in known]
     chunk = 10 if backend == "serial" else max(10, 2 * workers)
     bar = tqdm(total=len(missing), desc=f"expert plans {task}", unit="plan",
