@@ -43,7 +43,8 @@ STEPS_PER_PLAN = 100
 LABELS = {"bc": "BC", "bcs": "BC + Sobolev (gains)", "dart": "DART (+ Sobolev)",
           "dagger": "DAgger (+ Sobolev)"}
 COLORS = {"bc": "#999999", "bcs": "#0072B2", "dart": "#E69F00", "dagger": "#D55E00"}
-EXTRA_COLORS = ("#009E73", "#CC79A7", "#56B4E9", "#000000")
+EXTRA_COLORS = ("#009E73", "#CC79A7", "#56B4E9", "#000000", "#F0E442", "#8C564B", "#17BECF",
+                "#BCBD22", "#7F7F7F", "#9467BD", "#2CA02C", "#FF7F0E", "#1F77B4", "#E377C2")
 
 
 def methods_of(rows: list[dict[str, Any]]) -> list[str]:
@@ -204,7 +205,7 @@ def plot(rows: list[dict[str, Any]], path: Path) -> Path:
     rows = [r for r in rows if r["current"]]
     tasks = [t for t in TASK_NAMES if any(r["task"] == t for r in rows)]
     methods = methods_of(rows)
-    fig, axes = plt.subplots(2, len(tasks), figsize=(3.6 * len(tasks), 6.4), dpi=110,
+    fig, axes = plt.subplots(2, len(tasks), figsize=(3.6 * len(tasks), 8.0), dpi=110,
                              squeeze=False)
     try:
         for j, task in enumerate(tasks):
@@ -249,12 +250,14 @@ def plot(rows: list[dict[str, Any]], path: Path) -> Path:
         for ax in axes[0]:
             for h, lab in zip(*ax.get_legend_handles_labels()):
                 handles.setdefault(lab, h)
+        ncol = min(len(handles), 4)
+        rows = -(-len(handles) // ncol)
         fig.legend(list(handles.values()), list(handles), loc="lower center",
-                   ncol=len(handles), fontsize=9, frameon=False)
+                   ncol=ncol, fontsize=8, frameon=False)
         fig.suptitle(f"Imitation of the iLQR expert on {SUITE_PATH.name} (nominal track): median "
                      "J/J* and success, 95 % bootstrap bands; dashed: the issue's targets",
                      fontsize=10)
-        fig.tight_layout(rect=(0, 0.05, 1, 1))
+        fig.tight_layout(rect=(0, 0.035 * rows + 0.02, 1, 1))
         return save_figure(fig, path)
     finally:
         plt.close(fig)
