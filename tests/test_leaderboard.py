@@ -236,7 +236,12 @@ def test_quick_leaderboard(tmp_path, monkeypatch) -> None:
     assert a["median_ratio"] == pytest.approx(1.0, abs=1e-6) and len(a["median_ratio_ci"]) == 2
     assert agg[("nominal", "zero")]["iqm_ratio"] > 100
     assert a["success_ci"][0] <= a["success"] <= a["success_ci"][1]
-    assert "median J/J*" in (out / "leaderboard.md").read_text()
+    md = (out / "leaderboard.md").read_text()
+    assert "median J/J*" in md
+    # per task: the median J / J* and the success rate of each policy (issue 9)
+    section = md.split("## Median J / J* (success %) per task, nominal")[1].split("##")[0]
+    ilqr = next(line for line in section.splitlines() if line.startswith("| ilqr-open |"))
+    assert ilqr.count("(100 %)") == len(suite_mod.QUICK_TASKS)
     for track in ("nominal", "motor_noise", "disturbance"):
         assert (out / f"leaderboard_profile_{track}.png").exists()
     # the records to redraw from are JSON and arrays, not a pickle; a redraw reproduces the table

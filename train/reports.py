@@ -113,14 +113,19 @@ def _markdown(rows: list[dict[str, Any]], entries: Sequence[PolicyEntry],
                          f"{a['n_runs']} x {a['n_episodes']} | {a['n_below_reference']} |")
         lines += ["", f"Performance profile: `leaderboard_profile_{track}.png`.", ""]
 
+    def task_cell(p: str, track: str, t: str) -> str:
+        r = next((r for r in rows if r["track"] == track and r["policy"] == p
+                  and r["task"] == t), None)
+        if r is None:  # the policy has no model for this task
+            return "-"
+        return f"{metrics.format_interval(r['median_ratio'])} ({r['success_pct']:.0f} %)"
+
     for track in tracks:
-        lines += [f"## Median J / J* per task, {track}", "",
+        lines += [f"## Median J / J* (success %) per task, {track}", "",
                   "| policy | " + " | ".join(tasks) + " |",
                   "|---|" + "---:|" * len(tasks)]
         for p in policies:
-            vals = [next((r["median_ratio"] for r in rows if r["track"] == track and
-                          r["policy"] == p and r["task"] == t), np.nan) for t in tasks]
-            lines.append(f"| {p} | " + " | ".join(metrics.format_interval(v) for v in vals)
+            lines.append(f"| {p} | " + " | ".join(task_cell(p, track, t) for t in tasks)
                          + " |")
         lines.append("")
     for track in tracks:
@@ -130,7 +135,8 @@ def _markdown(rows: list[dict[str, Any]], entries: Sequence[PolicyEntry],
         for p in policies:
             vals = [next((r["normalized_score"] for r in rows if r["track"] == track and
                           r["policy"] == p and r["task"] == t), np.nan) for t in tasks]
-            lines.append(f"| {p} | " + " | ".join(f"{v:.3f}" for v in vals) +
+            lines.append(f"| {p} | " + " | ".join(f"{v:.3f}" if np.isfinite(v) else "-"
+                                                  for v in vals) +
                          f" | {np.nanmean(vals):.3f} |")
         lines.append("")
     lines += ["## Details", "", "| track | policy | task | return (mean ± std) | median J/J* | "
