@@ -803,8 +803,8 @@ def _write_isolated(tmp_root: Path, payload: dict[str, Any]
     how = (f"signal {signal.Signals(-code).name}" if code is not None and code < 0
            else f"exit status {code}")
     hint = ("" if ctx.get_start_method() == "fork" else
-            " (it was spawned, as Ray is loaded in this process: a script that writes datasets"
-            " then must guard its top level with `if __name__ == '__main__':`)")
+            " (it was spawned, not forked: a script that writes datasets then must guard its"
+            " top level with `if __name__ == '__main__':`)")
     return None, f"the writer process died ({how}) without a report{hint}", None
 
 

@@ -113,9 +113,10 @@ def _markdown(rows: list[dict[str, Any]], entries: Sequence[PolicyEntry],
                          f"{a['n_runs']} x {a['n_episodes']} | {a['n_below_reference']} |")
         lines += ["", f"Performance profile: `leaderboard_profile_{track}.png`.", ""]
 
+    by_key = {(r["track"], r["policy"], r["task"]): r for r in rows}
+
     def task_cell(p: str, track: str, t: str) -> str:
-        r = next((r for r in rows if r["track"] == track and r["policy"] == p
-                  and r["task"] == t), None)
+        r = by_key.get((track, p, t))
         if r is None:  # the policy has no model for this task
             return "-"
         return f"{metrics.format_interval(r['median_ratio'])} ({r['success_pct']:.0f} %)"
@@ -133,8 +134,8 @@ def _markdown(rows: list[dict[str, Any]], entries: Sequence[PolicyEntry],
                   "| policy | " + " | ".join(tasks) + " | mean |",
                   "|---|" + "---:|" * (len(tasks) + 1)]
         for p in policies:
-            vals = [next((r["normalized_score"] for r in rows if r["track"] == track and
-                          r["policy"] == p and r["task"] == t), np.nan) for t in tasks]
+            vals = [by_key[(track, p, t)]["normalized_score"] if (track, p, t) in by_key
+                    else np.nan for t in tasks]
             lines.append(f"| {p} | " + " | ".join(f"{v:.3f}" if np.isfinite(v) else "-"
                                                   for v in vals) +
                          f" | {np.nanmean(vals):.3f} |")
