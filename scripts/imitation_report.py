@@ -88,17 +88,22 @@ def load_runs(folders: list[Path]) -> dict[str, dict[str, Any]]:
             variants = []
             for extra in sorted(folder.glob(f"{task}-*.json")):
                 var = json.loads(extra.read_text())
-                asked = var["config"]["methods"]
+                asked = {m for c in [var["config"]] + [r["config"] for r in
+                                                        var.get("later_runs", [])]
+                         for m in c["methods"]}
                 records += [{**r, "suite": var["suite"]} for r in var["records"]
                             if r["method"].split("-")[0] not in ("bc", "bcs")
                             or r["method"].split("-")[0] in asked]
-                variants.append({"tag": var["config"]["tag"], "config": var["config"],
-                                 "wall_s": var["wall_s"]})
+                variants += [{"tag": var["config"]["tag"], "config": c["config"],
+                              "wall_s": c["wall_s"]}
+                             for c in [var] + var.get("later_runs", [])]
+            later = [{"config": c["config"], "wall_s": c["wall_s"]}
+                     for c in run.get("later_runs", [])]  # reruns merged into the record
             if task not in runs:
-                runs[task] = {**run, "records": [], "variants": [], "more_runs": []}
+                runs[task] = {**run, "records": [], "variants": [], "more_runs": later}
             else:
-                runs[task]["more_runs"].append({"config": run["config"],
-                                                "wall_s": run["wall_s"]})
+                runs[task]["more_runs"] += [{"config": run["config"],
+                                             "wall_s": run["wall_s"]}] + later
             seen = {(model_key(r), r["seed"]) for r in runs[task]["records"]}
             runs[task]["records"] += [r for r in records
                                       if (model_key(r), r["seed"]) not in seen]

@@ -169,3 +169,45 @@ def test_config_checks() -> None:
     with pytest.raises(ValueError, match="workers"):
         dagger.ImitationConfig(workers=0).validate()
     assert dagger.main(["--quick", "--task", "nope", "--no-progress"]) == 2
+
+
+def _summary(task: str, models: dict[str, float], methods: list[str]) -> dict:
+    return {"task": task, "suite": "train/eval_suite_v3.json", "config": {"methods": methods},
+            "eval_episodes": 2, "expert_plan_solve_s": 1.0, "plan_wall_s": 1.0, "wall_s": 5.0,
+            "records": [{"method": m.split("/")[-1].rsplit("-", 2)[0], "seed": 0, "model": m,
+                         "median_ratio": r} for m, r in models.items()]}
+
+
+def test_a_rerun_with_the_same_tag_merges_into_the_record(tmp_path) -> None:
+    path = tmp_path / "reach_point-x.json"
+    assert dagger.merge_record(path, first := _summary(
+        "reach_point", {"m/bcs-x-400-s0.pt": 1.2, "m/bcs-x-1000-s0.pt": 1.1}, ["bcs"])) is first
+    path.write_text(json.dumps(first))
+    merged = dagger.merge_record(path, _summary(
+        "reach_point", {"m/bcs-x-1000-s0.pt": 1.05, "m/dagger-x-r1-s0.pt": 1.3}, ["dagger"]))
+    got = {r["model"]: r["median_ratio"] for r in merged["records"]}
+    # the first run's 400-plan model stays, the retrained 1000-plan model is replaced
+    assert got == {"m/bcs-x-400-s0.pt": 1.2, "m/bcs-x-1000-s0.pt": 1.05,
+                   "m/dagger-x-r1-s0.pt": 1.3}
+    assert merged["config"] == {"methods": ["bcs"]} and merged["wall_s"] == 5.0
+    assert [r["config"]["methods"] for r in merged["later_runs"]] == [["dagger"]]
+    assert merged["later_runs"][0]["models"] == ["m/bcs-x-1000-s0.pt", "m/dagger-x-r1-s0.pt"]
+    path.write_text(json.dumps(merged))  # a third run appends its settings
+    third = dagger.merge_record(path, _summary("reach_point", {}, ["bc"]))
+    assert len(third["later_runs"]) == 2 and len(third["records"]) == 3
+
+
+def test_a_rerun_refuses_a_foreign_record_before_training(tmp_path) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "obstacle-x.json").write_text(json.dumps(_summary("reach_point", {}, ["bc"])))
+    with pytest.raises(ValueError, match="its task is 'reach_point'.*another --out or --tag"):
+        dagger.run(dagger.ImitationConfig.quick(task="obstacle", tag="x", out=str(out),
+                                                cache=str(tmp_path / "plans"),
+                                                progress=False))
+    assert not (tmp_path / "plans").exists()  # refused before any expert plan
+    (out / "obstacle-y.json").write_text("{not json")
+    with pytest.raises(ValueError, match="obstacle-y.json: not a readable run record"):
+        dagger.run(dagger.ImitationConfig.quick(task="obstacle", tag="y", out=str(out),
+                                                cache=str(tmp_path / "plans"),
+                                                progress=False))

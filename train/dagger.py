@@ -714,12 +714,14 @@ def record_path(cfg: ImitationConfig) -> Path:
 
 
 def run(cfg: ImitationConfig) -> dict[str, Any]:
-    """Run ``cfg.methods`` for every seed on ``cfg.task``; write ``out/<task>.json``."""
+    """Run ``cfg.methods`` for every seed on ``cfg.task``; write ``out/<task>.json``, merged
+    into the record of an earlier run there (:func:`merge_record`)."""
     import contextlib
 
     from arm_env.train.parallel import ray_session
 
     cfg.validate()
+    earlier_record(record_path(cfg), cfg.task, repo_path(cfg.suite))  # fail before training
     limit_threads(1)
     t0 = time.perf_counter()
     session = ray_session(cfg.workers, cfg.address) if cfg.backend == "ray" \
@@ -733,8 +735,53 @@ def run(cfg: ImitationConfig) -> dict[str, Any]:
                "suite": repo_path(cfg.suite), "eval_episodes": len(state.episodes),
                "expert_plan_solve_s": state.plan_solve_s, "plan_wall_s": state.plan_wall,
                "wall_s": time.perf_counter() - t0, "records": state.records}
+    summary = merge_record(record_path(cfg), summary)
     write_json(record_path(cfg), summary)
     return summary
+
+
+def earlier_record(path: Path, task: str, suite: str) -> dict[str, Any] | None:
+    """The run record already at ``path`` (None if there is none), checked to be one of
+    ``task`` on ``suite``, so that a rerun can merge into it (:func:`merge_record`).
+
+    Raises:
+        ValueError: ``path`` is not a run record of ``task`` on ``suite`` (the message names
+            the file and what differs; :func:`run` checks before training, so nothing is lost).
+    """
+    if not path.is_file():
+        return None
+    hint = "move it away or choose another --out or --tag"
+    try:
+        old = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: not a readable run record ({exc}); {hint}") from None
+    if not isinstance(old, dict) or not isinstance(old.get("records"), list) \
+            or not all(isinstance(r, dict) and isinstance(r.get("model"), str)
+                       for r in old["records"]):
+        raise ValueError(f"{path}: not a run record (no list 'records' of models); {hint}")
+    for key, value in (("task", task), ("suite", suite)):
+        if old.get(key) != value:
+            raise ValueError(f"{path}: its {key} is {old.get(key)!r}, this run's {value!r}; "
+                             f"a rerun merges only into a record of the same {key}: {hint}")
+    return old
+
+
+def merge_record(path: Path, summary: dict[str, Any]) -> dict[str, Any]:
+    """``summary`` merged into the run record already at ``path`` (a rerun with the same
+    ``--out``, task and tag): the earlier record's header stays, its models that this run
+    did not retrain stay, this run's models replace those of the same model file (method,
+    round or N, seed), and this run's settings are appended to ``later_runs``. No earlier
+    record: ``summary`` itself. Raises ``ValueError`` as :func:`earlier_record`."""
+    old = earlier_record(path, summary["task"], summary["suite"])
+    if old is None:
+        return summary
+    fresh = {r["model"] for r in summary["records"]}
+    records = [r for r in old["records"] if r["model"] not in fresh] + summary["records"]
+    later = list(old.get("later_runs", [])) + [{
+        "config": summary["config"], "wall_s": summary["wall_s"],
+        "expert_plan_solve_s": summary["expert_plan_solve_s"],
+        "models": sorted({r["model"] for r in summary["records"]})}]
+    return {**old, "records": records, "later_runs": later}
 
 
 def _jsonable(obj: Any) -> Any:
