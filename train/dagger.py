@@ -276,6 +276,10 @@ def solve_plan(job: tuple[Any, Any]) -> Plan:
                 time.perf_counter() - t0)
 
 
+SAVE_EVERY_S = 60.0
+"""Least seconds between two rewrites of the plan cache by :func:`expert_plans`."""
+
+
 def expert_plans(task: str, n: int, params: Any, cache: str | Path | None,
                  progress: bool = True, backend: str = "serial", workers: int = 2,
                  address: str | None = None) -> list[Plan]:
@@ -283,7 +287,9 @@ def expert_plans(task: str, n: int, params: Any, cache: str | Path | None,
     read from / added to ``cache/<task>.npz`` (plain arrays, ``allow_pickle=False``; a
     cached plan is used only if its stored task equals the instance). Missing plans are
     solved as independent jobs (:func:`solve_plan`; ``backend`` ``"serial"`` or ``"ray"``,
-    :mod:`arm_env.train.parallel`), a chunk at a time, the cache written after each chunk."""
+    :mod:`arm_env.train.parallel`), a chunk at a time, the cache written after a chunk at
+    most every :data:`SAVE_EVERY_S` seconds and after the last (atomically: an interrupted
+    run keeps the plans of its last write)."""
     from tqdm.auto import tqdm
 
     from arm_env.tasks import Task
@@ -308,13 +314,18 @@ def expert_plans(task: str, n: int, params: Any, cache: str | Path | None,
     chunk = 10 if backend == "serial" else max(10, 2 * workers)
     bar = tqdm(total=len(missing), desc=f"expert plans {task}", unit="plan",
                disable=not progress or not missing, dynamic_ncols=True)
+    saved = time.perf_counter()
     for start in range(0, len(missing), chunk):
         part = missing[start:start + chunk]
         for i, plan in zip(part, map_jobs(solve_plan, [(tasks[i], params) for i in part],
                                           backend, workers, address)):
             known[i] = plan
         bar.update(len(part))
-        if path is not None:
+        last = start + chunk >= len(missing)
+        # the whole cache is rewritten: at most every SAVE_EVERY_S seconds (and at the end),
+        # so that thousands of plans do not spend their time rewriting it
+        if path is not None and (last or time.perf_counter() - saved >= SAVE_EVERY_S):
+            saved = time.perf_counter()
             prefix = []
             for i in range(n):  # the cache holds the first plans without a gap
                 if i not in known:
