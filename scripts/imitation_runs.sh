@@ -47,7 +47,7 @@ for task in reach_speed obstacle_less; do
   $PY -m arm_env.train.dagger --task "$task" --seeds 0 --pool 100 --demos 10 50 100 \
     --sobolev-demos 50 100 --methods bc bcs dagger --init-demos 100 --rounds 1 --no-progress
 done
-# reach_state: its goal observation hides part of the target (docs/imitation.md)
+# reach_state (run when its goal observation still hid part of the target, docs/imitation.md)
 $PY -m arm_env.train.dagger --task reach_state --seeds 0 --pool 50 --demos 10 50 \
   --sobolev-demos 50 --init-demos 50 --methods bc bcs --no-progress
 # 2026-12-20: more plans with the long fit on reach_point (variant "n1000long": 400 and 1000
