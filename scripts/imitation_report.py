@@ -41,14 +41,17 @@ REPO = Path(__file__).resolve().parents[1]
 
 STEPS_PER_PLAN = 100
 LABELS = {"bc": "BC", "bcs": "BC + Sobolev (gains)", "dart": "DART (+ Sobolev)",
-          "dagger": "DAgger (+ Sobolev)"}
-COLORS = {"bc": "#999999", "bcs": "#0072B2", "dart": "#E69F00", "dagger": "#D55E00"}
+          "dagger": "DAgger (+ Sobolev)", "mbcs": "BC + Sobolev, mode-gated"}
+COLORS = {"bc": "#999999", "bcs": "#0072B2", "dart": "#E69F00", "dagger": "#D55E00",
+          "mbcs": "#009E73"}
+BC_LIKE = ("bc", "bcs", "mbcs")
+"""Methods whose models are indexed by their number of plans N (the others by round)."""
 EXTRA_COLORS = ("#009E73", "#CC79A7", "#56B4E9", "#000000", "#F0E442", "#8C564B", "#17BECF",
                 "#BCBD22", "#7F7F7F", "#9467BD", "#2CA02C", "#FF7F0E", "#1F77B4", "#E377C2")
 
 
 def methods_of(rows: list[dict[str, Any]]) -> list[str]:
-    """The methods of ``rows``: the four of :data:`LABELS`, then variants (``--tag``)."""
+    """The methods of ``rows``: those of :data:`LABELS`, then variants (``--tag``)."""
     found = list(dict.fromkeys(r["method"] for r in rows))
     return [m for m in LABELS if m in found] + [m for m in found if m not in LABELS]
 
@@ -64,8 +67,9 @@ def color_of(method: str, methods: list[str]) -> str:
 
 
 def model_key(rec: dict[str, Any]) -> str:
-    """``bc-50``, ``bcs-200``, ``dagger-r3``, ``dart-r1``: the model, seeds pooled."""
-    if rec["method"].split("-")[0] in ("bc", "bcs"):
+    """``bc-50``, ``bcs-200``, ``mbcs-1000``, ``dagger-r3``, ``dart-r1``: the model, seeds
+    pooled."""
+    if rec["method"].split("-")[0] in BC_LIKE:
         return f"{rec['method']}-{rec['demos']}"
     return f"{rec['method']}-r{rec['round']}"
 
@@ -92,7 +96,7 @@ def load_runs(folders: list[Path]) -> dict[str, dict[str, Any]]:
                                                         var.get("later_runs", [])]
                          for m in c["methods"]}
                 records += [{**r, "suite": var["suite"]} for r in var["records"]
-                            if r["method"].split("-")[0] not in ("bc", "bcs")
+                            if r["method"].split("-")[0] not in BC_LIKE
                             or r["method"].split("-")[0] in asked]
                 variants += [{"tag": var["config"]["tag"], "config": c["config"],
                               "wall_s": c["wall_s"]}
@@ -143,7 +147,7 @@ def summarize(runs: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
             succ = np.array([r["successes"] for r in recs])
             agg = metrics.aggregate(ratios, succ, rng=0)
             first = recs[0]
-            is_bc = first["method"].split("-")[0] in ("bc", "bcs")
+            is_bc = first["method"].split("-")[0] in BC_LIKE
             transitions = (STEPS_PER_PLAN * first["expert_plans"] if is_bc else int(np.mean([
                                r["transitions"] for r in recs])))
             rows.append({

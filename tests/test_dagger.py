@@ -96,6 +96,17 @@ def test_quick_run_writes_models_the_leaderboard_loads(tmp_path, monkeypatch) ->
     action, _ = entry.make(None).predict(np.zeros(17))
     assert action.shape == (3,) and np.all(np.isfinite(action))
     assert np.abs(action).max() <= 150.0
+    # the mode-gated learner: its modes cover its plans, and its saved model (with the gate)
+    # scores through the leaderboard's loader exactly what the run recorded
+    gated_recs = [r for r in recs if r["method"] == "mbcs"]
+    assert [r["demos"] for r in gated_recs] == [2, 4]
+    assert all(sum(r["mode_sizes"]) == r["demos"] == r["expert_plans"] for r in gated_recs)
+    gated = entry_from_spec("mbcs", str(out / "reach_point" / "mbcs-4-s0.pt")).make(None)
+    assert gated.gate is not None and gated.gate.n_modes == gated_recs[-1]["modes"] == 2
+    suite, episodes = dagger.suite_instances(dagger.ImitationConfig.quick())
+    again = dagger.evaluate_policy(gated, suite, episodes,
+                                   dagger.references_for(suite, episodes))
+    assert again["ratios"] == gated_recs[-1]["ratios"]
     # the cached plans load without a solve, each array of the cache read once (reading it
     # per plan held a full copy per plan: 21 GB for 1000 plans)
     from collections import Counter

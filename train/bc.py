@@ -225,6 +225,9 @@ class BCPolicy:
 
     ``predict`` follows stable-baselines3: observations of shape ``(d,)`` or ``(n, d)`` give
     actions ``(3,)`` or ``(n, 3)`` (clipped to the action space) and ``state`` back unchanged.
+    A mode-gated model (``gate``, :mod:`arm_env.train.modes`) picks each episode's mode at
+    its first observation and returns the modes as ``state``, to be passed back with
+    ``episode_start`` like a recurrent policy's.
 
     Attributes:
         env_kwargs: environment settings the policy expects (``observation``, ``dt``, ...).
@@ -233,8 +236,9 @@ class BCPolicy:
     def __init__(self, net: Any, obs_mean: np.ndarray, obs_std: np.ndarray,
                  act_mean: np.ndarray, act_std: np.ndarray, action_low: np.ndarray,
                  action_high: np.ndarray, env_kwargs: dict[str, Any] | None = None,
-                 meta: dict[str, Any] | None = None) -> None:
+                 meta: dict[str, Any] | None = None, gate: Any = None) -> None:
         self.net = net.eval()
+        self.gate = gate  # a ModeGate (arm_env.train.modes) or None
         self.obs_mean, self.obs_std = np.asarray(obs_mean), np.asarray(obs_std)
         self.act_mean, self.act_std = np.asarray(act_mean), np.asarray(act_std)
         self.action_low, self.action_high = np.asarray(action_low), np.asarray(action_high)
@@ -248,17 +252,43 @@ class BCPolicy:
 
         obs = np.asarray(observation, dtype=np.float32)
         single = obs.ndim == 1
-        dim = int(np.size(self.obs_mean))
+        dim = int(np.size(self.obs_mean)) - (self.gate.n_modes if self.gate else 0)
         if obs.ndim not in (1, 2) or obs.shape[-1] != dim:
             mode = self.env_kwargs.get("observation", "?")
             raise ValueError(f"this BC model takes observations of shape ({dim},) or (n, {dim}) "
                              f"(observation={mode!r}), got shape {obs.shape}")
-        z = (np.atleast_2d(obs) - self.obs_mean) / self.obs_std
+        obs = np.atleast_2d(obs)
+        if self.gate is not None:
+            state = self._modes(obs, state, episode_start)
+            obs = np.concatenate([obs, self.gate.one_hot(state)], axis=1)
+        z = (obs - self.obs_mean) / self.obs_std
         with torch.no_grad():
             out = self.net(torch.from_numpy(z.astype(np.float32))).numpy()
         act = np.clip(out * self.act_std + self.act_mean, self.action_low, self.action_high)
         act = act.astype(np.float32)
         return (act[0] if single else act), state
+
+    def _modes(self, obs: np.ndarray, state: Any, episode_start: Any) -> np.ndarray:
+        """The mode of each of the ``n`` episodes: the gate's on the episode's first
+        observation (``state`` None or ``episode_start`` set), else the one in ``state``
+        (docs/imitation.md#the-plans-fall-into-modes)."""
+        n = len(obs)
+        if state is None:
+            return self.gate.modes(obs)
+        modes = np.array(state).reshape(-1)
+        if modes.shape != (n,) or modes.dtype.kind not in "iu" \
+                or np.any((modes < 0) | (modes >= self.gate.n_modes)):
+            raise ValueError(f"state must be the modes (ints in [0, {self.gate.n_modes})) of "
+                             f"the {n} episodes that predict returned, got {state!r}")
+        start = np.zeros(n, dtype=bool) if episode_start is None else \
+            np.asarray(episode_start, dtype=bool).reshape(-1)
+        if start.shape not in ((1,), (n,)):
+            raise ValueError(f"episode_start must have 1 or {n} entries, got {start.shape}")
+        start = np.broadcast_to(start, (n,))
+        modes = modes.astype(np.int64)
+        if start.any():
+            modes[start] = self.gate.modes(obs[start])
+        return modes
 
     def save(self, path: str | Path) -> Path:
         """Save weights, normalization and settings to ``path`` (atomically).
@@ -283,6 +313,8 @@ class BCPolicy:
             "env_kwargs_json": json.dumps(_jsonable(self.env_kwargs)),
             "meta_json": json.dumps(_jsonable(self.meta)),
         }
+        if self.gate is not None:
+            payload.update(self.gate.payload())
         return atomic_write(path, lambda p: torch.save(payload, p))
 
     @classmethod
@@ -375,10 +407,21 @@ class BCPolicy:
             raise bad(f"weights do not fit an MLP {obs_dim} -> {hidden} -> {act_dim}"
                       f"{' with kinematic features' if features else ''}: "
                       f"{str(exc).splitlines()[0]}") from None
+        gate = None
+        if "gate_n_modes" in payload:
+            from arm_env.train.modes import ModeGate
+
+            m = payload["gate_n_modes"]
+            if not (isinstance(m, int) and 1 <= m < obs_dim):
+                raise bad("gate_n_modes is not an int below the observation size")
+            try:
+                gate = ModeGate.from_payload(payload, obs_dim - m)
+            except ValueError as exc:
+                raise bad(str(exc)) from None
         return cls(net, vectors["obs_mean"].astype(np.float32),
                    vectors["obs_std"].astype(np.float32), vectors["act_mean"].astype(np.float32),
                    vectors["act_std"].astype(np.float32), vectors["action_low"],
-                   vectors["action_high"], texts["env_kwargs_json"], texts["meta_json"])
+                   vectors["action_high"], texts["env_kwargs_json"], texts["meta_json"], gate)
 
 
 # ---------------------------------------------------------------------- training

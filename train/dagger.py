@@ -57,9 +57,11 @@ from arm_env.train.common import (
 
 POOL_SEED = 9_000
 """Base seed of the training instances (``default_rng([POOL_SEED + pool_seed, t, i])``)."""
-METHODS = ("bc", "bcs", "dart", "dagger")
+METHODS = ("bc", "bcs", "dart", "dagger", "mbcs")
 """``bc``: plain BC; ``bcs``: BC with the Sobolev term on the gains; ``dart``, ``dagger``:
-from ``bcs`` on ``init_demos`` plans (with the Sobolev term when ``gain_weight > 0``)."""
+from ``bcs`` on ``init_demos`` plans (with the Sobolev term when ``gain_weight > 0``);
+``mbcs``: ``bcs`` given the mode of the plan, picked per episode by a gate
+(:mod:`arm_env.train.modes`)."""
 SOBOLEV_BATCH = 64
 """Samples of each minibatch whose Jacobian enters the Sobolev term."""
 CACHE_FORMAT = "arm-rod-dagger-plans-v1"
@@ -90,7 +92,9 @@ class ImitationConfig:
         batch_size, lr: minibatch size and Adam's learning rate.
         max_iter: iLQR iterations per label (:class:`~arm_env.train.labeller.Labeller`).
         gain_weight: weight of the Sobolev term on the expert's gains (:func:`fit`; 0: off)
-            for ``bcs``, ``dart`` and ``dagger``.
+            for ``bcs``, ``dart``, ``dagger`` and ``mbcs``.
+        modes: ``mbcs``: k of the k-means that labels the plans' modes (at most the number
+            of plans).
         features: ``"none"`` (the MLP reads the standardized observation) or
             ``"kinematic"`` (also the gripper, its velocity and their errors to the goal:
             :mod:`arm_env.train.features`).
@@ -133,6 +137,7 @@ class ImitationConfig:
     lr: float = 1e-3
     max_iter: int = 50
     gain_weight: float = 1.0
+    modes: int = 8
     features: str = "none"
     refuse_factor: float = 100.0
     expert_norm: bool = False
@@ -192,6 +197,7 @@ class ImitationConfig:
         integer("steps", self.steps, 1, 10**7)
         integer("batch_size", self.batch_size, 1, 10**6)
         integer("max_iter", self.max_iter, 1, 10_000)
+        integer("modes", self.modes, 1, 1000)
         if self.eval_episodes is not None:
             integer("eval_episodes", self.eval_episodes, 1, 100_000)
         if not self.hidden:
@@ -230,7 +236,8 @@ class ImitationConfig:
 
 QUICK: dict[str, Any] = {"demos": (2, 4), "pool": 4, "seeds": (0,), "init_demos": 2,
                          "rounds": 2, "dart_rounds": 1, "episodes": 2, "hidden": (32, 32),
-                         "steps": 60, "batch_size": 128, "max_iter": 20, "eval_episodes": 2}
+                         "steps": 60, "batch_size": 128, "max_iter": 20, "eval_episodes": 2,
+                         "modes": 2}
 """Settings of :meth:`ImitationConfig.quick` (``--quick``); explicit flags win."""
 
 
@@ -647,6 +654,31 @@ class _Run:
         for n in self.cfg.sobolev_demos or self.cfg.demos:
             self._bc(seed, n, sobolev=True)
 
+    def mbcs(self, seed: int) -> None:
+        """BC + Sobolev given the plan's mode, with the gate that picks it
+        (:mod:`arm_env.train.modes`), for every N of the BC + Sobolev curve."""
+        from arm_env.train.modes import ModeGate, mode_labels
+
+        cfg = self.cfg
+        for n in cfg.sobolev_demos or cfg.demos:
+            t0 = time.perf_counter()
+            plans = [self.plans[i] for i in self._subset(seed, n)]
+            labels, m = mode_labels(np.stack([p.states for p in plans]), min(cfg.modes, n),
+                                    seed)
+            obs, act, gains = plan_data(plans, self.params)
+            steps = self.params.n_steps
+            gate = ModeGate.fit(obs[::steps], labels, m, seed, cfg.hidden)
+            onehot = gate.one_hot(np.repeat(labels, steps))
+            policy = fit(np.concatenate([obs, onehot], axis=1), act, cfg, seed, self.bound,
+                         self.meta("mbcs", seed, demos=n, gain_weight=cfg.gain_weight,
+                                   modes=m), gains=gains)
+            policy.gate = gate
+            self.record("mbcs", seed, policy, f"mbcs-{n}", demos=n, expert_plans=n,
+                        expert_labels=0, transitions=len(obs), modes=m,
+                        mode_sizes=np.bincount(labels, minlength=m).tolist(),
+                        train_wall_s=time.perf_counter() - t0,
+                        plan_solve_s=float(sum(p.wall_s for p in plans)))
+
     def _episode_plan(self, seed: int, rnd: int, e: int) -> int:
         """The training instance of episode ``e`` of round ``rnd`` (cycling over the pool,
         starting after the initial demonstrations)."""
@@ -839,6 +871,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--gain-weight", type=float_arg(0.0, 1e6), default=None,
                         help=f"Sobolev weight on the expert's gains, 0: off (default "
                              f"{d.gain_weight})")
+    parser.add_argument("--modes", type=int_arg(1), default=None,
+                        help=f"mbcs: k of the k-means on the plans' angle paths (default "
+                             f"{d.modes})")
     parser.add_argument("--features", choices=("none", "kinematic"), default=None,
                         help="MLP inputs: the observation, or also task-space features "
                              f"(docs/imitation.md#features; default {d.features})")
@@ -872,10 +907,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 
 _FIELDS = ("methods", "demos", "sobolev_demos", "pool", "seeds", "init_demos", "rounds",
-           "dart_rounds", "episodes", "beta_decay", "dart_scale", "gain_weight", "features",
-           "hidden", "steps", "batch_size", "lr", "max_iter", "refuse_factor", "expert_norm",
-           "grow_steps", "tag", "eval_episodes", "out", "cache", "backend", "workers",
-           "address")
+           "dart_rounds", "episodes", "beta_decay", "dart_scale", "gain_weight", "modes",
+           "features", "hidden", "steps", "batch_size", "lr", "max_iter", "refuse_factor",
+           "expert_norm", "grow_steps", "tag", "eval_episodes", "out", "cache", "backend",
+           "workers", "address")
 
 
 def config_from_args(args: argparse.Namespace) -> ImitationConfig:
