@@ -46,8 +46,9 @@ COLORS = {"bc": "#999999", "bcs": "#0072B2", "dart": "#E69F00", "dagger": "#D55E
           "mbcs": "#009E73"}
 BC_LIKE = ("bc", "bcs", "mbcs")
 """Methods whose models are indexed by their number of plans N (the others by round)."""
-EXTRA_COLORS = ("#009E73", "#CC79A7", "#56B4E9", "#000000", "#F0E442", "#8C564B", "#17BECF",
-                "#BCBD22", "#7F7F7F", "#9467BD", "#2CA02C", "#FF7F0E", "#1F77B4", "#E377C2")
+VARIANT_MARKERS = ("s", "^", "v", "D", "P", "X", "*", "<", ">", "h", "p", "d")
+OTHER_COLOR = "#000000"
+"""The colour of a method outside :data:`COLORS`."""
 
 
 def methods_of(rows: list[dict[str, Any]]) -> list[str]:
@@ -61,9 +62,17 @@ def label_of(method: str) -> str:
     return LABELS.get(method) or f"{LABELS.get(base, base)}, variant {tag}"
 
 
-def color_of(method: str, methods: list[str]) -> str:
-    extra = [m for m in methods if m not in COLORS]
-    return COLORS.get(method) or EXTRA_COLORS[extra.index(method) % len(EXTRA_COLORS)]
+def style_of(method: str, methods: list[str]) -> tuple[str, str, str]:
+    """Colour, marker and line style of a method's curve: the colour of its base method
+    (:data:`COLORS`), a solid line with circles for the base method itself, and for each
+    variant (``<base>-<tag>``) a dashed line with its own marker, so that variants of one
+    method share a colour."""
+    base = method.split("-")[0]
+    color = COLORS.get(base, OTHER_COLOR)
+    if method == base:
+        return color, "o", "-"
+    variants = [m for m in methods if m.split("-")[0] == base and m != base]
+    return color, VARIANT_MARKERS[variants.index(method) % len(VARIANT_MARKERS)], "--"
 
 
 def model_key(rec: dict[str, Any]) -> str:
@@ -220,7 +229,8 @@ def plot(rows: list[dict[str, Any]], path: Path) -> Path:
         for j, task in enumerate(tasks):
             ax, bx = axes[0, j], axes[1, j]
             for method in methods:
-                label, color = label_of(method), color_of(method, methods)
+                label = label_of(method)
+                color, marker, ls = style_of(method, methods)
                 rs = [r for r in rows if r["task"] == task and r["method"] == method]
                 if method.split("-")[0] in ("dart", "dagger"):
                     start = [r for r in rows if r["task"] == task and r["method"] == "bcs"
@@ -235,12 +245,12 @@ def plot(rows: list[dict[str, Any]], path: Path) -> Path:
                 med = np.array([r["median_ratio"] for r in rs])
                 lo = np.array([r["median_ratio_ci"][0] for r in rs])
                 hi = np.array([r["median_ratio_ci"][1] for r in rs])
-                ax.plot(x, med, "o-", color=color, label=label, ms=4)
+                ax.plot(x, med, marker=marker, ls=ls, color=color, label=label, ms=4)
                 ax.fill_between(x, lo, hi, color=color, alpha=0.15, lw=0)
                 s = 100 * np.array([r["success"] for r in rs])
                 slo = 100 * np.array([r["success_ci"][0] for r in rs])
                 shi = 100 * np.array([r["success_ci"][1] for r in rs])
-                bx.plot(x, s, "o-", color=color, ms=4)
+                bx.plot(x, s, marker=marker, ls=ls, color=color, ms=4)
                 bx.fill_between(x, slo, shi, color=color, alpha=0.15, lw=0)
             ax.set_xscale("log")
             ax.set_yscale("log")

@@ -66,6 +66,23 @@ done
 for task in reach_state reach_speed; do
   $L --task $task --methods bc bcs --demos 10 50 200 --pool 200 --steps 10000 --tag p200
 done
+# 2026-12-20 (later): more plans and the mode-gated learner (variants "n4000": BC + Sobolev on
+# 2000 and 4000 reach_point plans, three seeds at 4000 and at 1000, the mode-gated learner mbcs
+# on 1000 (three seeds) and 4000 plans; "n4000w": a 512x512 network on 4000 plans; "n1000":
+# 1000 plans of the other tasks, BC + Sobolev and mbcs; mbcs on reach_state's 200 plans)
+N="$L --task reach_point --pool 4000 --steps 30000 --tag n4000"
+$N --methods bcs --demos 2000 4000
+$N --methods bcs --demos 4000 --seeds 1 2
+$N --methods mbcs --demos 1000 4000
+$N --methods mbcs --demos 1000 --seeds 1 2
+$N --methods bcs --demos 1000 --seeds 1 2
+$L --task reach_point --methods bcs --demos 4000 --pool 4000 --steps 30000 --hidden 512 512 \
+  --tag n4000w
+$L --task reach_state --methods mbcs --demos 200 --pool 200 --steps 10000 --tag p200
+for task in reach_speed obstacle obstacle_less; do
+  $L --task $task --methods bcs mbcs --demos 1000 --pool 1000 --steps 30000 --tag n1000
+done
+$PY scripts/plan_modes.py --record results/models/dagger/reach_point-n1000long.json
 $PY scripts/imitation_observability.py
 $PY scripts/imitation_report.py --runs results/models/dagger results/models/dagger/seed1 \
   results/models/dagger/n400
