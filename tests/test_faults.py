@@ -173,6 +173,9 @@ def test_write_error_ends_with_one_line_and_keeps_the_old_dataset(root: Path, mo
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), "main_data.hdf5")
 
     monkeypatch.setattr("minari.create_dataset_from_buffers", full)
+    # the writer must be forked to see the patch (an earlier test may have loaded Ray, after
+    # which the writer is spawned: train/demos.py::_fork_is_safe)
+    monkeypatch.setattr(demos, "_fork_is_safe", lambda: True)
     rc = demos.main(["--episodes", "2", "--seed", "3", "--dataset-id", "arm/fault-v0",
                      "--overwrite"] + TINY)
     err = capsys.readouterr().err.strip().splitlines()
@@ -250,6 +253,7 @@ def test_writer_process_death_is_reported(root: Path, monkeypatch) -> None:
         os.kill(os.getpid(), signal.SIGSEGV)
 
     monkeypatch.setattr("minari.create_dataset_from_buffers", crash)
+    monkeypatch.setattr(demos, "_fork_is_safe", lambda: True)  # the child sees the patch
     with pytest.raises(demos.DatasetWriteError, match="died .signal SIGSEGV. without a report"):
         demos.generate(_cfg())
     assert not (root / "arm" / "fault-v0").exists() and _leftovers(root) == []

@@ -1,12 +1,12 @@
-r"""Imitation of the iLQR expert that closes on the optimum: BC over N, DART and DAgger.
+r"""Imitation of the iLQR expert that closes on the optimum: BC over N, DART, DAgger, mode-gated BC.
 
 ``arm-rod dagger --task reach_point`` (``--quick``: seconds; docs/imitation.md)
 
-All three learners fit the same policy, an MLP from the goal observation (state, phase
+All the learners fit the same policy, an MLP from the goal observation (state, phase
 ``k / N``, goal; docs/benchmark.md#rl-ready-ids) to the torque rate ``u`` [N·m/s] at
 ``dt = 1e-2``, saved as a :class:`arm_env.train.bc.BCPolicy` file (tensors and JSON only,
 read with ``torch.load(weights_only=True)``), so ``arm-rod leaderboard --policy NAME=FILE``
-scores it. They differ only in the states they are trained on:
+scores it. They differ in the states they are trained on (and the mode-gated one in its input):
 
 * **BC** (the curve over ``N``): the states of ``N`` expert plans per task and their
   controls (the expert's closed-loop episodes on the nominal problem are its plans);
@@ -17,7 +17,10 @@ scores it. They differ only in the states they are trained on:
 * **DAgger** (Ross, Gordon and Bagnell 2011): round ``r`` runs the mixture that executes the
   expert's action with probability ``beta_r = beta_decay ** r`` and the learner's otherwise
   (round 0 is the BC data), labels every visited state with the expert's action, aggregates
-  and retrains.
+  and retrains;
+* **mode-gated BC** (``mbcs``): BC + Sobolev on the plans' states with their plan's mode
+  appended (one-hot), and a gate that picks the mode from the episode's first observation
+  (:mod:`arm_env.train.modes`; the plans fall into modes, docs/imitation.md).
 
 The expert's action at a visited state is :class:`arm_env.train.labeller.Labeller`'s: the
 remaining-horizon problem re-solved from that state, warm-started by the closed-loop
