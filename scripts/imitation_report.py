@@ -311,7 +311,7 @@ def markdown(runs: dict[str, dict[str, Any]], rows: list[dict[str, Any]],
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                             text=True).stdout.strip()
     lines = [
-        "# Imitation of the expert: BC over N, BC + Sobolev, DART and DAgger",
+        "# Imitation of the expert: BC over N, BC + Sobolev, mode-gated BC, DART and DAgger",
         "",
         f"`{command}` from the run records of `arm-rod dagger` (commands below); "
         f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, commit {commit}. "
