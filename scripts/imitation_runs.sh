@@ -82,6 +82,9 @@ $L --task reach_state --methods mbcs --demos 200 --pool 200 --steps 10000 --tag 
 for task in reach_speed obstacle obstacle_less; do
   $L --task $task --methods bcs mbcs --demos 1000 --pool 1000 --steps 30000 --tag n1000
 done
+for task in obstacle obstacle_less; do
+  $L --task $task --methods mbcs --demos 1000 --pool 1000 --steps 30000 --tag n1000 --seeds 1 2
+done
 $PY scripts/plan_modes.py --record results/models/dagger/reach_point-n1000long.json
 $PY scripts/imitation_observability.py
 $PY scripts/imitation_report.py --runs results/models/dagger results/models/dagger/seed1 \
