@@ -9,8 +9,9 @@ differently). From the cached expert plans of ``arm-rod dagger``
 (``results/models/dagger/plans/``), per task:
 
 * the spread of the plans' final joint angles;
-* modes: k-means (``scipy.cluster.vq.kmeans2``, seeded) on each plan's joint angles at every
-  10th step, and their sizes;
+* modes: the labels of the mode-gated learner (:func:`arm_env.train.modes.mode_labels`:
+  k-means on each plan's joint angles at every 10th step), their sizes and centres (the mean
+  angle path of each mode);
 * how well the instance parameters (the start angles and the goal vector: what the learner
   sees at ``t = 0``) predict the plan's controls on unseen instances: 5-fold
   cross-validated R^2 of a linear and of a quadratic least-squares fit over all plans, and of
@@ -36,15 +37,11 @@ import numpy as np
 from arm_env.atomic import write_text
 from arm_env.tasks import TASK_NAMES
 from arm_env.train import dagger
+from arm_env.train.modes import mode_labels, path_signature
 from arm_env.train.suite import load_suite, suite_params
 
 MODES = 8
 """k of the k-means on the angle paths."""
-
-
-def path_signature(states: np.ndarray) -> np.ndarray:
-    """The joint angles of a plan at every 10th step, flattened (what k-means clusters)."""
-    return np.asarray(states)[::10, :3].reshape(-1)
 
 
 def cv_r_squared(features: np.ndarray, y: np.ndarray, groups: np.ndarray | None = None,
@@ -71,16 +68,17 @@ def cv_r_squared(features: np.ndarray, y: np.ndarray, groups: np.ndarray | None 
 
 def analyse(task: str, plans: Sequence[dagger.Plan]) -> dict[str, Any]:
     """The statistics of the module docstring for one task's plans."""
-    from scipy.cluster.vq import kmeans2
-
     params = np.array([np.concatenate([p.states[0][:3], p.task.goal()]) for p in plans])
     params = params[:, params.std(0) > 1e-12]
     z = (params - params.mean(0)) / params.std(0)
     iu = np.triu_indices(z.shape[1])
     quad = np.c_[z, (z[:, :, None] * z[:, None, :])[:, iu[0], iu[1]]]
     controls = np.array([p.controls.reshape(-1) for p in plans])
-    sig = np.array([path_signature(p.states) for p in plans])
-    centres, labels = kmeans2(sig, MODES, seed=0, minit="++")
+    states = np.stack([p.states for p in plans])
+    sig = path_signature(states)
+    labels, m = mode_labels(states, min(MODES, len(plans)), seed=0)
+    centres = np.stack([sig[labels == c].mean(0) for c in range(m)])
+    own = np.sqrt(((sig - centres[labels]) ** 2).sum(1))
     d2 = ((z[:, None] - z[None]) ** 2).sum(-1)
     np.fill_diagonal(d2, np.inf)
     nearest = d2.argmin(1)
@@ -88,12 +86,12 @@ def analyse(task: str, plans: Sequence[dagger.Plan]) -> dict[str, Any]:
     final = np.array([p.states[-1, :3] for p in plans])
     return {"task": task, "plans": len(plans), "parameters": z.shape[1],
             "final_min": final.min(0), "final_max": final.max(0),
-            "mode_sizes": sorted(np.bincount(labels, minlength=MODES).tolist(), reverse=True),
+            "mode_sizes": sorted(np.bincount(labels, minlength=m).tolist(), reverse=True),
             "r2_linear": cv_r_squared(z, controls),
             "r2_quadratic": cv_r_squared(quad, controls),
             "r2_quadratic_modes": cv_r_squared(quad, controls, labels),
             "nn_far": float(np.mean(rel > 0.5)), "centres": centres,
-            "sizes": np.bincount(labels, minlength=MODES)}
+            "sizes": np.bincount(labels, minlength=m), "own_distance": float(np.median(own))}
 
 
 def suite_table(stats: dict[str, Any], record: Path) -> list[str]:
@@ -111,8 +109,8 @@ def suite_table(stats: dict[str, Any], record: Path) -> list[str]:
     lines = [f"Model `{rec['model']}` ({rec['expert_plans']} plans; median J/J* "
              f"{rec['median_ratio']:.3g}, success {100 * rec['success_rate']:.0f} %) on the "
              f"suite's instances; mode = nearest mode centre of the instance's expert plan "
-             f"(distance in rad, summed over the path signature; the plans' own median "
-             f"distance to their centre: {stats['own_distance']:.2f}).", "",
+             f"(distance in rad, summed over the path signature; the plans' median "
+             f"distance to their own mode's centre: {stats['own_distance']:.2f}).", "",
              "| instance | mode (plans in it) | distance | final angles (rad) | J/J* | success |",
              "|---|---|---|---|---|---|"]
     for ep, ratio, ok in zip(eps, rec["ratios"], rec["successes"]):
@@ -146,11 +144,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             continue
         with np.load(path, allow_pickle=False) as z:
             n = len(z["cost"]) if args.plans is None else min(args.plans, len(z["cost"]))
-        plans = dagger.expert_plans(task, n, params, args.cache, progress=False)
-        stats = analyse(task, plans)
-        sig = np.array([path_signature(p.states) for p in plans])
-        stats["own_distance"] = float(np.median(np.sqrt(
-            ((sig[:, None] - stats["centres"][None]) ** 2).sum(-1)).min(1)))
+        stats = analyse(task, dagger.expert_plans(task, n, params, args.cache, progress=False))
         rows.append(stats)
         if args.record is not None and json.loads(args.record.read_text())["task"] == task:
             extra += ["", f"## {task}: where the learner fails", ""] + \

@@ -7,7 +7,7 @@ The learner sees the first observation (start state and goal vector) and outputs
 plan for the instance: controls ``u*_k``, states ``x*_k`` and feedback gains ``K_k``; it then
 acts ``u_k = u*_k + K_k (x_k - x*_k)``, the expert's closed-loop law (4.8) on the predicted
 plan. Since the plans fall into modes (``scripts/plan_modes.py``), a gate (an MLP classifier)
-picks the mode of the instance (k-means labels on the angle paths, as there) and the plan
+picks the mode of the instance (the mode-gated learner's labels, ``mode_labels``) and the plan
 regressor (an MLP) takes the mode as a one-hot input. Each of the three blocks is
 standardized and reduced to its ``--components`` leading principal components; the loss is
 the standardized reconstruction error plus the gate's cross-entropy. Trained on the cached
@@ -30,10 +30,10 @@ import numpy as np
 
 def main() -> int:
     import torch
-    from scipy.cluster.vq import kmeans2
 
     from arm_env.tasks import TASK_NAMES
     from arm_env.train import dagger
+    from arm_env.train.modes import mode_labels
     from arm_env.train.suite import suite_params
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -73,15 +73,13 @@ def main() -> int:
                           axis=1)
     weight = torch.tensor(np.concatenate([sc ** 2 / (sc ** 2).sum() for *_, sc in bases]),
                           dtype=torch.float32)
-    sig = np.array([p.states[::10, :3].reshape(-1) for p in plans])
-    labels = kmeans2(sig, args.modes, seed=0, minit="++")[1] if args.modes > 1 \
-        else np.zeros(len(plans), dtype=int)
-    print("mode sizes", np.bincount(labels, minlength=args.modes).tolist())
+    labels, n_modes = mode_labels(np.stack([p.states for p in plans]), args.modes, seed=0)
+    print("mode sizes", np.bincount(labels, minlength=n_modes).tolist())
     perm = rng.permutation(len(plans))
     val, train = perm[:max(1, len(plans) // 10)], perm[max(1, len(plans) // 10):]
     z = torch.tensor((x - x_mean) / x_std, dtype=torch.float32)
     onehot = torch.nn.functional.one_hot(torch.tensor(labels, dtype=torch.long),
-                                         args.modes).float()
+                                         n_modes).float()
     target = torch.tensor(coef, dtype=torch.float32)
     lab = torch.tensor(labels, dtype=torch.long)
 
@@ -90,7 +88,7 @@ def main() -> int:
                                    torch.nn.Linear(args.width, args.width), torch.nn.Tanh(),
                                    torch.nn.Linear(args.width, o))
 
-    gate, net = mlp(z.shape[1], args.modes), mlp(z.shape[1] + args.modes, coef.shape[1])
+    gate, net = mlp(z.shape[1], n_modes), mlp(z.shape[1] + n_modes, coef.shape[1])
     opt = torch.optim.Adam([*gate.parameters(), *net.parameters()], lr=1e-3)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, args.steps)
 
@@ -119,7 +117,7 @@ def main() -> int:
                           dtype=torch.float32)
         with torch.no_grad():
             mode = gate(zz).argmax(1)
-            c = net(torch.cat([zz, torch.nn.functional.one_hot(mode, args.modes).float()],
+            c = net(torch.cat([zz, torch.nn.functional.one_hot(mode, n_modes).float()],
                               1)).numpy()[0].astype(np.float64)
         out, i = [], 0
         for mean, std, v, sc in bases:
@@ -141,7 +139,7 @@ def main() -> int:
 
     ev = dagger.evaluate_policy(PlanPolicy(), suite, episodes, refs)
     lo, hi = ev["median_ratio_ci"]
-    print(f"{args.task}, {args.plans} plans, {args.modes} modes: median J/J* "
+    print(f"{args.task}, {args.plans} plans, {n_modes} modes: median J/J* "
           f"{ev['median_ratio']:.3g} [{lo:.3g}, {hi:.3g}], success "
           f"{100 * ev['success_rate']:.0f} % on {len(episodes)} suite instances")
     return 0
