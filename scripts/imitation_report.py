@@ -41,9 +41,10 @@ REPO = Path(__file__).resolve().parents[1]
 
 STEPS_PER_PLAN = 100
 LABELS = {"bc": "BC", "bcs": "BC + Sobolev (gains)", "dart": "DART (+ Sobolev)",
-          "dagger": "DAgger (+ Sobolev)", "mbcs": "BC + Sobolev, mode-gated"}
+          "dagger": "DAgger (+ Sobolev)", "mbcs": "BC + Sobolev, mode-gated",
+          "mdagger": "DAgger, mode-gated"}
 COLORS = {"bc": "#999999", "bcs": "#0072B2", "dart": "#E69F00", "dagger": "#D55E00",
-          "mbcs": "#009E73"}
+          "mbcs": "#009E73", "mdagger": "#CC79A7"}
 BC_LIKE = ("bc", "bcs", "mbcs")
 """Methods whose models are indexed by their number of plans N (the others by round)."""
 VARIANT_MARKERS = ("s", "^", "v", "D", "P", "X", "*", "<", ">", "h", "p", "d")

@@ -70,6 +70,24 @@ def test_dagger_collection_labels_every_visited_state(plan: dagger.Plan) -> None
     assert len(grown) == len(data) + n
 
 
+def test_dagger_rollout_holds_a_gated_learners_mode(plan: dagger.Plan) -> None:
+    """The learner's mode is picked at step 0 and passed back at every later step (a gated
+    policy re-gated on every observation would switch modes mid-episode)."""
+    calls = []
+
+    class Gated:
+        def predict(self, obs, state=None, episode_start=None):
+            calls.append((state, bool(np.asarray(episode_start).reshape(-1)[0])))
+            return np.zeros(3), (np.array([3]) if state is None or calls[-1][1] else state)
+
+    job = dagger.LabelJob(plan, PARAMS, {"max_iter": 20}, 150.0, "mdagger", (0, 5, 1, 0),
+                          policy=Gated(), beta=1.0)
+    obs = dagger.label_episode(job)[0]
+    assert len(calls) == len(obs) == PARAMS.n_steps
+    assert calls[0] == (None, True)
+    assert all(st is not None and int(st[0]) == 3 and not start for st, start in calls[1:])
+
+
 def test_quick_run_writes_models_the_leaderboard_loads(tmp_path, monkeypatch) -> None:
     from arm_env.train.cli import COMMANDS
     from arm_env.train.policies import entry_from_spec
@@ -107,6 +125,18 @@ def test_quick_run_writes_models_the_leaderboard_loads(tmp_path, monkeypatch) ->
     again = dagger.evaluate_policy(gated, suite, episodes,
                                    dagger.references_for(suite, episodes))
     assert again["ratios"] == gated_recs[-1]["ratios"]
+    # mode-gated DAgger: rounds from mbcs on init_demos plans, its data grown by the labelled
+    # states (with their plan's mode), the refit gate saved with the model
+    md = [r for r in recs if r["method"] == "mdagger"]
+    assert [r["round"] for r in md] == [1, 2]
+    start = [r for r in gated_recs if r["demos"] == dagger.QUICK["init_demos"]][0]
+    assert start["transitions"] < md[0]["transitions"] < md[1]["transitions"]
+    assert 0 < md[0]["expert_labels"] < md[1]["expert_labels"]
+    mdag = entry_from_spec("mdagger", str(out / "reach_point" / "mdagger-r2-s0.pt")).make(None)
+    assert mdag.gate is not None and mdag.gate.n_modes == md[-1]["modes"]
+    again = dagger.evaluate_policy(mdag, suite, episodes,
+                                   dagger.references_for(suite, episodes))
+    assert again["ratios"] == md[-1]["ratios"]
     # the cached plans load without a solve, each array of the cache read once (reading it
     # per plan held a full copy per plan: 21 GB for 1000 plans)
     from collections import Counter

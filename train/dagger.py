@@ -20,7 +20,11 @@ scores it. They differ in the states they are trained on (and the mode-gated one
   and retrains;
 * **mode-gated BC** (``mbcs``): BC + Sobolev on the plans' states with their plan's mode
   appended (one-hot), and a gate that picks the mode from the episode's first observation
-  (:mod:`arm_env.train.modes`; the plans fall into modes, docs/imitation.md).
+  (:mod:`arm_env.train.modes`; the plans fall into modes, docs/imitation.md);
+* **mode-gated DAgger** (``mdagger``): DAgger from the mode-gated learner on ``init_demos``
+  plans: the learner (its gate included) drives, the visited states get the expert's labels
+  and the mode of the instance's expert plan (its nearest mode centre), and the gate and the
+  policy are refit on the aggregate each round.
 
 The expert's action at a visited state is :class:`arm_env.train.labeller.Labeller`'s: the
 remaining-horizon problem re-solved from that state, warm-started by the closed-loop
@@ -60,11 +64,11 @@ from arm_env.train.common import (
 
 POOL_SEED = 9_000
 """Base seed of the training instances (``default_rng([POOL_SEED + pool_seed, t, i])``)."""
-METHODS = ("bc", "bcs", "dart", "dagger", "mbcs")
+METHODS = ("bc", "bcs", "dart", "dagger", "mbcs", "mdagger")
 """``bc``: plain BC; ``bcs``: BC with the Sobolev term on the gains; ``dart``, ``dagger``:
 from ``bcs`` on ``init_demos`` plans (with the Sobolev term when ``gain_weight > 0``);
 ``mbcs``: ``bcs`` given the mode of the plan, picked per episode by a gate
-(:mod:`arm_env.train.modes`)."""
+(:mod:`arm_env.train.modes`); ``mdagger``: DAgger from ``mbcs`` on ``init_demos`` plans."""
 SOBOLEV_BATCH = 64
 """Samples of each minibatch whose Jacobian enters the Sobolev term."""
 CACHE_FORMAT = "arm-rod-dagger-plans-v1"
@@ -505,8 +509,9 @@ def collect(plan: Plan, params: Any, labeller_kw: dict[str, Any], bound: float,
 class LabelJob:
     """One labelled episode of a DAgger round or DART iteration, as an independent job.
 
-    ``mode`` ``"dagger"``: at each step execute the expert's label with probability ``beta``,
-    else ``policy``'s action; ``"dart"``: the label plus Gaussian noise ``chol @ z``. The
+    ``mode`` ``"dagger"`` (or ``"mdagger"``): at each step execute the expert's label with
+    probability ``beta``, else ``policy``'s action (a mode-gated policy keeps the mode its gate
+    picked at step 0); ``"dart"``: the label plus Gaussian noise ``chol @ z``. The
     random draws come from ``default_rng(rng_seed)``, the episode's own stream, so the
     episode does not depend on which worker runs it or in what order."""
 
@@ -525,9 +530,12 @@ def label_episode(job: LabelJob) -> tuple[np.ndarray, np.ndarray, np.ndarray, in
     """:func:`collect` of one :class:`LabelJob` (run in this process or a Ray worker)."""
     limit_threads(1)
     rng = np.random.default_rng(list(job.rng_seed))
-    if job.mode == "dagger":
+    if job.mode in ("dagger", "mdagger"):
+        held: list[Any] = [None]  # a mode-gated learner's mode, picked at step 0
+
         def act(o: np.ndarray, k: int, label: np.ndarray) -> np.ndarray:
-            return label if rng.random() < job.beta else job.policy.predict(o)[0]
+            a, held[0] = job.policy.predict(o, state=held[0], episode_start=np.array([k == 0]))
+            return label if rng.random() < job.beta else a
     elif job.mode == "dart":
         def act(o: np.ndarray, k: int, label: np.ndarray) -> np.ndarray:
             return label + job.chol @ rng.standard_normal(3)
@@ -600,6 +608,7 @@ class _Run:
         self.t0 = time.perf_counter()
         self.records: list[dict[str, Any]] = []
         self._fits: dict[tuple[int, int, bool], tuple[Any, tuple[np.ndarray, ...]]] = {}
+        self._mfits: dict[tuple[int, int], tuple[Any, tuple[np.ndarray, ...], np.ndarray]] = {}
         t0 = time.perf_counter()
         self.plans = expert_plans(cfg.task, cfg.pool, self.params, cfg.cache, cfg.progress,
                                   cfg.backend, cfg.workers, cfg.address)
@@ -657,30 +666,96 @@ class _Run:
         for n in self.cfg.sobolev_demos or self.cfg.demos:
             self._bc(seed, n, sobolev=True)
 
+    def _mbcs(self, seed: int, n: int) -> tuple[Any, tuple[np.ndarray, ...], np.ndarray]:
+        """The mode-gated learner on plans ``_subset(seed, n)`` (cached): the policy (gate
+        attached), its training data (observations with the one-hot mode, controls, gains)
+        and the mode centres (each mode's mean :func:`~arm_env.train.modes.path_signature`)."""
+        from arm_env.train.modes import ModeGate, mode_labels, path_signature
+
+        key = (seed, n)
+        if key in self._mfits:
+            return self._mfits[key]
+        cfg = self.cfg
+        t0 = time.perf_counter()
+        plans = [self.plans[i] for i in self._subset(seed, n)]
+        states = np.stack([p.states for p in plans])
+        labels, m = mode_labels(states, min(cfg.modes, n), seed)
+        sig = path_signature(states)
+        centres = np.stack([sig[labels == c].mean(0) for c in range(m)])
+        obs, act, gains = plan_data(plans, self.params)
+        steps = self.params.n_steps
+        gate = ModeGate.fit(obs[::steps], labels, m, seed, cfg.hidden)
+        x = np.concatenate([obs, gate.one_hot(np.repeat(labels, steps))], axis=1)
+        policy = fit(x, act, cfg, seed, self.bound,
+                     self.meta("mbcs", seed, demos=n, gain_weight=cfg.gain_weight, modes=m),
+                     gains=gains)
+        policy.gate = gate
+        self.record("mbcs", seed, policy, f"mbcs-{n}", demos=n, expert_plans=n,
+                    expert_labels=0, transitions=len(obs), modes=m,
+                    mode_sizes=np.bincount(labels, minlength=m).tolist(),
+                    train_wall_s=time.perf_counter() - t0,
+                    plan_solve_s=float(sum(p.wall_s for p in plans)))
+        self._mfits[key] = (policy, (x, act, gains), centres)
+        return self._mfits[key]
+
     def mbcs(self, seed: int) -> None:
         """BC + Sobolev given the plan's mode, with the gate that picks it
         (:mod:`arm_env.train.modes`), for every N of the BC + Sobolev curve."""
-        from arm_env.train.modes import ModeGate, mode_labels
+        for n in self.cfg.sobolev_demos or self.cfg.demos:
+            self._mbcs(seed, n)
+
+    def mdagger(self, seed: int) -> None:
+        """DAgger from the mode-gated learner on ``init_demos`` plans. Each round's visited
+        states are labelled by the expert and given the mode of the instance's expert plan
+        (its nearest mode centre: the labels follow that plan's local optimum); the gate is
+        refit on the first observations of every instance used, the policy on the
+        aggregate."""
+        from arm_env.train.modes import ModeGate, path_signature
 
         cfg = self.cfg
-        for n in cfg.sobolev_demos or cfg.demos:
-            t0 = time.perf_counter()
-            plans = [self.plans[i] for i in self._subset(seed, n)]
-            labels, m = mode_labels(np.stack([p.states for p in plans]), min(cfg.modes, n),
-                                    seed)
-            obs, act, gains = plan_data(plans, self.params)
-            steps = self.params.n_steps
-            gate = ModeGate.fit(obs[::steps], labels, m, seed, cfg.hidden)
-            onehot = gate.one_hot(np.repeat(labels, steps))
-            policy = fit(np.concatenate([obs, onehot], axis=1), act, cfg, seed, self.bound,
-                         self.meta("mbcs", seed, demos=n, gain_weight=cfg.gain_weight,
-                                   modes=m), gains=gains)
+        t0 = time.perf_counter()
+        policy, data, centres = self._mbcs(seed, cfg.init_demos)
+        m = len(centres)
+        n_expert = len(data[0])
+        steps = self.params.n_steps
+
+        def plan_mode(i: int) -> int:
+            d = ((centres - path_signature(self.plans[i].states)) ** 2).sum(1)
+            return int(np.argmin(d))
+
+        used = self._subset(seed, cfg.init_demos)
+        first = [data[0][::steps, :-m]]
+        first_modes = [np.argmax(data[0][::steps, -m:], axis=1)]
+        labels = refused = 0
+        for rnd in range(1, cfg.rounds + 1):
+            beta = cfg.beta_decay ** rnd
+            new, s, r, idx, counts = self._labelled(seed, rnd, "mdagger", policy=policy,
+                                                    beta=beta)
+            modes = np.array([plan_mode(i) for i in idx], dtype=np.int64)
+            x = np.concatenate([new[0], policy.gate.one_hot(np.repeat(modes, counts))], axis=1)
+            data = (np.concatenate([data[0], x]), *(np.concatenate([a, b]) for a, b in
+                                                     zip(data[1:], new[1:])))
+            fresh = [i for i in idx if i not in used]
+            used = used + fresh
+            if fresh:
+                first.append(np.stack([observation(self.plans[i].states[0], 0, steps,
+                                                   self.plans[i].task.goal()) for i in fresh]))
+                first_modes.append(np.array([plan_mode(i) for i in fresh], dtype=np.int64))
+            labels += s
+            refused += r
+            gate = ModeGate.fit(np.concatenate(first), np.concatenate(first_modes), m, seed,
+                                cfg.hidden)
+            fit_cfg = cfg if not cfg.grow_steps else dataclasses.replace(
+                cfg, steps=min(10**7, round(cfg.steps * len(data[0]) / n_expert)))
+            policy = fit(data[0], data[1], fit_cfg, seed, self.bound,
+                         self.meta("mdagger", seed, round=rnd, gain_weight=cfg.gain_weight,
+                                   beta=beta, modes=m), gains=data[2],
+                         norm_rows=n_expert if cfg.expert_norm else None)
             policy.gate = gate
-            self.record("mbcs", seed, policy, f"mbcs-{n}", demos=n, expert_plans=n,
-                        expert_labels=0, transitions=len(obs), modes=m,
-                        mode_sizes=np.bincount(labels, minlength=m).tolist(),
-                        train_wall_s=time.perf_counter() - t0,
-                        plan_solve_s=float(sum(p.wall_s for p in plans)))
+            self.record("mdagger", seed, policy, f"mdagger-r{rnd}", round=rnd, beta=beta,
+                        modes=m, expert_plans=len(used), expert_labels=labels,
+                        refused=refused, transitions=len(data[0]),
+                        train_wall_s=time.perf_counter() - t0)
 
     def _episode_plan(self, seed: int, rnd: int, e: int) -> int:
         """The training instance of episode ``e`` of round ``rnd`` (cycling over the pool,
@@ -690,8 +765,10 @@ class _Run:
             % cfg.pool
 
     def _labelled(self, seed: int, rnd: int, method: str, **mode: Any
-                  ) -> tuple[tuple[np.ndarray, ...], int, int, set[int]]:
-        """The round's labelled episodes, run as independent jobs (``cfg.backend``)."""
+                  ) -> tuple[tuple[np.ndarray, ...], int, int, list[int], list[int]]:
+        """The round's labelled episodes, run as independent jobs (``cfg.backend``): the
+        concatenated (observations, labels, gains), the numbers of re-solves and refused
+        states, and per episode its pool index and number of labelled states."""
         from arm_env.train.parallel import map_jobs
 
         cfg = self.cfg
@@ -705,7 +782,8 @@ class _Run:
             print(f"  {cfg.task} {method} r{rnd} s{seed}: {len(jobs)} labelled episodes "
                   f"({cfg.backend}) in {time.perf_counter() - t0:.1f} s", flush=True)
         data = tuple(np.concatenate([r[j] for r in results]) for j in range(3))
-        return data, sum(r[3] for r in results), sum(r[4] for r in results), set(idx)
+        return (data, sum(r[3] for r in results), sum(r[4] for r in results), idx,
+                [len(r[0]) for r in results])
 
     def _iterate(self, seed: int, method: str) -> None:
         """DAgger (``method="dagger"``) or DART from BC(-Sobolev) on ``init_demos`` plans."""
@@ -730,11 +808,11 @@ class _Run:
                 cov = cfg.dart_scale * np.cov(err.T) + 1e-9 * np.eye(3)
                 mode = {"chol": np.linalg.cholesky(cov)}
                 extra = {"noise_std": np.sqrt(np.diag(cov)).tolist()}
-            new, s, r, ep_used = self._labelled(seed, rnd, method, **mode)
+            new, s, r, ep_idx, _ = self._labelled(seed, rnd, method, **mode)
             if method == "dart":
                 held = new[:2]
             data = tuple(np.concatenate([a, b]) for a, b in zip(data, new))
-            used |= ep_used
+            used |= set(ep_idx)
             labels += s
             refused += r
             fit_cfg = cfg if not cfg.grow_steps else dataclasses.replace(
