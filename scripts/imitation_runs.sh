@@ -85,6 +85,22 @@ done
 for task in obstacle obstacle_less; do
   $L --task $task --methods mbcs --demos 1000 --pool 1000 --steps 30000 --tag n1000 --seeds 1 2
 done
+# 2026-12-20 (evening): 100 000-step fits of the mode-gated learner ("n4000L": 4000
+# reach_point plans, seeds 0-2 (the same plans, other initializations); "n1000L": 1000 plans of
+# the other tasks; "n2000L": 2000 obstacle / obstacle_less plans, 1000 solved more), and the
+# mode-gated DAgger from the 1000-plan model ("md", 200 episodes a round)
+$L --task reach_point --methods mbcs --demos 4000 --pool 4000 --steps 100000 --tag n4000L \
+  --seeds 0 1 2
+for task in obstacle obstacle_less reach_speed; do
+  $L --task $task --methods mbcs --demos 1000 --pool 1000 --steps 100000 --tag n1000L
+done
+for task in obstacle obstacle_less; do
+  $L --task $task --methods mbcs --demos 2000 --pool 2000 --steps 100000 --tag n2000L
+done
+$L --task reach_point --methods mdagger --init-demos 1000 --pool 4000 --steps 30000 \
+  --rounds 2 --episodes 200 --tag md
+$PY scripts/evidence/gate_oracle.py --model results/models/dagger/reach_point/mbcs-n4000-1000-s0.pt \
+  --out results/gate_oracle.md
 $PY scripts/plan_modes.py --record results/models/dagger/reach_point-n1000long.json
 $PY scripts/imitation_observability.py
 $PY scripts/imitation_report.py --runs results/models/dagger results/models/dagger/seed1 \
