@@ -41,10 +41,14 @@ def test_rl_id_spec(task: str) -> None:
         obs, _ = env.reset(seed=seed)
         starts.add(tuple(obs[:3]))
     assert len(starts) == 3
+    # small seeded random actions: full-bound unseeded ones diverged the arm on the last
+    # steps of some reach_state episodes (a flaky end before the horizon)
+    env.action_space.seed(0)
     steps, done = 0, False
     while not done:
-        obs, _, terminated, truncated, info = env.step(env.action_space.sample())
+        obs, _, terminated, truncated, info = env.step(0.1 * env.action_space.sample())
         steps, done = steps + 1, terminated or truncated
+    assert not info["diverged"]
     assert steps == RL_STEPS and terminated and obs[9] == 1.0  # the horizon terminates it
 
 
