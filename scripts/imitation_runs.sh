@@ -101,6 +101,7 @@ for task in obstacle obstacle_less; do
   $L --task $task --methods mbcs --demos 2000 --pool 2000 --steps 100000 --tag n2000L \
     --seeds 1 2
 done
+$L --task reach_state --methods mbcs --demos 200 --pool 200 --steps 100000 --tag p200L
 $L --task reach_point --methods mdagger --init-demos 1000 --pool 4000 --steps 30000 \
   --rounds 2 --episodes 200 --tag md
 $PY scripts/evidence/gate_oracle.py --model results/models/dagger/reach_point/mbcs-n4000-1000-s0.pt \
