@@ -104,6 +104,7 @@ done
 $L --task reach_state --methods mbcs --demos 200 --pool 200 --steps 100000 --tag p200L
 $L --task reach_point --methods mdagger --init-demos 1000 --pool 4000 --steps 30000 \
   --rounds 2 --episodes 200 --tag md
+$PY scripts/evidence/dagger_labels.py
 $PY scripts/evidence/gate_oracle.py --model results/models/dagger/reach_point/mbcs-n4000-1000-s0.pt \
   --out results/gate_oracle.md
 $PY scripts/plan_modes.py --record results/models/dagger/reach_point-n1000long.json

@@ -37,7 +37,7 @@ import numpy as np
 from arm_env.atomic import write_text
 from arm_env.tasks import TASK_NAMES
 from arm_env.train import dagger
-from arm_env.train.modes import mode_labels, path_signature
+from arm_env.train.modes import mode_centres, mode_labels, nearest_mode, path_signature
 from arm_env.train.suite import load_suite, suite_params
 
 MODES = 8
@@ -75,10 +75,9 @@ def analyse(task: str, plans: Sequence[dagger.Plan]) -> dict[str, Any]:
     quad = np.c_[z, (z[:, :, None] * z[:, None, :])[:, iu[0], iu[1]]]
     controls = np.array([p.controls.reshape(-1) for p in plans])
     states = np.stack([p.states for p in plans])
-    sig = path_signature(states)
     labels, m = mode_labels(states, min(MODES, len(plans)), seed=0)
-    centres = np.stack([sig[labels == c].mean(0) for c in range(m)])
-    own = np.sqrt(((sig - centres[labels]) ** 2).sum(1))
+    centres = mode_centres(states, labels, m)
+    own = np.sqrt(((path_signature(states) - centres[labels]) ** 2).sum(1))
     d2 = ((z[:, None] - z[None]) ** 2).sum(-1)
     np.fill_diagonal(d2, np.inf)
     nearest = d2.argmin(1)
@@ -115,9 +114,8 @@ def suite_table(stats: dict[str, Any], record: Path) -> list[str]:
              "|---|---|---|---|---|---|"]
     for ep, ratio, ok in zip(eps, rec["ratios"], rec["successes"]):
         sol = solve_expert(Task.from_dict(ep["task"], params), params)
-        d = np.sqrt(((stats["centres"] - path_signature(sol.states)) ** 2).sum(1))
-        c = int(d.argmin())
-        lines.append(f"| {ep['id']} | {c} ({stats['sizes'][c]}) | {d[c]:.2f} | "
+        c, dist = nearest_mode(stats["centres"], sol.states)
+        lines.append(f"| {ep['id']} | {c} ({stats['sizes'][c]}) | {dist:.2f} | "
                      f"{np.array2string(sol.states[-1, :3], precision=2)} | {ratio:.3g} | "
                      f"{'yes' if ok else 'no'} |")
     return lines

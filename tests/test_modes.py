@@ -8,7 +8,13 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from arm_env.train.bc import BCPolicy, build_mlp  # noqa: E402
-from arm_env.train.modes import ModeGate, mode_labels, path_signature  # noqa: E402
+from arm_env.train.modes import (  # noqa: E402
+    ModeGate,
+    mode_centres,
+    mode_labels,
+    nearest_mode,
+    path_signature,
+)
 
 
 def _plans(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -40,6 +46,23 @@ def test_mode_labels_find_the_windings() -> None:
             mode_labels(states, bad, seed=0)
     with pytest.raises(ValueError, match="shape"):
         mode_labels(states[..., :3], 2, seed=0)
+
+
+def test_mode_centres_and_the_nearest_mode_of_a_new_plan() -> None:
+    states, windings = _plans(40, np.random.default_rng(1))
+    labels, m = mode_labels(states, 2, seed=0)
+    centres = mode_centres(states, labels, m)
+    assert centres.shape == (2, 33)
+    np.testing.assert_allclose(centres[1], path_signature(states[labels == 1]).mean(0))
+    # every training plan is nearest its own mode's centre; a new plan of either winding
+    # is given that winding's mode, at the distance to its centre
+    assert [nearest_mode(centres, x)[0] for x in states] == labels.tolist()
+    new, truth = _plans(10, np.random.default_rng(2))
+    winding_of_mode = {int(lab): int(w) for lab, w in zip(labels, windings)}
+    for x, t in zip(new, truth):
+        c, d = nearest_mode(centres, x)
+        assert winding_of_mode[c] == t
+        assert d == pytest.approx(np.linalg.norm(path_signature(x) - centres[c]))
 
 
 def _gated_policy(rng: np.random.Generator) -> BCPolicy:

@@ -669,8 +669,8 @@ class _Run:
     def _mbcs(self, seed: int, n: int) -> tuple[Any, tuple[np.ndarray, ...], np.ndarray]:
         """The mode-gated learner on plans ``_subset(seed, n)`` (cached): the policy (gate
         attached), its training data (observations with the one-hot mode, controls, gains)
-        and the mode centres (each mode's mean :func:`~arm_env.train.modes.path_signature`)."""
-        from arm_env.train.modes import ModeGate, mode_labels, path_signature
+        and the mode centres (:func:`~arm_env.train.modes.mode_centres`)."""
+        from arm_env.train.modes import ModeGate, mode_centres, mode_labels
 
         key = (seed, n)
         if key in self._mfits:
@@ -680,8 +680,7 @@ class _Run:
         plans = [self.plans[i] for i in self._subset(seed, n)]
         states = np.stack([p.states for p in plans])
         labels, m = mode_labels(states, min(cfg.modes, n), seed)
-        sig = path_signature(states)
-        centres = np.stack([sig[labels == c].mean(0) for c in range(m)])
+        centres = mode_centres(states, labels, m)
         obs, act, gains = plan_data(plans, self.params)
         steps = self.params.n_steps
         gate = ModeGate.fit(obs[::steps], labels, m, seed, cfg.hidden)
@@ -703,59 +702,6 @@ class _Run:
         (:mod:`arm_env.train.modes`), for every N of the BC + Sobolev curve."""
         for n in self.cfg.sobolev_demos or self.cfg.demos:
             self._mbcs(seed, n)
-
-    def mdagger(self, seed: int) -> None:
-        """DAgger from the mode-gated learner on ``init_demos`` plans. Each round's visited
-        states are labelled by the expert and given the mode of the instance's expert plan
-        (its nearest mode centre: the labels follow that plan's local optimum); the gate is
-        refit on the first observations of every instance used, the policy on the
-        aggregate."""
-        from arm_env.train.modes import ModeGate, path_signature
-
-        cfg = self.cfg
-        t0 = time.perf_counter()
-        policy, data, centres = self._mbcs(seed, cfg.init_demos)
-        m = len(centres)
-        n_expert = len(data[0])
-        steps = self.params.n_steps
-
-        def plan_mode(i: int) -> int:
-            d = ((centres - path_signature(self.plans[i].states)) ** 2).sum(1)
-            return int(np.argmin(d))
-
-        used = self._subset(seed, cfg.init_demos)
-        first = [data[0][::steps, :-m]]
-        first_modes = [np.argmax(data[0][::steps, -m:], axis=1)]
-        labels = refused = 0
-        for rnd in range(1, cfg.rounds + 1):
-            beta = cfg.beta_decay ** rnd
-            new, s, r, idx, counts = self._labelled(seed, rnd, "mdagger", policy=policy,
-                                                    beta=beta)
-            modes = np.array([plan_mode(i) for i in idx], dtype=np.int64)
-            x = np.concatenate([new[0], policy.gate.one_hot(np.repeat(modes, counts))], axis=1)
-            data = (np.concatenate([data[0], x]), *(np.concatenate([a, b]) for a, b in
-                                                     zip(data[1:], new[1:])))
-            fresh = [i for i in idx if i not in used]
-            used = used + fresh
-            if fresh:
-                first.append(np.stack([observation(self.plans[i].states[0], 0, steps,
-                                                   self.plans[i].task.goal()) for i in fresh]))
-                first_modes.append(np.array([plan_mode(i) for i in fresh], dtype=np.int64))
-            labels += s
-            refused += r
-            gate = ModeGate.fit(np.concatenate(first), np.concatenate(first_modes), m, seed,
-                                cfg.hidden)
-            fit_cfg = cfg if not cfg.grow_steps else dataclasses.replace(
-                cfg, steps=min(10**7, round(cfg.steps * len(data[0]) / n_expert)))
-            policy = fit(data[0], data[1], fit_cfg, seed, self.bound,
-                         self.meta("mdagger", seed, round=rnd, gain_weight=cfg.gain_weight,
-                                   beta=beta, modes=m), gains=data[2],
-                         norm_rows=n_expert if cfg.expert_norm else None)
-            policy.gate = gate
-            self.record("mdagger", seed, policy, f"mdagger-r{rnd}", round=rnd, beta=beta,
-                        modes=m, expert_plans=len(used), expert_labels=labels,
-                        refused=refused, transitions=len(data[0]),
-                        train_wall_s=time.perf_counter() - t0)
 
     def _episode_plan(self, seed: int, rnd: int, e: int) -> int:
         """The training instance of episode ``e`` of round ``rnd`` (cycling over the pool,
@@ -786,33 +732,59 @@ class _Run:
                 [len(r[0]) for r in results])
 
     def _iterate(self, seed: int, method: str) -> None:
-        """DAgger (``method="dagger"``) or DART from BC(-Sobolev) on ``init_demos`` plans."""
+        """DAgger (``method="dagger"``) or DART from BC(-Sobolev) on ``init_demos`` plans, or
+        mode-gated DAgger (``"mdagger"``) from the mode-gated learner on them: its visited
+        states get the mode of their instance's expert plan (the nearest mode centre: the
+        labels follow that plan's local optimum), and each round refits the gate on the first
+        observations of every instance used as well as the policy on the aggregate."""
+        from arm_env.train.modes import ModeGate, nearest_mode
+
         cfg = self.cfg
         t0 = time.perf_counter()
-        policy, data = self._bc(seed, cfg.init_demos, sobolev=cfg.gain_weight > 0)
+        gated = method == "mdagger"
+        if gated:
+            policy, data, centres = self._mbcs(seed, cfg.init_demos)
+            m, steps = len(centres), self.params.n_steps
+            gate_obs = [data[0][::steps, :-m]]  # the plans' first observations
+            gate_modes = [np.argmax(data[0][::steps, -m:], axis=1)]
+        else:
+            policy, data = self._bc(seed, cfg.init_demos, sobolev=cfg.gain_weight > 0)
         n_expert = len(data[0])
         used = set(self._subset(seed, cfg.init_demos))
         labels = refused = 0
-        # DART's noise: the learner's error covariance on held-out expert states (the next
-        # plans of the pool), then on the latest noisy-expert data
-        held = plan_data([self.plans[self._episode_plan(seed, 1, e)]
-                          for e in range(min(10, cfg.pool))], self.params)[:2]
-        n_rounds = cfg.rounds if method == "dagger" else cfg.dart_rounds
+        if method == "dart":
+            # the noise: the learner's error covariance on held-out expert states (the next
+            # plans of the pool), then on the latest noisy-expert data
+            held = plan_data([self.plans[self._episode_plan(seed, 1, e)]
+                              for e in range(min(10, cfg.pool))], self.params)[:2]
+        n_rounds = cfg.dart_rounds if method == "dart" else cfg.rounds
         for rnd in range(1, n_rounds + 1):
-            if method == "dagger":
-                beta = cfg.beta_decay ** rnd
-                mode: dict[str, Any] = {"policy": policy, "beta": beta}
-                extra: dict[str, Any] = {"beta": beta}
-            else:
+            if method == "dart":
                 err = policy.predict(held[0].astype(np.float32))[0] - held[1]
                 cov = cfg.dart_scale * np.cov(err.T) + 1e-9 * np.eye(3)
-                mode = {"chol": np.linalg.cholesky(cov)}
-                extra = {"noise_std": np.sqrt(np.diag(cov)).tolist()}
-            new, s, r, ep_idx, _ = self._labelled(seed, rnd, method, **mode)
+                mode: dict[str, Any] = {"chol": np.linalg.cholesky(cov)}
+                extra: dict[str, Any] = {"noise_std": np.sqrt(np.diag(cov)).tolist()}
+            else:
+                beta = cfg.beta_decay ** rnd
+                mode = {"policy": policy, "beta": beta}
+                extra = {"beta": beta, **({"modes": m} if gated else {})}
+            new, s, r, ep_idx, counts = self._labelled(seed, rnd, method, **mode)
             if method == "dart":
                 held = new[:2]
+            fresh = [i for i in dict.fromkeys(ep_idx) if i not in used]
+            if gated:
+                plan_mode = {i: nearest_mode(centres, self.plans[i].states)[0]
+                             for i in set(ep_idx)}
+                onehot = policy.gate.one_hot(np.repeat([plan_mode[i] for i in ep_idx],
+                                                       counts))
+                new = (np.concatenate([new[0], onehot], axis=1), *new[1:])
+                if fresh:
+                    gate_obs.append(np.stack([observation(
+                        self.plans[i].states[0], 0, steps, self.plans[i].task.goal())
+                        for i in fresh]))
+                    gate_modes.append(np.array([plan_mode[i] for i in fresh], dtype=np.int64))
             data = tuple(np.concatenate([a, b]) for a, b in zip(data, new))
-            used |= set(ep_idx)
+            used |= set(fresh)
             labels += s
             refused += r
             fit_cfg = cfg if not cfg.grow_steps else dataclasses.replace(
@@ -821,12 +793,18 @@ class _Run:
                          self.meta(method, seed, round=rnd, gain_weight=cfg.gain_weight,
                                    **extra), gains=data[2],
                          norm_rows=n_expert if cfg.expert_norm else None)
+            if gated:
+                policy.gate = ModeGate.fit(np.concatenate(gate_obs),
+                                           np.concatenate(gate_modes), m, seed, cfg.hidden)
             self.record(method, seed, policy, f"{method}-r{rnd}", round=rnd, **extra,
                         expert_plans=len(used), expert_labels=labels, refused=refused,
                         transitions=len(data[0]), train_wall_s=time.perf_counter() - t0)
 
     def dagger(self, seed: int) -> None:
         self._iterate(seed, "dagger")
+
+    def mdagger(self, seed: int) -> None:
+        self._iterate(seed, "mdagger")
 
     def dart(self, seed: int) -> None:
         self._iterate(seed, "dart")

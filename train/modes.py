@@ -64,6 +64,22 @@ def mode_labels(states: np.ndarray, k: int, seed: int) -> tuple[np.ndarray, int]
     return np.array([relabel[int(c)] for c in raw], dtype=np.int64), len(order)
 
 
+def mode_centres(states: np.ndarray, labels: np.ndarray, n_modes: int) -> np.ndarray:
+    """Each mode's centre ``(n_modes, d)``: the mean :func:`path_signature` of its plans
+    ``(n, N + 1, 9)`` (labels from :func:`mode_labels`; every mode non-empty)."""
+    sig = path_signature(states)
+    labels = np.asarray(labels)
+    return np.stack([sig[labels == c].mean(0) for c in range(n_modes)])
+
+
+def nearest_mode(centres: np.ndarray, states: np.ndarray) -> tuple[int, float]:
+    """The mode whose centre (:func:`mode_centres`) is nearest to one plan ``(N + 1, 9)``,
+    and the Euclidean distance to it (rad, over the path signature)."""
+    d = np.sqrt(((np.asarray(centres) - path_signature(states)) ** 2).sum(1))
+    c = int(d.argmin())
+    return c, float(d[c])
+
+
 class ModeGate:
     """An MLP classifier from an episode's first observation to the mode of its plan.
 

@@ -50,7 +50,7 @@ def main() -> int:
     from arm_env.train import dagger
     from arm_env.train.bc import BCPolicy
     from arm_env.train.common import write_text
-    from arm_env.train.modes import mode_labels, path_signature
+    from arm_env.train.modes import mode_centres, mode_labels, nearest_mode
     from arm_env.train.suite import suite_params
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -79,8 +79,7 @@ def main() -> int:
     if m != gate.n_modes:
         raise SystemExit(f"the recomputed labels have {m} modes, the model's gate "
                          f"{gate.n_modes}: --pool/--demos/--seed/--modes are not the run's")
-    sig = path_signature(states)
-    centres = np.stack([sig[labels == c].mean(0) for c in range(m)])
+    centres = mode_centres(states, labels, m)
 
     def run(ep: dict[str, Any], mode: int | None) -> tuple[float, bool, int]:
         forced = ForcedGate(gate, mode)
@@ -93,7 +92,7 @@ def main() -> int:
     for ep in episodes:
         task = Task.from_dict(ep["task"], params)
         plan = dagger.solve_plan((task, params))
-        expert_mode = int(np.argmin(((centres - path_signature(plan.states)) ** 2).sum(1)))
+        expert_mode = nearest_mode(centres, plan.states)[0]
         g_ratio, g_succ, g_mode = run(ep, None)
         forced = [run(ep, c) for c in range(m)]
         best = int(np.argmin([f[0] for f in forced]))
