@@ -13,7 +13,9 @@ expert plans and labels it used and its wall time), and writes
 * ``OUT.json``: the same numbers;
 * ``OUT.png``: the curves, median ``J / J*`` (log) and success against the expert
   transitions each model learned from (BC: ``100 N`` plan steps; DAgger/DART: those of the
-  initial plans plus one per label), one panel per task.
+  initial plans plus one per label), one panel per task;
+* ``OUT_gated.png``: the mode-gated learner alone against its expert plans, one line per
+  fit length (``--steps``), seeds pooled.
 
 Every file is written atomically.
 """
@@ -95,7 +97,8 @@ def load_runs(folders: list[Path]) -> dict[str, dict[str, Any]]:
             if not path.is_file():
                 continue
             run = json.loads(path.read_text())
-            records = [{**r, "suite": run["suite"]} for r in run["records"]]
+            records = [{**r, "suite": run["suite"], "fit_steps": fit_steps(run)}
+                       for r in run["records"]]
             # variants (``--tag``): their records join the task's, with their own methods;
             # a variant's initial BC(+Sobolev) model is the main run's: not repeated unless
             # the variant asked for it
@@ -105,7 +108,8 @@ def load_runs(folders: list[Path]) -> dict[str, dict[str, Any]]:
                 asked = {m for c in [var["config"]] + [r["config"] for r in
                                                         var.get("later_runs", [])]
                          for m in c["methods"]}
-                records += [{**r, "suite": var["suite"]} for r in var["records"]
+                records += [{**r, "suite": var["suite"], "fit_steps": fit_steps(var)}
+                            for r in var["records"]
                             if r["method"].split("-")[0] not in BC_LIKE
                             or r["method"].split("-")[0] in asked]
                 variants += [{"tag": var["config"]["tag"], "config": c["config"],
@@ -125,6 +129,13 @@ def load_runs(folders: list[Path]) -> dict[str, dict[str, Any]]:
     if not runs:
         raise FileNotFoundError(f"no run record <task>.json in {[str(f) for f in folders]}")
     return runs
+
+
+def fit_steps(run: dict[str, Any]) -> int | None:
+    """The Adam steps of a record file's fits (``--steps``), or None where its merged
+    reruns used different ones."""
+    steps = {c["config"]["steps"] for c in [run] + run.get("later_runs", [])}
+    return steps.pop() if len(steps) == 1 else None
 
 
 @functools.cache
@@ -169,6 +180,7 @@ def summarize(runs: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
                 "median_ratio": agg["median_ratio"], "median_ratio_ci": agg["median_ratio_ci"],
                 "iqm_ratio": agg["iqm_ratio"], "success": agg["success"],
                 "success_ci": agg["success_ci"], "n_diverged": agg["n_diverged"],
+                "fit_steps": first.get("fit_steps"),
                 "expert_plans": int(np.mean([r["expert_plans"] for r in recs])),
                 "expert_labels": int(np.mean([r["expert_labels"] for r in recs])),
                 "transitions": transitions,
@@ -283,6 +295,96 @@ def plot(rows: list[dict[str, Any]], path: Path) -> Path:
         plt.close(fig)
 
 
+FIT_COLORS = ("#56B4E9", "#009E73", "#004D40", "#CC79A7")
+"""Colours of the gated figure's fit lengths, shortest first."""
+
+
+def plot_gated(rows: list[dict[str, Any]], path: Path) -> Path | None:
+    """The mode-gated learner alone: median ``J / J*`` and success against its expert
+    plans, one line per fit length (Adam steps), seeds pooled (their count beside each
+    point), 95 % bootstrap intervals as bars; None where no mode-gated model was run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import FixedLocator, FormatStrFormatter, FuncFormatter, NullLocator
+
+    rows = [r for r in rows if r["current"] and r["method"].split("-")[0] == "mbcs"
+            and r["fit_steps"] is not None]
+    if not rows:
+        return None
+    tasks = [t for t in TASK_NAMES if any(r["task"] == t for r in rows)]
+    fits = sorted({r["fit_steps"] for r in rows})
+    fig, axes = plt.subplots(2, len(tasks), figsize=(3.4 * len(tasks), 6.2), dpi=110,
+                             squeeze=False)
+    try:
+        for j, task in enumerate(tasks):
+            ax, bx = axes[0, j], axes[1, j]
+            for k, steps in enumerate(fits):
+                # per number of plans the variant with the most seeds (then the lowest median)
+                best: dict[int, dict[str, Any]] = {}
+                for r in rows:
+                    if r["task"] != task or r["fit_steps"] != steps:
+                        continue
+                    old = best.get(r["expert_plans"])
+                    if old is None or (len(r["seeds"]), -r["median_ratio"]) > (
+                            len(old["seeds"]), -old["median_ratio"]):
+                        best[r["expert_plans"]] = r
+                if not best:
+                    continue
+                rs = [best[n] for n in sorted(best)]
+                color = FIT_COLORS[k % len(FIT_COLORS)]
+                x = np.array([r["expert_plans"] for r in rs], float)
+                med = np.array([r["median_ratio"] for r in rs])
+                err = np.abs(np.array([r["median_ratio_ci"] for r in rs]).T - med)
+                ax.errorbar(x, med, yerr=err, marker="o", ms=4, color=color, capsize=2,
+                            label=f"{steps:,} Adam steps".replace(",", " "))
+                s = 100 * np.array([r["success"] for r in rs])
+                serr = np.abs(100 * np.array([r["success_ci"] for r in rs]).T - s)
+                bx.errorbar(x, s, yerr=serr, marker="o", ms=4, color=color, capsize=2)
+                for xi, yi, si, r in zip(x, med, s, rs):
+                    if len(r["seeds"]) > 1:
+                        ax.annotate(f"x{len(r['seeds'])}", (xi, yi), fontsize=7,
+                                    xytext=(3, 3), textcoords="offset points", color=color)
+                        bx.annotate(f"x{len(r['seeds'])}", (xi, si), fontsize=7,
+                                    xytext=(3, -9), textcoords="offset points", color=color)
+            plans = sorted({r["expert_plans"] for r in rows if r["task"] == task})
+            for a in (ax, bx):
+                a.set_xscale("log")
+                a.set_xlim(plans[0] / 1.6, plans[-1] * 1.6)
+                a.xaxis.set_major_locator(FixedLocator(plans))
+                a.xaxis.set_major_formatter(FormatStrFormatter("%d"))
+                a.xaxis.set_minor_locator(NullLocator())
+            ax.set_yscale("log")
+            ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+            ax.yaxis.set_minor_formatter(FuncFormatter(  # labelled where few decades
+                lambda v, _, a=ax: f"{v:g}" if a.get_ylim()[1] / a.get_ylim()[0] < 3 else ""))
+            ax.axhline(1.05, color="k", lw=0.8, ls="--")
+            ax.set_title(task)
+            bx.set_ylim(-3, 103)
+            bx.axhline(95, color="k", lw=0.8, ls="--")
+            bx.set_xlabel("expert plans (training instances)")
+            if j == 0:
+                ax.set_ylabel(f"median J / J* ({SUITE_PATH.name})")
+                bx.set_ylabel("success %")
+            ax.grid(True, which="both", alpha=0.3)
+            bx.grid(True, alpha=0.3)
+        handles: dict[str, Any] = {}
+        for ax in axes[0]:
+            for h, lab in zip(*ax.get_legend_handles_labels()):
+                handles.setdefault(lab, h)
+        order = sorted(handles, key=lambda lab: int(lab.split(" Adam")[0].replace(" ", "")))
+        fig.legend([handles[lab] for lab in order], order, loc="lower center",
+                   ncol=len(handles), fontsize=8, frameon=False)
+        fig.suptitle("Mode-gated BC + Sobolev against its expert plans, per fit length "
+                     "(batch 512); xN: N seeds pooled; bars: 95 % bootstrap; dashed: the "
+                     "targets", fontsize=10)
+        fig.tight_layout(rect=(0, 0.05, 1, 1))
+        return save_figure(fig, path)
+    finally:
+        plt.close(fig)
+
+
 def run_command(task: str, cfg: dict[str, Any]) -> str:
     """The ``arm-rod dagger`` command line of a run, from its recorded config (the flags
     whose values differ from the defaults of :class:`arm_env.train.dagger.ImitationConfig`)."""
@@ -308,7 +410,8 @@ def run_command(task: str, cfg: dict[str, Any]) -> str:
 
 
 def markdown(runs: dict[str, dict[str, Any]], rows: list[dict[str, Any]],
-             best: list[dict[str, Any]], png: Path, command: str) -> str:
+             best: list[dict[str, Any]], png: Path, command: str,
+             gated: Path | None = None) -> str:
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                             text=True).stdout.strip()
     lines = [
@@ -321,6 +424,8 @@ def markdown(runs: dict[str, dict[str, Any]], rows: list[dict[str, Any]],
         "",
         f"![curves]({png.name})",
         "",
+        *([f"The mode-gated learner alone, per fit length: ![mode-gated]({gated.name})", ""]
+          if gated is not None else []),
         "Evaluation: each model on the task's instances of the suite its run names (column "
         f"`suite`; `J*` stored), nominal track, through the leaderboard's `run_episode`. The "
         f"current suite is `train/{SUITE_PATH.name}`; a model scored on another suite counts "
@@ -401,10 +506,11 @@ def main(argv: list[str] | None = None) -> int:
     best = best_per_method(rows)
     out = Path(args.out)
     png = plot(rows, out.with_suffix(".png"))
+    gated = plot_gated(rows, out.with_name(out.name + "_gated.png"))
     command = "python scripts/imitation_report.py" + (
         f" --runs {' '.join(args.runs)}" if args.runs != ["results/models/dagger"] else "") + (
         f" --out {args.out}" if args.out != "results/imitation" else "")
-    write_text(out.with_suffix(".md"), markdown(runs, rows, best, png, command))
+    write_text(out.with_suffix(".md"), markdown(runs, rows, best, png, command, gated))
     write_json(out.with_suffix(".json"), {
         "command": command, "runs": {t: {k: v for k, v in r.items() if k != "records"}
                                      for t, r in runs.items()},
