@@ -226,6 +226,29 @@ def fmt_success(row: dict[str, Any]) -> str:
     return metrics.format_interval(row["success"], *row["success_ci"], scale=100)
 
 
+def _style_axes(ax: Any, bx: Any, first: bool, xlabel: str) -> None:
+    """A task column's axes: the targets (median 1.05, success 95 %) dashed, labels, grid."""
+    ax.set_yscale("log")
+    ax.axhline(1.05, color="k", lw=0.8, ls="--")
+    bx.set_ylim(-3, 103)
+    bx.axhline(95, color="k", lw=0.8, ls="--")
+    bx.set_xlabel(xlabel)
+    if first:
+        ax.set_ylabel(f"median J / J* ({SUITE_PATH.name})")
+        bx.set_ylabel("success %")
+    ax.grid(True, which="both", alpha=0.3)
+    bx.grid(True, alpha=0.3)
+
+
+def _legend_handles(axes: Any) -> dict[str, Any]:
+    """The distinct curves of the top row's panels, by label (first seen first)."""
+    handles: dict[str, Any] = {}
+    for ax in axes[0]:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(lab, h)
+    return handles
+
+
 def plot(rows: list[dict[str, Any]], path: Path) -> Path:
     """Median ``J / J*`` and success against the expert transitions, one column per task."""
     import matplotlib
@@ -266,22 +289,10 @@ def plot(rows: list[dict[str, Any]], path: Path) -> Path:
                 bx.plot(x, s, marker=marker, ls=ls, color=color, ms=4)
                 bx.fill_between(x, slo, shi, color=color, alpha=0.15, lw=0)
             ax.set_xscale("log")
-            ax.set_yscale("log")
-            ax.axhline(1.05, color="k", lw=0.8, ls="--")
             ax.set_title(task)
             bx.set_xscale("log")
-            bx.set_ylim(-3, 103)
-            bx.axhline(95, color="k", lw=0.8, ls="--")
-            bx.set_xlabel("expert-labelled transitions")
-            if j == 0:
-                ax.set_ylabel(f"median J / J* ({SUITE_PATH.name})")
-                bx.set_ylabel("success %")
-            ax.grid(True, which="both", alpha=0.3)
-            bx.grid(True, alpha=0.3)
-        handles: dict[str, Any] = {}
-        for ax in axes[0]:
-            for h, lab in zip(*ax.get_legend_handles_labels()):
-                handles.setdefault(lab, h)
+            _style_axes(ax, bx, j == 0, "expert-labelled transitions")
+        handles = _legend_handles(axes)
         ncol = min(len(handles), 4)
         rows = -(-len(handles) // ncol)
         fig.legend(list(handles.values()), list(handles), loc="lower center",
@@ -355,24 +366,12 @@ def plot_gated(rows: list[dict[str, Any]], path: Path) -> Path | None:
                 a.xaxis.set_major_locator(FixedLocator(plans))
                 a.xaxis.set_major_formatter(FormatStrFormatter("%d"))
                 a.xaxis.set_minor_locator(NullLocator())
-            ax.set_yscale("log")
+            _style_axes(ax, bx, j == 0, "expert plans (training instances)")
             ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
             ax.yaxis.set_minor_formatter(FuncFormatter(  # labelled where few decades
                 lambda v, _, a=ax: f"{v:g}" if a.get_ylim()[1] / a.get_ylim()[0] < 3 else ""))
-            ax.axhline(1.05, color="k", lw=0.8, ls="--")
             ax.set_title(task)
-            bx.set_ylim(-3, 103)
-            bx.axhline(95, color="k", lw=0.8, ls="--")
-            bx.set_xlabel("expert plans (training instances)")
-            if j == 0:
-                ax.set_ylabel(f"median J / J* ({SUITE_PATH.name})")
-                bx.set_ylabel("success %")
-            ax.grid(True, which="both", alpha=0.3)
-            bx.grid(True, alpha=0.3)
-        handles: dict[str, Any] = {}
-        for ax in axes[0]:
-            for h, lab in zip(*ax.get_legend_handles_labels()):
-                handles.setdefault(lab, h)
+        handles = _legend_handles(axes)
         order = sorted(handles, key=lambda lab: int(lab.split(" Adam")[0].replace(" ", "")))
         fig.legend([handles[lab] for lab in order], order, loc="lower center",
                    ncol=len(handles), fontsize=8, frameon=False)
