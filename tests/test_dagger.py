@@ -106,8 +106,12 @@ def test_quick_run_writes_models_the_leaderboard_loads(tmp_path, monkeypatch) ->
     # DAgger's data grows by the labelled states, and every label is counted
     assert all(b["transitions"] > a["transitions"] for a, b in zip(rounds, rounds[1:]))
     assert rounds[-1]["expert_labels"] > 0
+    suite, episodes = dagger.suite_instances(dagger.ImitationConfig.quick())
+    j_star = np.array([ep["optimal_cost"] for ep in episodes])
     for r in recs:
         assert len(r["ratios"]) == 2 and r["median_ratio"] > 0
+        # each episode's cost J is kept beside its ratio J / J*
+        np.testing.assert_allclose(np.array(r["costs"]) / j_star, r["ratios"], rtol=1e-12)
     entry = entry_from_spec("dagger", str(tmp_path / "dagger" / "reach_point" /
                                           "dagger-r2-s0.pt"))
     assert entry.observation == "goal" and entry.control_dt == pytest.approx(0.01)
@@ -121,7 +125,6 @@ def test_quick_run_writes_models_the_leaderboard_loads(tmp_path, monkeypatch) ->
     assert all(sum(r["mode_sizes"]) == r["demos"] == r["expert_plans"] for r in gated_recs)
     gated = entry_from_spec("mbcs", str(out / "reach_point" / "mbcs-4-s0.pt")).make(None)
     assert gated.gate is not None and gated.gate.n_modes == gated_recs[-1]["modes"] == 2
-    suite, episodes = dagger.suite_instances(dagger.ImitationConfig.quick())
     again = dagger.evaluate_policy(gated, suite, episodes,
                                    dagger.references_for(suite, episodes))
     assert again["ratios"] == gated_recs[-1]["ratios"]

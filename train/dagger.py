@@ -559,9 +559,9 @@ def suite_instances(cfg: ImitationConfig) -> tuple[dict[str, Any], list[dict[str
 def evaluate_policy(policy: Any, suite: dict[str, Any], episodes: Sequence[dict[str, Any]],
                     refs: dict[str, Any]) -> dict[str, Any]:
     """Nominal-track episodes of ``policy`` on ``episodes`` through the leaderboard's
-    :func:`~arm_env.train.evaluation.run_episode`: per episode ``J / J*`` and success, and
-    their :func:`arm_env.train.metrics.aggregate` (geometric median, IQM, success; 95 %
-    bootstrap intervals)."""
+    :func:`~arm_env.train.evaluation.run_episode`: per episode ``J / J*``, success and the
+    cost ``J`` itself, and their :func:`arm_env.train.metrics.aggregate` (geometric median,
+    IQM, success; 95 % bootstrap intervals)."""
     from arm_env.tasks import Task
     from arm_env.train import metrics
     from arm_env.train.evaluation import run_episode, score_episode
@@ -570,14 +570,16 @@ def evaluate_policy(policy: Any, suite: dict[str, Any], episodes: Sequence[dict[
 
     entry = PolicyEntry("learner", lambda env: policy, "goal", None)
     params = suite_params(suite)
-    ratios, succ = [], []
+    ratios, succ, costs = [], [], []
     for ep in episodes:
         res = run_episode(entry, Task.from_dict(ep["task"], params), ep["seed"], "nominal",
                           suite["env"])
         ratios.append(score_episode(res["return"], refs[ep["id"]])["cost_ratio"])
         succ.append(bool(res["success"]))
+        costs.append(-float(res["return"]))
     agg = metrics.aggregate(np.asarray(ratios)[None], np.asarray(succ)[None], rng=0)
-    return {"ratios": ratios, "successes": succ, **{k: agg[k] for k in (
+    # the costs J themselves too: a record can be rescored when an instance's J* improves
+    return {"ratios": ratios, "successes": succ, "costs": costs, **{k: agg[k] for k in (
         "median_ratio", "median_ratio_ci", "iqm_ratio", "iqm_ratio_ci", "success_ci",
         "n_diverged")}, "success_rate": agg["success"]}
 
