@@ -402,7 +402,8 @@ def run_command(task: str, cfg: dict[str, Any]) -> str:
             flags.append(f"--{key.replace('_', '-')} "
                          + (" ".join(map(str, v)) if isinstance(v, list) else f"{v:g}"
                             if isinstance(v, float) else str(v)))
-    flags += [f"--{k.replace('_', '-')}" for k in ("expert_norm", "grow_steps") if cfg.get(k)]
+    flags += [f"--{k.replace('_', '-')}" for k in ("expert_norm", "grow_steps", "gate_relabel")
+              if cfg.get(k)]
     if cfg.get("tag"):
         flags.append(f"--tag {cfg['tag']}")
     return "arm-rod dagger " + " ".join(flags)

@@ -255,3 +255,33 @@ def test_a_rerun_refuses_a_foreign_record_before_training(tmp_path) -> None:
         dagger.run(dagger.ImitationConfig.quick(task="obstacle", tag="y", out=str(out),
                                                 cache=str(tmp_path / "plans"),
                                                 progress=False))
+
+
+def test_gate_relabel_fits_the_gate_to_the_policys_own_best_mode(tmp_path) -> None:
+    """``--gate-relabel``: every training instance is run with each mode forced, and the
+    saved model's gate picks, on those instances, the mode of the lowest cost."""
+    from arm_env.params import ArmParams
+    from arm_env.train.bc import BCPolicy
+
+    out = tmp_path / "dagger"
+    rc = dagger.main(["--quick", "--no-progress", "--methods", "mbcs", "--gate-relabel",
+                      "--tag", "g", "--out", str(out), "--cache", str(tmp_path / "plans")])
+    assert rc == 0
+    recs = json.loads((out / "reach_point-g.json").read_text())["records"]
+    assert [r["demos"] for r in recs] == [2, 4]
+    rec = recs[-1]
+    assert rec["gate_rollouts"] == rec["demos"] * rec["modes"] == 8
+    assert 0 <= rec["gate_agree"] <= rec["demos"] and rec["gate_relabel_s"] > 0
+    policy = BCPolicy.load(out / "reach_point" / "mbcs-g-4-s0.pt")
+    params = ArmParams(dt=0.01, horizon=1.0)
+    plans = dagger.expert_plans("reach_point", 4, params, tmp_path / "plans", progress=False)
+    suite, _ = dagger.suite_instances(dagger.ImitationConfig.quick())
+    costs = dagger.forced_mode_costs(policy, [p.task for p in plans], suite["env"])
+    assert costs.shape == (4, 2) and np.all(np.isfinite(costs)) and np.all(costs > 0)
+    first = np.stack([dagger.observation(p.states[0], 0, params.n_steps, p.task.goal())
+                      for p in plans])
+    np.testing.assert_array_equal(policy.gate.modes(first), costs.argmin(1))
+    from types import SimpleNamespace
+
+    with pytest.raises(ValueError, match="mode-gated"):
+        dagger.forced_mode_costs(SimpleNamespace(gate=None), [], suite["env"])

@@ -112,6 +112,8 @@ class ImitationConfig:
         grow_steps: DAgger/DART fit with ``steps`` times the aggregate's size over the initial
             data's (the same number of passes over the data as the initial fit), not a
             fixed ``steps``.
+        gate_relabel: ``mbcs``: refit the gate to the policy's own best mode on its training
+            instances (:func:`relabel_gate`) instead of the plans' k-means modes.
         tag: a variant's name: the records' methods become ``<method>-<tag>``, the models
             ``<method>-<tag>-...``, the record ``<task>-<tag>.json``.
         suite: the evaluation suite (its instances of ``task``).
@@ -149,6 +151,7 @@ class ImitationConfig:
     refuse_factor: float = 100.0
     expert_norm: bool = False
     grow_steps: bool = False
+    gate_relabel: bool = False
     tag: str = ""
     suite: str = "train/eval_suite_v3.json"
     eval_episodes: int | None = None
@@ -219,7 +222,7 @@ class ImitationConfig:
                                                     self.tag):
             raise ValueError(f"imitation setting tag must be letters, digits, '_' or '.', "
                              f"got {self.tag!r}")
-        for flag in ("expert_norm", "grow_steps"):
+        for flag in ("expert_norm", "grow_steps", "gate_relabel"):
             if not isinstance(getattr(self, flag), bool):
                 raise ValueError(f"imitation setting {flag} must be a bool, got "
                                  f"{getattr(self, flag)!r}")
@@ -584,6 +587,53 @@ def evaluate_policy(policy: Any, suite: dict[str, Any], episodes: Sequence[dict[
         "n_diverged")}, "success_rate": agg["success"]}
 
 
+def forced_mode_costs(policy: Any, tasks: Sequence[Any], env_cfg: dict[str, Any]
+                      ) -> np.ndarray:
+    """``J`` of a mode-gated ``policy`` on each task with each of its modes forced, nominal
+    track (the leaderboard's :func:`~arm_env.train.evaluation.run_episode`, reset seed 0),
+    ``(len(tasks), n_modes)``. The policy's own gate is left as it was."""
+    from arm_env.train.evaluation import run_episode
+    from arm_env.train.modes import ForcedGate
+    from arm_env.train.policies import PolicyEntry
+
+    own = policy.gate
+    if own is None:
+        raise ValueError("forced_mode_costs needs a mode-gated policy (its gate is None)")
+    forced = ForcedGate(own)
+    entry = PolicyEntry("learner", lambda env: policy, "goal", None)
+    costs = np.empty((len(tasks), own.n_modes))
+    policy.gate = forced
+    try:
+        for i, task in enumerate(tasks):
+            for c in range(own.n_modes):
+                forced.mode = c
+                costs[i, c] = -run_episode(entry, task, 0, "nominal", env_cfg)["return"]
+    finally:
+        policy.gate = own
+    return costs
+
+
+def relabel_gate(policy: Any, plans: Sequence[Plan], params: Any, env_cfg: dict[str, Any],
+                 seed: int, hidden: Sequence[int]) -> tuple[Any, dict[str, Any]]:
+    """A gate fitted to the policy's own best mode (docs/imitation.md#the-gate-relabelled):
+    each plan's instance is run with every mode forced (:func:`forced_mode_costs`), labelled
+    with the mode of the lowest ``J``, and a :class:`~arm_env.train.modes.ModeGate` is
+    fitted from the instances' first observations to those labels. Returns the gate and
+    ``gate_agree`` (instances where the policy's gate picked that mode), ``gate_rollouts``
+    and ``gate_relabel_s``."""
+    from arm_env.train.modes import ModeGate
+
+    t0 = time.perf_counter()
+    costs = forced_mode_costs(policy, [p.task for p in plans], env_cfg)
+    best = costs.argmin(1)
+    n = params.n_steps
+    first = np.stack([observation(p.states[0], 0, n, p.task.goal()) for p in plans])
+    agree = int((policy.gate.modes(first) == best).sum())
+    gate = ModeGate.fit(first, best, policy.gate.n_modes, seed, hidden)
+    return gate, {"gate_agree": agree, "gate_rollouts": int(costs.size),
+                  "gate_relabel_s": time.perf_counter() - t0}
+
+
 def references_for(suite: dict[str, Any], episodes: Sequence[dict[str, Any]]
                    ) -> dict[str, Any]:
     """``J*`` and the zero policy's return of each episode (stored in suites v2 and v3)."""
@@ -691,11 +741,15 @@ class _Run:
                      self.meta("mbcs", seed, demos=n, gain_weight=cfg.gain_weight, modes=m),
                      gains=gains)
         policy.gate = gate
+        relabel: dict[str, Any] = {}
+        if cfg.gate_relabel and m > 1:
+            policy.gate, relabel = relabel_gate(policy, plans, self.params, self.suite["env"],
+                                                seed, cfg.hidden)
         self.record("mbcs", seed, policy, f"mbcs-{n}", demos=n, expert_plans=n,
                     expert_labels=0, transitions=len(obs), modes=m,
                     mode_sizes=np.bincount(labels, minlength=m).tolist(),
                     train_wall_s=time.perf_counter() - t0,
-                    plan_solve_s=float(sum(p.wall_s for p in plans)))
+                    plan_solve_s=float(sum(p.wall_s for p in plans)), **relabel)
         self._mfits[key] = (policy, (x, act, gains), centres)
         return self._mfits[key]
 
@@ -945,6 +999,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         help="DAgger/DART: standardize with the initial plans' moments")
     parser.add_argument("--grow-steps", action="store_true", default=None,
                         help="DAgger/DART: Adam steps grow with the aggregate's size")
+    parser.add_argument("--gate-relabel", action="store_true", default=None,
+                        help="mbcs: refit the gate to the policy's own best mode on its "
+                             "training instances (every mode rolled out)")
     parser.add_argument("--max-iter", type=int_arg(1), default=None,
                         help=f"iLQR iterations per label (default {d.max_iter})")
     parser.add_argument("--eval-episodes", type=int_arg(1), default=None,
@@ -970,8 +1027,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
 _FIELDS = ("methods", "demos", "sobolev_demos", "pool", "seeds", "init_demos", "rounds",
            "dart_rounds", "episodes", "beta_decay", "dart_scale", "gain_weight", "modes",
            "features", "hidden", "steps", "batch_size", "lr", "max_iter", "refuse_factor",
-           "expert_norm", "grow_steps", "tag", "eval_episodes", "out", "cache", "backend",
-           "workers", "address")
+           "expert_norm", "grow_steps", "gate_relabel", "tag", "eval_episodes", "out",
+           "cache", "backend", "workers", "address")
 
 
 def config_from_args(args: argparse.Namespace) -> ImitationConfig:

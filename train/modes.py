@@ -80,6 +80,24 @@ def nearest_mode(centres: np.ndarray, states: np.ndarray) -> tuple[int, float]:
     return c, float(d[c])
 
 
+class ForcedGate:
+    """A stand-in for a :class:`ModeGate` whose mode can be forced: ``mode = None`` gives
+    the wrapped gate's own choice, an int that mode for every observation. ``picked``
+    collects every mode it returned (the probes read it)."""
+
+    def __init__(self, gate: ModeGate, mode: int | None = None) -> None:
+        self.gate, self.mode, self.n_modes = gate, mode, gate.n_modes
+        self.picked: list[int] = []
+
+    def modes(self, obs: np.ndarray) -> np.ndarray:
+        out = self.gate.modes(obs) if self.mode is None else np.full(len(obs), self.mode)
+        self.picked.extend(int(c) for c in out)
+        return out
+
+    def one_hot(self, modes: np.ndarray) -> np.ndarray:
+        return self.gate.one_hot(modes)
+
+
 class ModeGate:
     """An MLP classifier from an episode's first observation to the mode of its plan.
 

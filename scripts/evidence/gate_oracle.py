@@ -29,28 +29,12 @@ from typing import Any
 import numpy as np
 
 
-class ForcedGate:
-    """A stand-in for a :class:`~arm_env.train.modes.ModeGate` that returns one mode."""
-
-    def __init__(self, gate: Any, mode: int | None) -> None:
-        self.gate, self.mode, self.n_modes = gate, mode, gate.n_modes
-        self.picked: list[int] = []
-
-    def modes(self, obs: np.ndarray) -> np.ndarray:
-        out = self.gate.modes(obs) if self.mode is None else np.full(len(obs), self.mode)
-        self.picked.extend(int(m) for m in out)
-        return out
-
-    def one_hot(self, modes: np.ndarray) -> np.ndarray:
-        return self.gate.one_hot(modes)
-
-
 def main() -> int:
     from arm_env.tasks import TASK_NAMES, Task
     from arm_env.train import dagger
     from arm_env.train.bc import BCPolicy
     from arm_env.train.common import write_text
-    from arm_env.train.modes import mode_centres, mode_labels, nearest_mode
+    from arm_env.train.modes import ForcedGate, mode_centres, mode_labels, nearest_mode
     from arm_env.train.suite import suite_params
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
