@@ -107,6 +107,45 @@ $L --task reach_point --methods mdagger --init-demos 1000 --pool 4000 --steps 30
 $PY scripts/evidence/dagger_labels.py
 $PY scripts/evidence/gate_oracle.py --model results/models/dagger/reach_point/mbcs-n4000-1000-s0.pt \
   --out results/gate_oracle.md
+# 2026-12-20 (night): 4000 plans of each obstacle task (2000 solved more), 1000 of reach_state
+# (800 more), 100 000-step fits, seeds 0-2; probes of reach_speed's learner
+for task in obstacle obstacle_less; do
+  $L --task $task --methods mbcs --demos 4000 --pool 4000 --steps 100000 --tag n4000L \
+    --seeds 0 1 2
+done
+$L --task reach_state --methods mbcs --demos 1000 --pool 1000 --steps 100000 --tag p1000L \
+  --seeds 0 1 2
+$PY scripts/evidence/gate_oracle.py --model results/models/dagger/reach_speed/mbcs-n1000L-1000-s0.pt \
+  --task reach_speed --pool 1000 --demos 1000 --out results/gate_oracle_reach_speed.md
+$PY scripts/evidence/terminal_errors.py --model results/models/dagger/reach_speed/mbcs-n1000L-1000-s0.pt \
+  --task reach_speed --out results/terminal_errors_reach_speed.md
+$PY scripts/evidence/gate_oracle.py --model results/models/dagger/obstacle/mbcs-n4000L-4000-s1.pt \
+  --task obstacle --pool 4000 --demos 4000 --seed 1 --out results/gate_oracle_obstacle_s1.md
+$PY scripts/evidence/gate_accuracy.py --task obstacle --pool 4000 --seed 1 --steps 1000 3000 10000 \
+  --out results/gate_accuracy_obstacle.md
+# the gate relabelled by the policy's own best mode (what --gate-relabel does after the fit),
+# applied to the saved models; then the seeds pooled on the current suite
+D=results/models/dagger
+for task in obstacle obstacle_less; do
+  for s in 0 1 2; do
+    $PY scripts/evidence/gate_relabel.py --model $D/$task/mbcs-n4000L-4000-s$s.pt --task $task \
+      --pool 4000 --instances 4000 --seed $s --save $D/$task/mbcs-n4000L-relabel-4000-s$s.pt \
+      --out results/gate_relabel_${task}_s$s.md
+  done
+  for v in n4000L n4000L-relabel; do
+    $PY scripts/evidence/score_models.py --task $task --models $D/$task/mbcs-$v-4000-s{0,1,2}.pt \
+      --out results/score_${task}_${v#n4000L-}.md
+  done
+done
+$PY scripts/evidence/gate_relabel.py --model $D/reach_point/mbcs-n4000L-4000-s0.pt --task reach_point \
+  --pool 4000 --instances 4000 --seed 0 --save $D/reach_point/mbcs-n4000L-relabel-4000-s0.pt \
+  --out results/gate_relabel_reach_point_s0.md
+$PY scripts/evidence/gate_relabel.py --model $D/reach_speed/mbcs-n1000L-1000-s0.pt --task reach_speed \
+  --pool 1000 --instances 1000 --seed 0 --save $D/reach_speed/mbcs-n1000L-relabel-1000-s0.pt \
+  --out results/gate_relabel_reach_speed_s0.md
+$PY scripts/evidence/gate_relabel.py --model $D/reach_state/mbcs-p1000L-1000-s0.pt --task reach_state \
+  --pool 1000 --instances 1000 --seed 0 --save $D/reach_state/mbcs-p1000L-relabel-1000-s0.pt \
+  --out results/gate_relabel_reach_state_s0.md
 $PY scripts/plan_modes.py --record results/models/dagger/reach_point-n1000long.json
 $PY scripts/imitation_observability.py
 $PY scripts/imitation_report.py --runs results/models/dagger results/models/dagger/seed1 \
