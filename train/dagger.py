@@ -21,6 +21,8 @@ scores it. They differ in the states they are trained on (and the mode-gated one
 * **mode-gated BC** (``mbcs``): BC + Sobolev on the plans' states with their plan's mode
   appended (one-hot), and a gate that picks the mode from the episode's first observation
   (:mod:`arm_env.train.modes`; the plans fall into modes, docs/imitation.md);
+  ``--gate-relabel`` refits the gate to the mode whose policy does best from each training
+  instance's start (every mode rolled out);
 * **mode-gated DAgger** (``mdagger``): DAgger from the mode-gated learner on ``init_demos``
   plans: the learner (its gate included) drives, the visited states get the expert's labels
   and the mode of the instance's expert plan (its nearest mode centre), and the gate and the
