@@ -589,11 +589,14 @@ def evaluate_policy(policy: Any, suite: dict[str, Any], episodes: Sequence[dict[
         "n_diverged")}, "success_rate": agg["success"]}
 
 
-def forced_mode_costs(policy: Any, tasks: Sequence[Any], env_cfg: dict[str, Any]
-                      ) -> np.ndarray:
+def forced_mode_costs(policy: Any, tasks: Sequence[Any], env_cfg: dict[str, Any],
+                      progress: bool = False) -> np.ndarray:
     """``J`` of a mode-gated ``policy`` on each task with each of its modes forced, nominal
     track (the leaderboard's :func:`~arm_env.train.evaluation.run_episode`, reset seed 0),
-    ``(len(tasks), n_modes)``. The policy's own gate is left as it was."""
+    ``(len(tasks), n_modes)``; a progress bar over the tasks with ``progress``. The
+    policy's own gate is left as it was."""
+    from tqdm.auto import tqdm
+
     from arm_env.train.evaluation import run_episode
     from arm_env.train.modes import ForcedGate
     from arm_env.train.policies import PolicyEntry
@@ -606,7 +609,8 @@ def forced_mode_costs(policy: Any, tasks: Sequence[Any], env_cfg: dict[str, Any]
     costs = np.empty((len(tasks), own.n_modes))
     policy.gate = forced
     try:
-        for i, task in enumerate(tasks):
+        for i, task in enumerate(tqdm(tasks, desc="gate relabel", unit="instance",
+                                      disable=not progress, dynamic_ncols=True)):
             for c in range(own.n_modes):
                 forced.mode = c
                 costs[i, c] = -run_episode(entry, task, 0, "nominal", env_cfg)["return"]
@@ -616,7 +620,8 @@ def forced_mode_costs(policy: Any, tasks: Sequence[Any], env_cfg: dict[str, Any]
 
 
 def relabel_gate(policy: Any, plans: Sequence[Plan], params: Any, env_cfg: dict[str, Any],
-                 seed: int, hidden: Sequence[int]) -> tuple[Any, dict[str, Any]]:
+                 seed: int, hidden: Sequence[int], progress: bool = False
+                 ) -> tuple[Any, dict[str, Any]]:
     """A gate fitted to the policy's own best mode (docs/imitation.md#the-gate-relabelled):
     each plan's instance is run with every mode forced (:func:`forced_mode_costs`), labelled
     with the mode of the lowest ``J``, and a :class:`~arm_env.train.modes.ModeGate` is
@@ -626,7 +631,7 @@ def relabel_gate(policy: Any, plans: Sequence[Plan], params: Any, env_cfg: dict[
     from arm_env.train.modes import ModeGate
 
     t0 = time.perf_counter()
-    costs = forced_mode_costs(policy, [p.task for p in plans], env_cfg)
+    costs = forced_mode_costs(policy, [p.task for p in plans], env_cfg, progress)
     best = costs.argmin(1)
     n = params.n_steps
     first = np.stack([observation(p.states[0], 0, n, p.task.goal()) for p in plans])
@@ -746,7 +751,7 @@ class _Run:
         relabel: dict[str, Any] = {}
         if cfg.gate_relabel and m > 1:
             policy.gate, relabel = relabel_gate(policy, plans, self.params, self.suite["env"],
-                                                seed, cfg.hidden)
+                                                seed, cfg.hidden, cfg.progress)
         self.record("mbcs", seed, policy, f"mbcs-{n}", demos=n, expert_plans=n,
                     expert_labels=0, transitions=len(obs), modes=m,
                     mode_sizes=np.bincount(labels, minlength=m).tolist(),

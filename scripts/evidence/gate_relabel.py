@@ -53,7 +53,7 @@ def main() -> int:
     params = suite_params(suite)
     plans = dagger.expert_plans(args.task, args.pool, params, args.cache, progress=False)
     new_gate, info = dagger.relabel_gate(policy, plans[:args.instances], params, suite["env"],
-                                         args.seed, old_gate.hidden)
+                                         args.seed, old_gate.hidden, progress=True)
     before = dagger.evaluate_policy(policy, suite, episodes, refs)
     policy.gate = new_gate
     after = dagger.evaluate_policy(policy, suite, episodes, refs)
