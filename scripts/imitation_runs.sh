@@ -146,12 +146,6 @@ $PY scripts/evidence/gate_relabel.py --model $D/reach_speed/mbcs-n1000L-1000-s0.
 $PY scripts/evidence/gate_relabel.py --model $D/reach_state/mbcs-p1000L-1000-s0.pt --task reach_state \
   --pool 1000 --instances 1000 --seed 0 --save $D/reach_state/mbcs-p1000L-relabel-1000-s0.pt \
   --out results/gate_relabel_reach_state_s0.md
-# the relabelled gate inside the run (--gate-relabel): reach_state seed 1 ("p1000LR"), and
-# reach_speed with 3 modes instead of 8 ("n1000m3R")
-$L --task reach_state --methods mbcs --demos 1000 --pool 1000 --steps 100000 --gate-relabel \
-  --tag p1000LR --seeds 1
-$L --task reach_speed --methods mbcs --demos 1000 --pool 1000 --steps 100000 --modes 3 \
-  --gate-relabel --tag n1000m3R
 $PY scripts/plan_modes.py --record results/models/dagger/reach_point-n1000long.json
 $PY scripts/imitation_observability.py
 $PY scripts/imitation_report.py --runs results/models/dagger results/models/dagger/seed1 \
