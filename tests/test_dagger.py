@@ -278,8 +278,7 @@ def test_gate_relabel_fits_the_gate_to_the_policys_own_best_mode(tmp_path) -> No
     suite, _ = dagger.suite_instances(dagger.ImitationConfig.quick())
     costs = dagger.forced_mode_costs(policy, [p.task for p in plans], suite["env"])
     assert costs.shape == (4, 2) and np.all(np.isfinite(costs)) and np.all(costs > 0)
-    first = np.stack([dagger.observation(p.states[0], 0, params.n_steps, p.task.goal())
-                      for p in plans])
+    first = dagger.first_observations(plans, params.n_steps)
     np.testing.assert_array_equal(policy.gate.modes(first), costs.argmin(1))
     from types import SimpleNamespace
 

@@ -379,6 +379,12 @@ def observation(x: np.ndarray, k: int, n_steps: int, goal: np.ndarray) -> np.nda
     return np.concatenate((x, (k / n_steps,), goal))
 
 
+def first_observations(plans: Sequence[Plan], n_steps: int) -> np.ndarray:
+    """The goal observation at ``k = 0`` of each plan's instance, ``(n, 17)``: what the
+    mode gate sees."""
+    return np.stack([observation(p.states[0], 0, n_steps, p.task.goal()) for p in plans])
+
+
 def plan_data(plans: Sequence[Plan], params: Any
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """BC data: the observations along each plan, its controls and its feedback gains,
@@ -633,8 +639,7 @@ def relabel_gate(policy: Any, plans: Sequence[Plan], params: Any, env_cfg: dict[
     t0 = time.perf_counter()
     costs = forced_mode_costs(policy, [p.task for p in plans], env_cfg, progress)
     best = costs.argmin(1)
-    n = params.n_steps
-    first = np.stack([observation(p.states[0], 0, n, p.task.goal()) for p in plans])
+    first = first_observations(plans, params.n_steps)
     agree = int((policy.gate.modes(first) == best).sum())
     gate = ModeGate.fit(first, best, policy.gate.n_modes, seed, hidden)
     return gate, {"gate_agree": agree, "gate_rollouts": int(costs.size),
@@ -647,6 +652,27 @@ def references_for(suite: dict[str, Any], episodes: Sequence[dict[str, Any]]
     from arm_env.train.evaluation import references
 
     return references({**suite, "episodes": list(episodes)})
+
+
+def task_suite(task: str) -> tuple[dict[str, Any], list[dict[str, Any]], dict[str, Any], Any]:
+    """The current suite's evaluation set of ``task`` as the runs score it: the suite, its
+    episodes of the task, their references (:func:`references_for`) and the suite's
+    :class:`~arm_env.params.ArmParams` (what the probes in ``scripts/evidence`` start from)."""
+    from arm_env.train.suite import suite_params
+
+    suite, episodes = suite_instances(ImitationConfig(task=task))
+    return suite, episodes, references_for(suite, episodes), suite_params(suite)
+
+
+def load_gated(path: str | Path) -> Any:
+    """A mode-gated :class:`~arm_env.train.bc.BCPolicy` model file; ``ValueError`` naming
+    the file when it has no gate."""
+    from arm_env.train.bc import BCPolicy
+
+    policy = BCPolicy.load(path)
+    if policy.gate is None:
+        raise ValueError(f"{path} is not a mode-gated model (no gate)")
+    return policy
 
 
 # ---------------------------------------------------------------------- the run
@@ -842,9 +868,8 @@ class _Run:
                                                        counts))
                 new = (np.concatenate([new[0], onehot], axis=1), *new[1:])
                 if fresh:
-                    gate_obs.append(np.stack([observation(
-                        self.plans[i].states[0], 0, steps, self.plans[i].task.goal())
-                        for i in fresh]))
+                    gate_obs.append(first_observations([self.plans[i] for i in fresh],
+                                                       steps))
                     gate_modes.append(np.array([plan_mode[i] for i in fresh], dtype=np.int64))
             data = tuple(np.concatenate([a, b]) for a, b in zip(data, new))
             used |= set(fresh)

@@ -24,7 +24,6 @@ def main() -> int:
     from arm_env.train import dagger
     from arm_env.train.common import write_text
     from arm_env.train.modes import ModeGate, mode_labels
-    from arm_env.train.suite import suite_params
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--task", default="obstacle", choices=TASK_NAMES)
@@ -39,12 +38,10 @@ def main() -> int:
     if not 0 < args.held_out < args.pool:
         raise SystemExit("need 0 < --held-out < --pool")
 
-    suite, _ = dagger.suite_instances(dagger.ImitationConfig(task=args.task))
-    params = suite_params(suite)
+    _, _, _, params = dagger.task_suite(args.task)
     plans = dagger.expert_plans(args.task, args.pool, params, args.cache, progress=False)
     labels, m = mode_labels(np.stack([p.states for p in plans]), args.modes, args.seed)
-    obs, _, _ = dagger.plan_data(plans, params)
-    first = obs[::params.n_steps]
+    first = dagger.first_observations(plans, params.n_steps)
     perm = np.random.default_rng(0).permutation(len(first))
     test, train = perm[:args.held_out], perm[args.held_out:]
     lines = [f"# Gate accuracy: {args.task}, {args.pool} plans, {m} modes (seed {args.seed})",

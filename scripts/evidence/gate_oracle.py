@@ -32,10 +32,8 @@ import numpy as np
 def main() -> int:
     from arm_env.tasks import TASK_NAMES, Task
     from arm_env.train import dagger
-    from arm_env.train.bc import BCPolicy
     from arm_env.train.common import write_text
     from arm_env.train.modes import ForcedGate, mode_centres, mode_labels, nearest_mode
-    from arm_env.train.suite import suite_params
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", required=True)
@@ -48,14 +46,12 @@ def main() -> int:
     ap.add_argument("--out", default=None, help="also write the table here (markdown)")
     args = ap.parse_args()
 
-    policy = BCPolicy.load(args.model)
-    if policy.gate is None:
-        raise SystemExit(f"{args.model} is not a mode-gated model (no gate)")
+    try:
+        policy = dagger.load_gated(args.model)
+    except ValueError as exc:
+        raise SystemExit(str(exc)) from None
     gate = policy.gate
-    cfg = dagger.ImitationConfig(task=args.task)
-    suite, episodes = dagger.suite_instances(cfg)
-    refs = dagger.references_for(suite, episodes)
-    params = suite_params(suite)
+    suite, episodes, refs, params = dagger.task_suite(args.task)
     plans = dagger.expert_plans(args.task, args.pool, params, args.cache, progress=False)
     idx = [(args.seed * args.demos + i) % args.pool for i in range(args.demos)]
     states = np.stack([plans[i].states for i in idx])

@@ -27,9 +27,7 @@ from pathlib import Path
 def main() -> int:
     from arm_env.tasks import TASK_NAMES
     from arm_env.train import dagger
-    from arm_env.train.bc import BCPolicy
     from arm_env.train.common import write_text
-    from arm_env.train.suite import suite_params
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", required=True)
@@ -44,13 +42,12 @@ def main() -> int:
     if not 0 < args.instances <= args.pool:
         raise SystemExit("need 0 < --instances <= --pool")
 
-    policy = BCPolicy.load(args.model)
-    if policy.gate is None:
-        raise SystemExit(f"{args.model} is not a mode-gated model (no gate)")
+    try:
+        policy = dagger.load_gated(args.model)
+    except ValueError as exc:
+        raise SystemExit(str(exc)) from None
     old_gate = policy.gate
-    suite, episodes = dagger.suite_instances(dagger.ImitationConfig(task=args.task))
-    refs = dagger.references_for(suite, episodes)
-    params = suite_params(suite)
+    suite, episodes, refs, params = dagger.task_suite(args.task)
     plans = dagger.expert_plans(args.task, args.pool, params, args.cache, progress=False)
     new_gate, info = dagger.relabel_gate(policy, plans[:args.instances], params, suite["env"],
                                          args.seed, old_gate.hidden, progress=True)

@@ -29,8 +29,7 @@ def main() -> int:
     ap.add_argument("--out", default=None, help="also write the table here (markdown)")
     args = ap.parse_args()
 
-    suite, episodes = dagger.suite_instances(dagger.ImitationConfig(task=args.task))
-    refs = dagger.references_for(suite, episodes)
+    suite, episodes, refs, _ = dagger.task_suite(args.task)
     lines = [f"# {args.task}: {len(args.models)} models on {len(episodes)} suite instances "
              "(nominal, current J*)", "",
              f"Command: `python scripts/evidence/score_models.py --task {args.task} --models "

@@ -29,7 +29,6 @@ def main() -> int:
     from arm_env.train.bc import BCPolicy
     from arm_env.train.common import make_env, write_text
     from arm_env.train.policies import NOMINAL_BOUND
-    from arm_env.train.suite import suite_params
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", required=True)
@@ -38,8 +37,7 @@ def main() -> int:
     args = ap.parse_args()
 
     policy = BCPolicy.load(args.model)
-    suite, episodes = dagger.suite_instances(dagger.ImitationConfig(task=args.task))
-    params = suite_params(suite)
+    suite, episodes, _, params = dagger.task_suite(args.task)
     env_cfg = suite["env"]
     head = ["instance", "J*", "J", "effort", "running", "terminal", "final distance [m]",
             "final speed error [m/s]", "target speed [m/s]"] + [
