@@ -100,8 +100,8 @@ def test_extend_continues_a_finished_ppo_job(serial_grid: Path, tmp_path: Path,
                                             capsys: pytest.CaptureFixture[str]) -> None:
     """``--extend`` continues a finished PPO job to a larger budget: its points so far are
     kept, the new ones follow, the segment is recorded, the same extension gives the same
-    curve, and without ``--extend`` (or for SAC, which would need its replay buffer) the
-    job is skipped with a message."""
+    curve, and without ``--extend`` (or for SAC without its replay buffer) the job is
+    skipped with a message."""
     from arm_env.train.grid import SEGMENT_SEED_STRIDE, main
 
     copies = []
@@ -132,13 +132,86 @@ def test_extend_continues_a_finished_ppo_job(serial_grid: Path, tmp_path: Path,
     capsys.readouterr()
     assert main([*base, "--out", str(copies[0]), "--timesteps", "512", "--extend"]) == 0
     assert "0 jobs ran, 1 skipped" in capsys.readouterr().out
-    # SAC is not extendable: finished with other settings
-    assert main(["--quick", "--backend", "serial", "--algos", "sac", "--seeds", "0",
-                 "--no-progress", "--out", str(copies[0]), "--timesteps", "512",
-                 "--extend"]) == 0
+    # SAC without its replay buffer (a clone, or a job finished before it was kept): skipped
+    (copies[1] / "runs" / ENV_ID / "sac" / "s0" / "replay_buffer.npz").unlink()
+    sac = ["--quick", "--backend", "serial", "--algos", "sac", "--seeds", "0", "--no-progress",
+           "--timesteps", "512", "--extend"]
+    assert main([*sac, "--out", str(copies[1])]) == 0
     captured = capsys.readouterr()
-    assert "finished with other settings" in captured.err
-    assert "0 jobs ran" in captured.out
+    assert "without its replay buffer" in captured.err and "0 jobs ran" in captured.out
+
+
+def test_extend_continues_sac_with_its_replay_buffer(serial_grid: Path, tmp_path: Path) -> None:
+    """An off-policy job keeps its replay buffer (plain arrays) and ``--extend`` continues it
+    with that buffer: the extended job's buffer holds the first segment's transitions
+    unchanged followed by the new ones, and the same extension gives the same curve."""
+    from arm_env.train.grid import main
+
+    folder0 = serial_grid / "runs" / ENV_ID / "sac" / "s0"
+    with np.load(folder0 / "replay_buffer.npz", allow_pickle=False) as data:
+        first = {k: data[k] for k in data.files}
+    curve0 = json.loads((folder0 / "curve.json").read_text())
+    assert int(first["pos"]) == curve0["timesteps"] and not bool(first["full"])
+    copies = []
+    for name in ("a", "b"):
+        out = tmp_path / name
+        shutil.copytree(serial_grid, out)
+        assert main(["--quick", "--backend", "serial", "--algos", "sac", "--seeds", "0",
+                     "--no-progress", "--out", str(out), "--timesteps", "512",
+                     "--extend"]) == 0
+        copies.append(out)
+    folder = copies[0] / "runs" / ENV_ID / "sac" / "s0"
+    curve = json.loads((folder / "curve.json").read_text())
+    assert curve["timesteps"] >= 512 and len(curve["segments"]) == 2
+    with np.load(folder / "replay_buffer.npz", allow_pickle=False) as data:
+        after = {k: data[k] for k in data.files}
+    n0 = int(first["pos"])
+    assert int(after["pos"]) == curve["timesteps"]
+    for name in ("observations", "actions", "rewards", "dones"):
+        np.testing.assert_array_equal(after[name][:n0], first[name])
+        assert np.any(after[name][n0:] != 0)  # the new segment's transitions follow
+    assert _points(copies[0], "sac", 0)[:len(curve0["points"])] == _points(serial_grid, "sac", 0)
+    assert _points(copies[0], "sac", 0) == _points(copies[1], "sac", 0)  # deterministic
+
+
+def test_replay_buffer_file_round_trips_and_refuses_what_does_not_fit(tmp_path: Path) -> None:
+    import gymnasium as gym
+    from stable_baselines3.common.buffers import ReplayBuffer
+
+    from arm_env.train.replay_store import load_replay_buffer, save_replay_buffer
+
+    obs = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
+    act = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+    rng = np.random.default_rng(0)
+    buf = ReplayBuffer(8, obs, act, device="cpu")
+    for i in range(11):  # wraps around: full, pos 3
+        buf.add(rng.random(4, dtype=np.float32)[None], rng.random(4, dtype=np.float32)[None],
+                rng.random(2, dtype=np.float32)[None], np.array([i]), np.array([i % 4 == 0]),
+                [{}])
+    path = save_replay_buffer(buf, tmp_path / "rb.npz")
+    fresh = ReplayBuffer(8, obs, act, device="cpu")
+    assert load_replay_buffer(fresh, path) == 8
+    assert fresh.full and fresh.pos == buf.pos == 3
+    for name in ("observations", "next_observations", "actions", "rewards", "dones"):
+        np.testing.assert_array_equal(getattr(fresh, name), getattr(buf, name))
+    with pytest.raises(ValueError, match="8 rows, this one has 16"):
+        load_replay_buffer(ReplayBuffer(16, obs, act, device="cpu"), path)
+    wide = gym.spaces.Box(-1.0, 1.0, (5,), np.float32)
+    with pytest.raises(ValueError, match="observations has shape"):
+        load_replay_buffer(ReplayBuffer(8, wide, act, device="cpu"), path)
+    with np.load(path) as data:
+        bad = {k: data[k] for k in data.files}
+    bad["rewards"] = bad["rewards"].copy()
+    bad["rewards"][0] = np.nan
+    np.savez(tmp_path / "nan.npz", **bad)
+    with pytest.raises(ValueError, match="rewards holds non-finite"):
+        load_replay_buffer(ReplayBuffer(8, obs, act, device="cpu"), tmp_path / "nan.npz")
+    np.savez(tmp_path / "other.npz", x=np.zeros(3))
+    with pytest.raises(ValueError, match="missing"):
+        load_replay_buffer(ReplayBuffer(8, obs, act, device="cpu"), tmp_path / "other.npz")
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="not a readable"):
+        load_replay_buffer(ReplayBuffer(8, obs, act, device="cpu"), tmp_path / "junk.npz")
 
 
 def test_grid_model_scores_the_same_through_sb3policy(serial_grid: Path) -> None:

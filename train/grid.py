@@ -19,9 +19,11 @@ training.
 A job's folder ``<out>/runs/<env_id>/<algo>/s<seed>/`` holds ``model.zip``,
 ``vecnormalize.pkl`` (if the hyperparameters normalize), ``meta.json`` (what
 :class:`arm_env.train.ppo.SB3Policy` reads to score it: dt, observation, action bound),
-``curve.json`` (the evaluation points, steps/s, wall time) and ``job.json`` (the job's
-settings); while it runs, ``s<seed>.partial.json`` beside it holds the points so far (removed
-when the job finishes; never read by the report). The folder is written into a hidden folder
+``curve.json`` (the evaluation points, steps/s, wall time), ``job.json`` (the job's
+settings) and, for SAC, TD3 and TQC, ``replay_buffer.npz`` (the replay buffer as plain arrays,
+git-ignored, what ``--extend`` needs to continue them); while it runs,
+``s<seed>.partial.json`` beside it holds the points so far (removed when the job finishes;
+never read by the report). The folder is written into a hidden folder
 and renamed into place when complete (:func:`arm_env.atomic.atomic_dir`), so a job is
 finished exactly when its folder exists with ``job.json``; a rerun skips finished jobs, and a
 grid can be completed over several sessions.
@@ -105,10 +107,12 @@ class Job:
         return base_key(asdict(self))
 
 
-EXTENDABLE = ("ppo",)
-"""Algorithms whose finished job can be continued to a larger budget (``--extend``): on-policy
-learners keep nothing between updates but the model and the normalization statistics, which
-the job folder holds; an off-policy learner would also need its replay buffer."""
+EXTENDABLE = ("ppo", "sac", "td3", "tqc")
+"""Algorithms whose finished job can be continued to a larger budget (``--extend``): PPO keeps
+nothing between updates but the model and the normalization statistics; the off-policy
+learners (:data:`OFF_POLICY`) also need their replay buffer, which the job folder keeps as
+arrays (:mod:`arm_env.train.replay_store`, git-ignored)."""
+OFF_POLICY = ("sac", "td3", "tqc")
 SEGMENT_SEED_STRIDE = 100_003
 """Segment ``k`` of an extended job seeds its training environments ``seed + k * stride``."""
 
@@ -234,6 +238,7 @@ def run_job(job: Job, j_star: list[float], out: str, extend: bool = False
     from arm_env.atomic import atomic_dir, atomic_write
     from arm_env.registration import RL_ACTION_BOUNDS, RL_DT, rl_id_kwargs
     from arm_env.train.ppo import META_FORMAT
+    from arm_env.train.replay_store import REPLAY_FILE, save_replay_buffer
     from arm_env.train.zoo import build_model
 
     hp = dict(job.hyperparams)
@@ -310,6 +315,8 @@ def run_job(job: Job, j_star: list[float], out: str, extend: bool = False
     }
     with atomic_dir(folder) as tmp:
         atomic_write(tmp / "model.zip", lambda p: model.save(p))
+        if job.algo in OFF_POLICY:
+            save_replay_buffer(model.replay_buffer, tmp / REPLAY_FILE)
         if normalized:
             atomic_write(tmp / "vecnormalize.pkl", lambda p: venv.save(p))
         write_json(tmp / "meta.json", {
@@ -332,7 +339,9 @@ def _resume(job: Job, folder: Path) -> tuple[Any, Any, dict[str, Any]]:
     """The model, training ``VecEnv`` and curve of the finished job in ``folder``, to be
     continued (files this grid wrote; ``model.zip`` and ``vecnormalize.pkl`` are SB3's
     formats). The training environments are :func:`~arm_env.train.zoo.build_venv`'s, seeded
-    for the new segment, with the job's normalization statistics."""
+    for the new segment, with the job's normalization statistics; an off-policy model gets
+    its replay buffer back (``replay_buffer.npz``, plain arrays)."""
+    from arm_env.train.replay_store import REPLAY_FILE, load_replay_buffer
     from arm_env.train.zoo import algorithm, build_venv
 
     before = json.loads((folder / "curve.json").read_text(encoding="utf-8"))
@@ -340,6 +349,8 @@ def _resume(job: Job, folder: Path) -> tuple[Any, Any, dict[str, Any]]:
     venv = build_venv(job.env_id, job.hyperparams, job.seed + k * SEGMENT_SEED_STRIDE,
                       folder / "vecnormalize.pkl")
     model = algorithm(job.algo).load(folder / "model.zip", env=venv, device="cpu")
+    if job.algo in OFF_POLICY:
+        load_replay_buffer(model.replay_buffer, folder / REPLAY_FILE)
     return model, venv, before
 
 
@@ -394,9 +405,12 @@ def make_jobs(algos: Sequence[str], env_ids: Sequence[str], seeds: Sequence[int]
 def job_status(job: Job, out: Path) -> str:
     """``"todo"``, ``"done"`` (finished with these settings, or extended to this budget),
     ``"extend"`` (finished with these settings and a smaller budget, by an algorithm of
-    :data:`EXTENDABLE`: ``--extend`` continues it) or ``"stale"`` (finished with other
+    :data:`EXTENDABLE`: ``--extend`` continues it), ``"no-buffer"`` (such an off-policy job
+    whose folder lacks its replay buffer: a clone without the git-ignored file, or a job
+    finished before the buffer was kept; skipped) or ``"stale"`` (finished with other
     settings: kept, and skipped, until removed)."""
     from arm_env.atomic import recover_dir
+    from arm_env.train.replay_store import REPLAY_FILE
 
     folder = out / "runs" / job.rel_dir
     recover_dir(folder)
@@ -416,6 +430,8 @@ def job_status(job: Job, out: Path) -> str:
     if done["timesteps"] == job.timesteps:
         return "done"  # extended to this budget
     if done["timesteps"] < job.timesteps and job.algo in EXTENDABLE:
+        if job.algo in OFF_POLICY and not (folder / REPLAY_FILE).is_file():
+            return "no-buffer"
         return "extend"
     return "stale"
 
@@ -441,6 +457,11 @@ def run_grid(jobs: Sequence[Job], out: str | Path, backend: str = "ray", workers
                       f"(--extend continues it to {job.timesteps} steps)", file=sys.stderr)
                 status[job] = "short"
     todo = [j for j in jobs if status[j] in ("todo", "extend")]
+    for job in jobs:
+        if status[job] == "no-buffer":
+            print(f"{out / 'runs' / job.rel_dir} finished with a smaller budget but without "
+                  f"its replay buffer (replay_buffer.npz): cannot be continued, skipped "
+                  f"(remove the folder to rerun it to {job.timesteps} steps)", file=sys.stderr)
     stale = [j.rel_dir for j in jobs if status[j] == "stale"]
     for rel in stale:
         print(f"{out / 'runs' / rel} finished with other settings: skipped (remove it to "
@@ -782,9 +803,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--report-only", action="store_true",
                         help="only regenerate the report from finished jobs")
     parser.add_argument("--extend", action="store_true",
-                        help="continue finished PPO jobs of a smaller budget to --timesteps "
-                             "(their model and normalization statistics; the training envs "
-                             "reseeded for the new segment) instead of skipping them")
+                        help="continue finished jobs of a smaller budget to --timesteps "
+                             "(their model, normalization statistics and, for SAC/TD3/TQC, "
+                             "replay buffer; the training envs reseeded for the new "
+                             "segment) instead of skipping them")
     parser.add_argument("--no-progress", action="store_true")
     return parser
 
