@@ -280,22 +280,28 @@ def test_hyperparams_files_load_in_the_grid_and_build(algo: str) -> None:
     venv.close()
 
 
-def test_rl_zoo3_loads_the_sac_file_unchanged(tmp_path: Path) -> None:
-    """The documented command: rl-zoo3 reads train/hyperparams/sac.yml as it is and trains."""
+@pytest.mark.parametrize("algo,file,extra,written", [
+    ("sac", "sac.yml", ["learning_starts:200", "buffer_size:1000"], "use_sde"),
+    ("ppo", "shaped/ppo.yml", ["n_steps:32", "batch_size:32"], "TerminalCostShaping"),
+])
+def test_rl_zoo3_loads_the_files_unchanged(tmp_path: Path, algo: str, file: str,
+                                           extra: list[str], written: str) -> None:
+    """The documented commands: rl-zoo3 reads train/hyperparams/sac.yml (and the shaped PPO
+    file, whose env_wrapper it imports itself) as they are and trains."""
     # not importorskip: importing rl_zoo3 patches Gymnasium's TimeLimit for the whole process
     # (rl_zoo3.gym_patches), which changes other tests' truncation flags
     if importlib.util.find_spec("rl_zoo3") is None:
         pytest.skip("rl_zoo3 is not installed")
-    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "sac", "--env", ENV_ID,
-           "--gym-packages", "arm_env", "-conf", str(ROOT / "train/hyperparams/sac.yml"),
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", algo, "--env", ENV_ID,
+           "--gym-packages", "arm_env", "-conf", str(ROOT / "train/hyperparams" / file),
            "-n", "300", "-f", str(tmp_path), "--eval-freq", "-1", "--seed", "0",
-           "--hyperparams", "learning_starts:200", "buffer_size:1000"]
+           "--hyperparams", *extra]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    run = tmp_path / "sac" / f"{ENV_ID}_1"
+    run = tmp_path / algo / f"{ENV_ID}_1"
     assert (run / f"{ENV_ID}.zip").is_file()
     assert (run / ENV_ID / "vecnormalize.pkl").is_file()
-    assert "use_sde" in (run / ENV_ID / "config.yml").read_text()
+    assert written in (run / ENV_ID / "config.yml").read_text()
 
 
 def test_zoo_reader_refuses_what_it_would_have_to_evaluate(tmp_path: Path) -> None:

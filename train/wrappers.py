@@ -19,6 +19,13 @@ task and ``dt`` from the environment.
 * :class:`ActionRepeat` -- hold each action for ``k`` environment steps (rewards summed), so
   an agent can act every ``k dt`` on the fine-step environment and its return stays the
   exact ``-J`` (3.5) at the fine ``dt``.
+* :class:`TerminalCostShaping` -- a *training* wrapper for RL: potential-based reward shaping
+  (Ng, Harada and Russell 1999) with the potential ``Phi(x) = -w_final q_final(x)``, the
+  task's own terminal cost at the current state. Undiscounted, the shaped return of every
+  episode is ``-J + w_final q_final(x^1)``: ``-J`` plus a constant of the instance, so the
+  optimal policies are the same; the terminal cost, which the reward pays all at the last
+  step, is paid instead as the progress of each step. Evaluation stays on the unshaped
+  environment (docs/rl_baselines.md).
 """
 
 from __future__ import annotations
@@ -137,6 +144,51 @@ class ActionRepeat(gym.Wrapper):
             if terminated or truncated:
                 break
         return obs, total, terminated, truncated, info
+
+
+class TerminalCostShaping(gym.Wrapper):
+    """Potential-based shaping with ``Phi(x) = -task.terminal_cost(x)`` (module docstring).
+
+    Each step's reward becomes ``r + Phi(x^{k+1}) - Phi(x^k)`` while the episode runs and
+    ``r - Phi(x^k)`` on its last step (the terminal state's potential is 0), so the rewards
+    of an episode sum to the unshaped return plus ``-Phi(x^1)``, whatever the actions: the
+    same optimal policies for the undiscounted cost (3.5). On a diverging episode the last
+    step's ``x^k`` is the environment's last finite state, as its reward uses.
+    ``info["unshaped_reward"]`` keeps the environment's reward. The terminal cost is the
+    task's own (:meth:`arm_env.tasks.Task.terminal_cost`), evaluated on
+    ``env.unwrapped.state``; nothing else is read.
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self._phi: float | None = None
+
+    def _potential(self) -> float:
+        base = self.env.unwrapped
+        return -float(env_task(self.env).terminal_cost(base.params, base.state))
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._phi = self._potential()
+        return obs, info
+
+    def step(self, action: Any):
+        if self._phi is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info = {**info, "unshaped_reward": float(reward)}
+        if terminated or truncated:
+            shaped = float(reward) - self._phi
+            self._phi = None
+        else:
+            phi = self._potential()
+            shaped = float(reward) + phi - self._phi
+            self._phi = phi
+        return obs, shaped, terminated, truncated, info
+
+
+SHAPING_WRAPPERS = {"arm_env.train.wrappers.TerminalCostShaping": TerminalCostShaping}
+"""The wrappers an rl-zoo3 ``env_wrapper`` entry may name (:mod:`arm_env.train.zoo`)."""
 
 
 ROBUSTNESS_TRACKS = {

@@ -17,7 +17,12 @@ What rl-zoo3 does with the keys that are not algorithm arguments, and so what
 * ``noise_type`` / ``noise_std``: a ``NormalActionNoise`` (or Ornstein-Uhlenbeck) of that std;
 * ``n_timesteps``: the budget; ``policy``: the policy name;
 * a list ``train_freq`` becomes a tuple; numbers for ``learning_rate`` / ``clip_range`` are
-  constants (rl-zoo3's ``lin_<x>`` linear schedules are read too).
+  constants (rl-zoo3's ``lin_<x>`` linear schedules are read too);
+* ``env_wrapper``: each training environment wrapped (inside its ``Monitor``, as rl-zoo3
+  does), but only by a wrapper of :data:`arm_env.train.wrappers.SHAPING_WRAPPERS`, named as
+  rl-zoo3 names it (``arm_env.train.wrappers.TerminalCostShaping``, a string, a list of
+  them, or ``{name: {}}``): rl-zoo3 imports whatever the file names, this reader imports
+  nothing.
 """
 
 from __future__ import annotations
@@ -30,9 +35,9 @@ from typing import Any
 HYPERPARAMS_DIR = Path(__file__).with_name("hyperparams")
 ALGOS = ("ppo", "sac", "td3", "tqc")
 ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "noise_type", "noise_std",
-            "env_kwargs")
+            "env_kwargs", "env_wrapper")
 """rl-zoo3 keys that are not algorithm arguments (handled by :func:`build_model`)."""
-_UNSUPPORTED = ("env_wrapper", "vec_env_wrapper", "frame_stack", "callback", "monitor_kwargs",
+_UNSUPPORTED = ("vec_env_wrapper", "frame_stack", "callback", "monitor_kwargs",
                 "replay_buffer_class", "replay_buffer_kwargs")
 
 
@@ -104,6 +109,44 @@ def _check(hp: dict[str, Any], where: str) -> None:
             raise ValueError(f"{where}: noise_std must be a number > 0, got {std!r}")
     if "env_kwargs" in hp and not isinstance(hp["env_kwargs"], dict):
         raise ValueError(f"{where}: env_kwargs must be a mapping")
+    env_wrappers(hp.get("env_wrapper"), where)
+
+
+def env_wrappers(value: Any, where: str = "env_wrapper") -> list[type]:
+    """The wrapper classes of an rl-zoo3 ``env_wrapper`` value (``None``: none), looked up in
+    :data:`arm_env.train.wrappers.SHAPING_WRAPPERS`; anything else is refused by name."""
+    from arm_env.train.wrappers import SHAPING_WRAPPERS
+
+    if value is None:
+        return []
+    items = value if isinstance(value, list) else [value]
+    out = []
+    for item in items:
+        if isinstance(item, dict) and len(item) == 1:
+            (name, kwargs), = item.items()
+            if kwargs not in (None, {}):
+                raise ValueError(f"{where}: env_wrapper {name!r} takes no arguments, got "
+                                 f"{kwargs!r}")
+        else:
+            name = item
+        if not isinstance(name, str) or name not in SHAPING_WRAPPERS:
+            raise ValueError(f"{where}: env_wrapper {name!r} is not supported (choose from "
+                             f"{', '.join(SHAPING_WRAPPERS)})")
+        out.append(SHAPING_WRAPPERS[name])
+    return out
+
+
+def _wrapper_class(classes: list[type]) -> Any:
+    """``make_vec_env``'s ``wrapper_class`` applying ``classes`` in order (None if none)."""
+    if not classes:
+        return None
+
+    def wrap(env: Any) -> Any:
+        for cls in classes:
+            env = cls(env)
+        return env
+
+    return wrap
 
 
 def normalize_kwargs(value: Any, where: str = "normalize") -> dict[str, Any] | None:
@@ -144,7 +187,8 @@ def build_venv(env_id: str, hp: dict[str, Any], seed: int, stats: Path | None = 
     import arm_env  # noqa: F401  (registers the ids)
 
     venv = make_vec_env(env_id, n_envs=int(hp.get("n_envs", 1)), seed=seed,
-                        env_kwargs=hp.get("env_kwargs") or None, vec_env_cls=DummyVecEnv)
+                        env_kwargs=hp.get("env_kwargs") or None, vec_env_cls=DummyVecEnv,
+                        wrapper_class=_wrapper_class(env_wrappers(hp.get("env_wrapper"))))
     norm = normalize_kwargs(hp.get("normalize", False))
     if norm is None:
         return venv
