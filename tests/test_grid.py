@@ -64,6 +64,9 @@ def test_quick_serial_grid_writes_jobs_and_report(serial_grid: Path) -> None:
     report = serial_grid.with_suffix(".md").read_text()
     assert "| ArmRod-ReachPoint-v0 | ppo | 0,1 |" in report
     assert "| ArmRod-ReachPoint-v0 | sac | 0,1 |" in report
+    # the commands name the output folder and the --quick settings that differ from the file
+    assert f"--out {serial_grid.as_posix()}`" in report
+    assert "differ from `train/hyperparams/ppo.yml`: " in report and "`n_envs: 2`" in report
     assert serial_grid.with_suffix(".png").stat().st_size > 10_000
 
 

@@ -1,0 +1,133 @@
+"""A small PPO sweep on one RL-ready id: a few one-change variants of ``train/hyperparams/
+ppo.yml``, each run as grid jobs (``arm_env.train.grid``), against the grid's own PPO runs of
+the same seeds at the same budget.
+
+``python scripts/ppo_sweep.py --variants std2 net256 batch8k gamma999 --seeds 0 \\
+--timesteps 1000000`` writes ``results/rl_sweep/<variant>/runs/...`` (the grid's job folders,
+so a rerun skips finished jobs and ``--extend`` continues them) and ``results/rl_sweep.md``.
+Why each variant: docs/rl_baselines.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from arm_env.atomic import write_text
+from arm_env.train.grid import make_jobs, run_grid
+
+REPO = Path(__file__).resolve().parents[1]
+BASE_NET = {"pi": [128, 128], "vf": [128, 128]}
+VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
+    "std2": ("initial action std 0.14 instead of 0.37 (log_std_init -2): less effort spent "
+             "on exploration noise", {"policy_kwargs": {"log_std_init": -2.0,
+                                                         "net_arch": BASE_NET}}),
+    "net256": ("256x256 actor and critic instead of 128x128",
+               {"policy_kwargs": {"log_std_init": -1.0,
+                                  "net_arch": {"pi": [256, 256], "vf": [256, 256]}}}),
+    "batch8k": ("16 envs x 512 steps (8192 transitions, 80 episodes per update), batch 1024",
+                {"n_envs": 16, "n_steps": 512, "batch_size": 1024}),
+    "gamma999": ("gamma 0.999 and GAE lambda 0.98 (longer credit assignment)",
+                 {"gamma": 0.999, "gae_lambda": 0.98}),
+}
+
+
+def point_at(points: list[dict[str, Any]], step: int) -> dict[str, Any] | None:
+    """The last evaluation at or before ``step`` (None if none)."""
+    before = [p for p in points if p["timesteps"] <= step]
+    return before[-1] if before else None
+
+
+def summary_rows(out: Path, env_id: str, variants: list[str], seeds: list[int],
+                 timesteps: int) -> list[dict[str, Any]]:
+    rows = []
+    sources = [("base (train/hyperparams/ppo.yml)", REPO / "results" / "rl_grid")] + [
+        (v, out / v) for v in variants]
+    for name, root in sources:
+        finals, bests, succ, walls, rates = [], [], [], [], []
+        for seed in seeds:
+            path = root / "runs" / env_id / "ppo" / f"s{seed}" / "curve.json"
+            if not path.is_file():
+                continue
+            curve = json.loads(path.read_text(encoding="utf-8"))
+            pts = [p for p in curve["points"] if p["timesteps"] <= timesteps + 2048 * 8]
+            last = point_at(pts, timesteps + 2048 * 8)
+            if last is None:
+                continue
+            finals.append(last["median_j_ratio"])
+            bests.append(min(p["median_j_ratio"] for p in pts))
+            succ.append(last["success_rate"])
+            walls.append(last["train_wall_s"])
+            rates.append(curve["steps_per_s"])
+        if finals:
+            rows.append({"variant": name, "seeds": len(finals),
+                         "final": float(np.median(finals)), "finals": finals,
+                         "best": float(np.median(bests)), "success": float(np.median(succ)),
+                         "train_wall_s": float(np.median(walls)),
+                         "steps_per_s": float(np.median(rates))})
+    return rows
+
+
+def markdown(rows: list[dict[str, Any]], argv: list[str], env_id: str, timesteps: int) -> str:
+    lines = [f"# PPO sweep on {env_id}: one change at a time, {timesteps} steps", "",
+             f"Command: `python scripts/ppo_sweep.py {' '.join(argv)}`. Each variant changes "
+             "`train/hyperparams/ppo.yml`'s entry as listed; evaluation as the grid's "
+             "(20 fixed instances, deterministic policy, median `J / J*`, success = final "
+             "gripper within 5 cm); the base row is the grid's own PPO run of the same seed, "
+             "read at the same step (its first 1M steps were one run with these settings). "
+             "Medians over seeds; one seed is a probe, not a result.", "",
+             "| variant | change | seeds | final median J/J* (per seed) | best median J/J* | "
+             "final success | train wall [s] | steps/s |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        change = VARIANTS[r["variant"]][0] if r["variant"] in VARIANTS else "-"
+        per = ", ".join(f"{x:.3g}" for x in r["finals"])
+        lines.append(f"| {r['variant']} | {change} | {r['seeds']} | {r['final']:.3g} ({per}) | "
+                     f"{r['best']:.3g} | {r['success']:.0%} | {r['train_wall_s']:.0f} | "
+                     f"{r['steps_per_s']:.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--variants", nargs="+", choices=sorted(VARIANTS),
+                        default=sorted(VARIANTS))
+    parser.add_argument("--env-id", default="ArmRod-ReachPoint-v0")
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0])
+    parser.add_argument("--timesteps", type=int, default=1_000_000)
+    parser.add_argument("--eval-every", type=int, default=25_000)
+    parser.add_argument("--out", default="results/rl_sweep")
+    parser.add_argument("--backend", choices=("serial", "ray"), default="serial")
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--extend", action="store_true")
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+    if args.timesteps < 1 or args.eval_every < 1 or any(s < 0 for s in args.seeds):
+        parser.error("--timesteps and --eval-every must be >= 1, seeds >= 0")
+    out = Path(args.out)
+    for variant in args.variants:
+        jobs = [replace(job, hyperparams={**job.hyperparams, **VARIANTS[variant][1]})
+                for job in make_jobs(["ppo"], [args.env_id], args.seeds, args.timesteps,
+                                     args.eval_every, 20)]
+        (out / variant / "expert").mkdir(parents=True, exist_ok=True)
+        cache = REPO / "results" / "rl_grid" / "expert" / f"{args.env_id}.json"
+        target = out / variant / "expert" / cache.name
+        if cache.is_file() and not target.is_file():
+            target.write_text(cache.read_text(encoding="utf-8"), encoding="utf-8")
+        run_grid(jobs, out / variant, backend=args.backend, workers=args.workers,
+                 progress=not args.no_progress, report=False, extend=args.extend)
+    rows = summary_rows(out, args.env_id, args.variants, args.seeds, args.timesteps)
+    path = write_text(out.with_suffix(".md"), markdown(rows, argv, args.env_id, args.timesteps))
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
