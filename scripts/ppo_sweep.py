@@ -4,7 +4,8 @@ the same seeds at the same budget.
 
 ``python scripts/ppo_sweep.py --variants std2 net256 batch8k gamma999 --seeds 0 \\
 --timesteps 1000000`` writes ``results/rl_sweep/<variant>/runs/...`` (the grid's job folders,
-so a rerun skips finished jobs and ``--extend`` continues them) and ``results/rl_sweep.md``.
+so a rerun skips finished jobs and ``--extend`` continues them) and ``results/rl_sweep-1M.md``
+(the budget in the name; each variant is read at that budget).
 Why each variant: docs/rl_baselines.md.
 """
 
@@ -124,7 +125,10 @@ def main(argv: list[str] | None = None) -> int:
         run_grid(jobs, out / variant, backend=args.backend, workers=args.workers,
                  progress=not args.no_progress, report=False, extend=args.extend)
     rows = summary_rows(out, args.env_id, args.variants, args.seeds, args.timesteps)
-    path = write_text(out.with_suffix(".md"), markdown(rows, argv, args.env_id, args.timesteps))
+    budget = (f"{args.timesteps // 1_000_000}M" if args.timesteps % 1_000_000 == 0
+              else str(args.timesteps))
+    path = write_text(out.parent / f"{out.name}-{budget}.md",
+                      markdown(rows, argv, args.env_id, args.timesteps))
     print(f"wrote {path}")
     return 0
 
