@@ -36,6 +36,11 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
                 {"n_envs": 16, "n_steps": 512, "batch_size": 1024}),
     "gamma999": ("gamma 0.999 and GAE lambda 0.98 (longer credit assignment)",
                  {"gamma": 0.999, "gae_lambda": 0.98}),
+    "gamma9995": ("gamma 0.9995 and GAE lambda 0.99 (longer still)",
+                  {"gamma": 0.9995, "gae_lambda": 0.99}),
+    "gamma999-std2": ("gamma999 and std2 together",
+                      {"gamma": 0.999, "gae_lambda": 0.98,
+                       "policy_kwargs": {"log_std_init": -2.0, "net_arch": BASE_NET}}),
 }
 
 
@@ -75,6 +80,25 @@ def summary_rows(out: Path, env_id: str, variants: list[str], seeds: list[int],
     return rows
 
 
+def figure(out: Path, env_id: str, variants: list[str], seeds: list[int], timesteps: int,
+           path: Path) -> Path:
+    """The base's and each variant's curves of ``seeds`` up to ``timesteps`` (median and 95 %
+    interval over the seeds), drawn by the grid's own :func:`~arm_env.train.grid.plot_curves`."""
+    from arm_env.train.grid import aggregate, load_curves, plot_curves, zero_policy_ratio
+
+    curves = []
+    for name, root in [("ppo", REPO / "results" / "rl_grid")] + [
+            (f"ppo-{v}", out / v) for v in variants]:
+        for c in load_curves(root):
+            if c["env_id"] == env_id and c["algo"] == "ppo" and c["seed"] in seeds:
+                c["points"] = [p for p in c["points"] if p["timesteps"] <= timesteps + 16384]
+                curves.append({**c, "algo": name})
+    if not curves:
+        raise FileNotFoundError(f"no finished PPO job of {env_id} under {out} or the grid")
+    zero = {env_id: zero_policy_ratio(env_id, curves[0]["eval_seeds"], curves[0]["j_star"])}
+    return plot_curves(aggregate(curves), path, zero)
+
+
 def markdown(rows: list[dict[str, Any]], argv: list[str], env_id: str, timesteps: int) -> str:
     lines = [f"# PPO sweep on {env_id}: one change at a time, {timesteps} steps", "",
              f"Command: `python scripts/ppo_sweep.py {' '.join(argv)}`. Each variant changes "
@@ -109,14 +133,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--extend", action="store_true")
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--quick", action="store_true",
+                        help="tiny networks and rollouts, 2 evaluation instances (a test)")
+    parser.add_argument("--report-only", action="store_true",
+                        help="only write the summary of the finished jobs (missing seeds skipped)")
     args = parser.parse_args(argv)
     if args.timesteps < 1 or args.eval_every < 1 or any(s < 0 for s in args.seeds):
         parser.error("--timesteps and --eval-every must be >= 1, seeds >= 0")
     out = Path(args.out)
-    for variant in args.variants:
+    for variant in [] if args.report_only else args.variants:
         jobs = [replace(job, hyperparams={**job.hyperparams, **VARIANTS[variant][1]})
                 for job in make_jobs(["ppo"], [args.env_id], args.seeds, args.timesteps,
-                                     args.eval_every, 20)]
+                                     args.eval_every, 2 if args.quick else 20, args.quick)]
         (out / variant / "expert").mkdir(parents=True, exist_ok=True)
         cache = REPO / "results" / "rl_grid" / "expert" / f"{args.env_id}.json"
         target = out / variant / "expert" / cache.name
@@ -127,9 +155,12 @@ def main(argv: list[str] | None = None) -> int:
     rows = summary_rows(out, args.env_id, args.variants, args.seeds, args.timesteps)
     budget = (f"{args.timesteps // 1_000_000}M" if args.timesteps % 1_000_000 == 0
               else str(args.timesteps))
-    path = write_text(out.parent / f"{out.name}-{budget}.md",
-                      markdown(rows, argv, args.env_id, args.timesteps))
-    print(f"wrote {path}")
+    stem = out.parent / f"{out.name}-{budget}"
+    path = write_text(stem.with_suffix(".md"), markdown(rows, argv, args.env_id,
+                                                        args.timesteps) +
+                      f"\n![curves]({stem.name}.png)\n")
+    figure(out, args.env_id, args.variants, args.seeds, args.timesteps, stem.with_suffix(".png"))
+    print(f"wrote {path} and {stem.with_suffix('.png')}")
     return 0
 
 

@@ -720,6 +720,9 @@ def plot_curves(agg: dict[tuple[str, str], dict[str, Any]], path: Path,
         axes[2 * (idx // cols), idx % cols].axis("off")
         axes[2 * (idx // cols) + 1, idx % cols].axis("off")
     colors = {"ppo": "tab:blue", "sac": "tab:orange", "td3": "tab:green", "tqc": "tab:purple"}
+    palette = ("tab:red", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
+    others = sorted({algo for _, algo in agg} - set(colors))  # e.g. a sweep's variants
+    colors.update({algo: palette[i % len(palette)] for i, algo in enumerate(others)})
     kfmt = FuncFormatter(lambda v, _pos: f"{v / 1000:g}k")
     for idx, env_id in enumerate(ids):
         row, col = 2 * (idx // cols), idx % cols
