@@ -146,6 +146,13 @@ $PY scripts/evidence/gate_relabel.py --model $D/reach_speed/mbcs-n1000L-1000-s0.
 $PY scripts/evidence/gate_relabel.py --model $D/reach_state/mbcs-p1000L-1000-s0.pt --task reach_state \
   --pool 1000 --instances 1000 --seed 0 --save $D/reach_state/mbcs-p1000L-relabel-1000-s0.pt \
   --out results/gate_relabel_reach_state_s0.md
+# the gate relabelled inside the run (2026-12-21): reach_state seeds 1-2 on the cached plans,
+# pooled with seed 0's relabelled model
+$L --task reach_state --methods mbcs --demos 1000 --pool 1000 --steps 100000 --tag p1000LR \
+  --gate-relabel --seeds 1 2
+$PY scripts/evidence/score_models.py --task reach_state --models \
+  $D/reach_state/mbcs-p1000L-relabel-1000-s0.pt $D/reach_state/mbcs-p1000LR-1000-s{1,2}.pt \
+  --out results/score_reach_state_relabel.md
 $PY scripts/plan_modes.py --record results/models/dagger/reach_point-n1000long.json
 $PY scripts/imitation_observability.py
 $PY scripts/imitation_report.py --runs results/models/dagger results/models/dagger/seed1 \
