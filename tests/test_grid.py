@@ -340,3 +340,35 @@ def test_grid_is_an_arm_rod_command() -> None:
     from arm_env.train.cli import COMMANDS
 
     assert COMMANDS["grid"][0] == "arm_env.train.grid"
+
+
+def test_sb3_does_not_change_a_jobs_settings_and_old_job_files_still_match(
+        serial_grid: Path, tmp_path: Path) -> None:
+    """SB3's SAC writes ``use_sde`` into the ``policy_kwargs`` it is given: ``build_model``
+    passes a copy, so a job's settings (and key) stay those of its file, and a job file
+    written with the mutated mapping (before the copy) is the same job, not a stale one."""
+    import copy
+
+    from arm_env.train.grid import QUICK_OVERRIDES, job_status, make_jobs
+    from arm_env.train.zoo import build_model, load_hyperparams
+
+    hp = load_hyperparams("sac", ENV_ID)
+    before = copy.deepcopy(hp)
+    model, venv = build_model("sac", ENV_ID, hp, 0, {"buffer_size": 1000})
+    assert model.policy_kwargs.get("use_sde") is True and hp == before
+    venv.close()
+    quick = copy.deepcopy(QUICK_OVERRIDES)
+    out = tmp_path / "grid"
+    shutil.copytree(serial_grid, out)
+    job = make_jobs(["sac"], [ENV_ID], [0], 256, 128, 2, quick=True)[0]
+    assert QUICK_OVERRIDES == quick  # the quick run did not change the module's overrides
+    assert job_status(job, out) == "done"
+    record_path = out / "runs" / ENV_ID / "sac" / "s0" / "job.json"
+    record = json.loads(record_path.read_text())
+    assert "use_sde" not in record["hyperparams"]["policy_kwargs"]
+    record["hyperparams"]["policy_kwargs"]["use_sde"] = True  # as SB3 used to leave it
+    record["key"] = "written-from-the-mutated-settings"
+    record_path.write_text(json.dumps(record))
+    assert job_status(job, out) == "done"
+    longer = make_jobs(["sac"], [ENV_ID], [0], 512, 128, 2, quick=True)[0]
+    assert job_status(longer, out) == "extend"

@@ -45,6 +45,7 @@ when loaded; the report reads only the JSON files.
 from __future__ import annotations
 
 import argparse
+import copy
 import hashlib
 import json
 import math
@@ -98,7 +99,7 @@ class Job:
     @property
     def key(self) -> str:
         """A digest of every setting that changes the job's outcome."""
-        text = json.dumps(asdict(self), sort_keys=True, default=str)
+        text = json.dumps(canonical(asdict(self)), sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     @property
@@ -117,9 +118,23 @@ SEGMENT_SEED_STRIDE = 100_003
 """Segment ``k`` of an extended job seeds its training environments ``seed + k * stride``."""
 
 
+def canonical(record: dict[str, Any]) -> dict[str, Any]:
+    """A job's settings with ``policy_kwargs["use_sde"]`` dropped where it repeats the
+    top-level ``use_sde``: SB3's off-policy algorithms write it into the ``policy_kwargs``
+    mapping they are given, so the job files written before :func:`~arm_env.train.zoo.
+    build_model` passed a copy hold it there, and they are the same settings."""
+    hp = record.get("hyperparams")
+    pk = hp.get("policy_kwargs") if isinstance(hp, dict) else None
+    if isinstance(pk, dict) and "use_sde" in pk and pk["use_sde"] == hp.get("use_sde", False):
+        pk = {k: v for k, v in pk.items() if k != "use_sde"}
+        record = {**record, "hyperparams": {**hp, "policy_kwargs": pk}}
+    return record
+
+
 def base_key(record: dict[str, Any]) -> str:
     """Digest of a job's settings without its budget (``timesteps`` and the hyperparameters'
     ``n_timesteps``): equal for a job and the same job with a larger budget."""
+    record = canonical(record)
     settings = {k: v for k, v in record.items()
                 if k not in ("timesteps", "key", "base_key", "segments")}
     settings["hyperparams"] = {k: v for k, v in (settings.get("hyperparams") or {}).items()
@@ -393,7 +408,7 @@ def make_jobs(algos: Sequence[str], env_ids: Sequence[str], seeds: Sequence[int]
         for algo in algos:
             hp = load_hyperparams(algo, env_id, Path(hyperparams_dir) / f"{algo}.yml")
             if quick:
-                hp.update(QUICK_OVERRIDES[algo])
+                hp.update(copy.deepcopy(QUICK_OVERRIDES[algo]))
             steps = int(timesteps if timesteps is not None else hp["n_timesteps"])
             hp["n_timesteps"] = steps
             for seed in seeds:
@@ -539,7 +554,7 @@ def hyperparams_changes(curve: dict[str, Any]) -> dict[str, Any]:
         default = load_hyperparams(curve["algo"], curve["env_id"])
     except (OSError, ValueError):
         default = {}
-    used = curve.get("hyperparams") or {}
+    used = canonical({"hyperparams": curve.get("hyperparams") or {}})["hyperparams"]
     return {k: used.get(k) for k in sorted(set(used) | set(default))
             if k != "n_timesteps" and used.get(k) != default.get(k)}
 

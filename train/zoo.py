@@ -28,6 +28,7 @@ What rl-zoo3 does with the keys that are not algorithm arguments, and so what
 from __future__ import annotations
 
 import ast
+import copy
 import math
 from pathlib import Path
 from typing import Any
@@ -216,7 +217,9 @@ def build_model(algo: str, env_id: str, hp: dict[str, Any], seed: int,
 
     hp = {**hp, **(overrides or {})}
     cls = algorithm(algo)
-    kwargs = {k: v for k, v in hp.items() if k not in ZOO_KEYS}
+    # a copy: SB3's off-policy algorithms write use_sde into the policy_kwargs they are given,
+    # which would change the job's settings (and its key) after the fact
+    kwargs = copy.deepcopy({k: v for k, v in hp.items() if k not in ZOO_KEYS})
     venv = build_venv(env_id, hp, seed)
     if hp.get("noise_type") is not None:
         n = venv.action_space.shape[0]
