@@ -12,7 +12,6 @@ Why each variant: docs/rl_baselines.md.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -25,6 +24,8 @@ from arm_env.train.grid import make_jobs, run_grid
 
 REPO = Path(__file__).resolve().parents[1]
 BASE_NET = {"pi": [128, 128], "vf": [128, 128]}
+SLACK = 16_384
+"""Steps past the budget a job's last point may lie (its last rollout: up to 16 x 1024)."""
 VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "std2": ("initial action std 0.14 instead of 0.37 (log_std_init -2): less effort spent "
              "on exploration noise", {"policy_kwargs": {"log_std_init": -2.0,
@@ -52,18 +53,18 @@ def point_at(points: list[dict[str, Any]], step: int) -> dict[str, Any] | None:
 
 def summary_rows(out: Path, env_id: str, variants: list[str], seeds: list[int],
                  timesteps: int) -> list[dict[str, Any]]:
+    from arm_env.train.grid import load_curves
+
     rows = []
     sources = [("base (train/hyperparams/ppo.yml)", REPO / "results" / "rl_grid")] + [
         (v, out / v) for v in variants]
     for name, root in sources:
         finals, bests, succ, walls, rates = [], [], [], [], []
-        for seed in seeds:
-            path = root / "runs" / env_id / "ppo" / f"s{seed}" / "curve.json"
-            if not path.is_file():
+        for curve in load_curves(root):
+            if curve["env_id"] != env_id or curve["algo"] != "ppo" or curve["seed"] not in seeds:
                 continue
-            curve = json.loads(path.read_text(encoding="utf-8"))
-            pts = [p for p in curve["points"] if p["timesteps"] <= timesteps + 2048 * 8]
-            last = point_at(pts, timesteps + 2048 * 8)
+            pts = [p for p in curve["points"] if p["timesteps"] <= timesteps + SLACK]
+            last = point_at(pts, timesteps + SLACK)
             if last is None:
                 continue
             finals.append(last["median_j_ratio"])
@@ -91,7 +92,7 @@ def figure(out: Path, env_id: str, variants: list[str], seeds: list[int], timest
             (f"ppo-{v}", out / v) for v in variants]:
         for c in load_curves(root):
             if c["env_id"] == env_id and c["algo"] == "ppo" and c["seed"] in seeds:
-                c["points"] = [p for p in c["points"] if p["timesteps"] <= timesteps + 16384]
+                c["points"] = [p for p in c["points"] if p["timesteps"] <= timesteps + SLACK]
                 curves.append({**c, "algo": name})
     if not curves:
         raise FileNotFoundError(f"no finished PPO job of {env_id} under {out} or the grid")

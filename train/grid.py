@@ -209,6 +209,18 @@ def expert_costs(env_id: str, seeds: Sequence[int], cache_path: Path,
     return [float(cache[k]) for k in keys]
 
 
+def deterministic_actor(model: Any, norm: Any = None) -> Any:
+    """``obs -> action`` of ``model`` in the id's ``[-1, 1]`` action space, deterministic,
+    the observation normalized by the ``VecNormalize`` ``norm`` (read, not updated) if given:
+    how the grid evaluates a job's model."""
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        o = norm.normalize_obs(obs) if norm is not None else obs
+        return model.predict(np.asarray(o, dtype=np.float32), deterministic=True)[0]
+
+    return act
+
+
 def evaluate(model: Any, venv: Any, env: Any, seeds: Sequence[int],
              j_star: Sequence[float]) -> dict[str, Any]:
     """Deterministic episodes of ``model`` on the instances ``seeds``: per-instance
@@ -216,12 +228,7 @@ def evaluate(model: Any, venv: Any, env: Any, seeds: Sequence[int],
     normalized with the training ``VecNormalize`` statistics (read, not updated)."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    norm = venv if isinstance(venv, VecNormalize) else None
-
-    def act(obs: np.ndarray) -> np.ndarray:
-        o = norm.normalize_obs(obs) if norm is not None else obs
-        return model.predict(np.asarray(o, dtype=np.float32), deterministic=True)[0]
-
+    act = deterministic_actor(model, venv if isinstance(venv, VecNormalize) else None)
     runs = [run_episode(env, s, act) for s in seeds]
     returns = np.array([r for r, _ in runs])
     ratios = -returns / np.asarray(j_star, dtype=np.float64)

@@ -26,7 +26,7 @@ def main() -> int:
 
     import arm_env  # noqa: F401
     from arm_env.atomic import write_text
-    from arm_env.train.grid import eval_seeds
+    from arm_env.train.grid import deterministic_actor, eval_seeds
     from arm_env.train.ppo import SB3Policy
 
     parser = argparse.ArgumentParser(description=__doc__,
@@ -52,12 +52,7 @@ def main() -> int:
         env_id, j_star = curve["env_id"], np.asarray(curve["j_star"], dtype=np.float64)
         policy = SB3Policy(folder)
         env = gym.make(env_id)
-
-        def act(obs: np.ndarray, policy: SB3Policy = policy) -> np.ndarray:
-            """The model's ``[-1, 1]`` action, as the grid's evaluation takes it."""
-            o = policy.vecnormalize.normalize_obs(obs) if policy.vecnormalize else obs
-            return policy.model.predict(np.asarray(o, dtype=np.float32),
-                                        deterministic=True)[0]
+        act = deterministic_actor(policy.model, policy.vecnormalize)
 
         rows = []
         for i, seed in enumerate(eval_seeds(len(j_star))):
