@@ -1,11 +1,12 @@
-"""A small PPO sweep on one RL-ready id: a few one-change variants of ``train/hyperparams/
-ppo.yml``, each run as grid jobs (``arm_env.train.grid``), against the grid's own PPO runs of
-the same seeds at the same budget.
+"""A small PPO (or SAC) sweep on one RL-ready id: a few one-change variants of
+``train/hyperparams/<algo>.yml``, each run as grid jobs (``arm_env.train.grid``), against the
+grid's own runs of the same algorithm and seeds at the same budget.
 
 ``python scripts/ppo_sweep.py --variants std2 net256 batch8k gamma999 --seeds 0 \\
 --timesteps 1000000`` writes ``results/rl_sweep/<variant>/runs/...`` (the grid's job folders,
 so a rerun skips finished jobs and ``--extend`` continues them) and ``results/rl_sweep-1M.md``
-(the budget in the name; each variant is read at that budget).
+(the budget in the name; each variant is read at that budget). ``--algo sac`` sweeps the
+SAC variants into ``results/rl_sweep_sac/`` and ``results/rl_sweep_sac-<budget>.md``.
 Why each variant: docs/rl_baselines.md.
 """
 
@@ -24,6 +25,7 @@ from arm_env.train.grid import make_jobs, run_grid
 
 REPO = Path(__file__).resolve().parents[1]
 BASE_NET = {"pi": [128, 128], "vf": [128, 128]}
+KINEMATIC = "arm_env.train.wrappers.KinematicObservation"
 SLACK = 16_384
 """Steps past the budget a job's last point may lie (its last rollout: up to 16 x 1024)."""
 VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
@@ -42,7 +44,28 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "gamma999-std2": ("gamma999 and std2 together",
                       {"gamma": 0.999, "gae_lambda": 0.98,
                        "policy_kwargs": {"log_std_init": -2.0, "net_arch": BASE_NET}}),
+    "gamma999-kin": ("gamma999, the observation with its 17 kinematic features appended "
+                     "(gripper, errors to the target: train/wrappers.KinematicObservation)",
+                     {"gamma": 0.999, "gae_lambda": 0.98, "env_wrapper": KINEMATIC}),
+    "gamma9995-kin": ("gamma9995 and the kinematic features",
+                      {"gamma": 0.9995, "gae_lambda": 0.99, "env_wrapper": KINEMATIC}),
+    "gamma999-kin-lin": ("gamma999-kin with the learning rate annealed linearly to 0 "
+                         "(rl-zoo3's lin_3e-4)",
+                         {"gamma": 0.999, "gae_lambda": 0.98, "env_wrapper": KINEMATIC,
+                          "learning_rate": "lin_3e-4"}),
+    "gamma999-kin-sde": ("gamma999-kin with gSDE exploration (noise resampled every 4 steps, "
+                         "initial std 0.14)",
+                         {"gamma": 0.999, "gae_lambda": 0.98, "env_wrapper": KINEMATIC,
+                          "use_sde": True, "sde_sample_freq": 4,
+                          "policy_kwargs": {"log_std_init": -2.0, "net_arch": BASE_NET}}),
 }
+SAC_VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
+    "kin": ("the observation with its 17 kinematic features appended "
+            "(train/wrappers.KinematicObservation)", {"env_wrapper": KINEMATIC}),
+    "kin-g999": ("the kinematic features and gamma 0.999", {"env_wrapper": KINEMATIC,
+                                                           "gamma": 0.999}),
+}
+ALGO_VARIANTS = {"ppo": VARIANTS, "sac": SAC_VARIANTS}
 
 
 def point_at(points: list[dict[str, Any]], step: int) -> dict[str, Any] | None:
@@ -52,16 +75,16 @@ def point_at(points: list[dict[str, Any]], step: int) -> dict[str, Any] | None:
 
 
 def summary_rows(out: Path, env_id: str, variants: list[str], seeds: list[int],
-                 timesteps: int) -> list[dict[str, Any]]:
+                 timesteps: int, algo: str = "ppo") -> list[dict[str, Any]]:
     from arm_env.train.grid import load_curves
 
     rows = []
-    sources = [("base (train/hyperparams/ppo.yml)", REPO / "results" / "rl_grid")] + [
+    sources = [(f"base (train/hyperparams/{algo}.yml)", REPO / "results" / "rl_grid")] + [
         (v, out / v) for v in variants]
     for name, root in sources:
         finals, bests, succ, walls, rates = [], [], [], [], []
         for curve in load_curves(root):
-            if curve["env_id"] != env_id or curve["algo"] != "ppo" or curve["seed"] not in seeds:
+            if curve["env_id"] != env_id or curve["algo"] != algo or curve["seed"] not in seeds:
                 continue
             pts = [p for p in curve["points"] if p["timesteps"] <= timesteps + SLACK]
             last = point_at(pts, timesteps + SLACK)
@@ -82,36 +105,38 @@ def summary_rows(out: Path, env_id: str, variants: list[str], seeds: list[int],
 
 
 def figure(out: Path, env_id: str, variants: list[str], seeds: list[int], timesteps: int,
-           path: Path) -> Path:
+           path: Path, algo: str = "ppo") -> Path:
     """The base's and each variant's curves of ``seeds`` up to ``timesteps`` (median and 95 %
     interval over the seeds), drawn by the grid's own :func:`~arm_env.train.grid.plot_curves`."""
     from arm_env.train.grid import aggregate, load_curves, plot_curves, zero_policy_ratio
 
     curves = []
-    for name, root in [("ppo", REPO / "results" / "rl_grid")] + [
-            (f"ppo-{v}", out / v) for v in variants]:
+    for name, root in [(algo, REPO / "results" / "rl_grid")] + [
+            (f"{algo}-{v}", out / v) for v in variants]:
         for c in load_curves(root):
-            if c["env_id"] == env_id and c["algo"] == "ppo" and c["seed"] in seeds:
+            if c["env_id"] == env_id and c["algo"] == algo and c["seed"] in seeds:
                 c["points"] = [p for p in c["points"] if p["timesteps"] <= timesteps + SLACK]
                 curves.append({**c, "algo": name})
     if not curves:
-        raise FileNotFoundError(f"no finished PPO job of {env_id} under {out} or the grid")
+        raise FileNotFoundError(f"no finished {algo} job of {env_id} under {out} or the grid")
     zero = {env_id: zero_policy_ratio(env_id, curves[0]["eval_seeds"], curves[0]["j_star"])}
     return plot_curves(aggregate(curves), path, zero)
 
 
-def markdown(rows: list[dict[str, Any]], argv: list[str], env_id: str, timesteps: int) -> str:
-    lines = [f"# PPO sweep on {env_id}: one change at a time, {timesteps} steps", "",
+def markdown(rows: list[dict[str, Any]], argv: list[str], env_id: str, timesteps: int,
+             algo: str = "ppo") -> str:
+    lines = [f"# {algo.upper()} sweep on {env_id}: one change at a time, {timesteps} steps", "",
              f"Command: `python scripts/ppo_sweep.py {' '.join(argv)}`. Each variant changes "
-             "`train/hyperparams/ppo.yml`'s entry as listed; evaluation as the grid's "
+             f"`train/hyperparams/{algo}.yml`'s entry as listed; evaluation as the grid's "
              "(20 fixed instances, deterministic policy, median `J / J*`, success = final "
-             "gripper within 5 cm); the base row is the grid's own PPO run of the same seed, "
-             "read at the same step (its first 1M steps were one run with these settings). "
+             "gripper within 5 cm); the base row is the grid's own run of the same algorithm "
+             "and seed, read at the same step. "
              "Medians over seeds; one seed is a probe, not a result.", "",
              "| variant | change | seeds | final median J/J* (per seed) | best median J/J* | "
              "final success | train wall [s] | steps/s |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        change = VARIANTS[r["variant"]][0] if r["variant"] in VARIANTS else "-"
+        table = ALGO_VARIANTS[algo]
+        change = table[r["variant"]][0] if r["variant"] in table else "-"
         per = ", ".join(f"{x:.3g}" for x in r["finals"])
         lines.append(f"| {r['variant']} | {change} | {r['seeds']} | {r['final']:.3g} ({per}) | "
                      f"{r['best']:.3g} | {r['success']:.0%} | {r['train_wall_s']:.0f} | "
@@ -123,13 +148,16 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--variants", nargs="+", choices=sorted(VARIANTS),
-                        default=sorted(VARIANTS))
+    parser.add_argument("--algo", choices=sorted(ALGO_VARIANTS), default="ppo")
+    parser.add_argument("--variants", nargs="+", metavar="VARIANT",
+                        help=f"PPO: {', '.join(VARIANTS)}; SAC: {', '.join(SAC_VARIANTS)} "
+                             f"(default: all of the algorithm's)")
     parser.add_argument("--env-id", default="ArmRod-ReachPoint-v0")
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
     parser.add_argument("--timesteps", type=int, default=1_000_000)
     parser.add_argument("--eval-every", type=int, default=25_000)
-    parser.add_argument("--out", default="results/rl_sweep")
+    parser.add_argument("--out", default=None,
+                        help="default results/rl_sweep (PPO), results/rl_sweep_sac (SAC)")
     parser.add_argument("--backend", choices=("serial", "ray"), default="serial")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--extend", action="store_true")
@@ -141,10 +169,16 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.timesteps < 1 or args.eval_every < 1 or any(s < 0 for s in args.seeds):
         parser.error("--timesteps and --eval-every must be >= 1, seeds >= 0")
-    out = Path(args.out)
+    table = ALGO_VARIANTS[args.algo]
+    args.variants = args.variants or sorted(table)
+    unknown = [v for v in args.variants if v not in table]
+    if unknown:
+        parser.error(f"unknown {args.algo} variant(s) {unknown}; choose from {sorted(table)}")
+    out = Path(args.out or ("results/rl_sweep" if args.algo == "ppo" else
+                            f"results/rl_sweep_{args.algo}"))
     for variant in [] if args.report_only else args.variants:
-        jobs = [replace(job, hyperparams={**job.hyperparams, **VARIANTS[variant][1]})
-                for job in make_jobs(["ppo"], [args.env_id], args.seeds, args.timesteps,
+        jobs = [replace(job, hyperparams={**job.hyperparams, **table[variant][1]})
+                for job in make_jobs([args.algo], [args.env_id], args.seeds, args.timesteps,
                                      args.eval_every, 2 if args.quick else 20, args.quick)]
         (out / variant / "expert").mkdir(parents=True, exist_ok=True)
         cache = REPO / "results" / "rl_grid" / "expert" / f"{args.env_id}.json"
@@ -153,14 +187,15 @@ def main(argv: list[str] | None = None) -> int:
             target.write_text(cache.read_text(encoding="utf-8"), encoding="utf-8")
         run_grid(jobs, out / variant, backend=args.backend, workers=args.workers,
                  progress=not args.no_progress, report=False, extend=args.extend)
-    rows = summary_rows(out, args.env_id, args.variants, args.seeds, args.timesteps)
+    rows = summary_rows(out, args.env_id, args.variants, args.seeds, args.timesteps, args.algo)
     budget = (f"{args.timesteps // 1_000_000}M" if args.timesteps % 1_000_000 == 0
               else str(args.timesteps))
     stem = out.parent / f"{out.name}-{budget}"
     path = write_text(stem.with_suffix(".md"), markdown(rows, argv, args.env_id,
-                                                        args.timesteps) +
+                                                        args.timesteps, args.algo) +
                       f"\n![curves]({stem.name}.png)\n")
-    figure(out, args.env_id, args.variants, args.seeds, args.timesteps, stem.with_suffix(".png"))
+    figure(out, args.env_id, args.variants, args.seeds, args.timesteps, stem.with_suffix(".png"),
+           args.algo)
     print(f"wrote {path} and {stem.with_suffix('.png')}")
     return 0
 

@@ -38,3 +38,20 @@ def test_quick_sweep_runs_a_variant_and_writes_the_summary(tmp_path: Path) -> No
     assert (tmp_path / "sweep-256.png").stat().st_size > 10_000
     with pytest.raises(SystemExit):
         sweep.main(["--variants", "nope"])
+
+
+def test_quick_sac_sweep_trains_behind_the_kinematic_observation(tmp_path: Path) -> None:
+    sweep = _sweep()
+    out = tmp_path / "sac"
+    assert sweep.main(["--algo", "sac", "--variants", "kin", "--seeds", "0", "--timesteps",
+                       "256", "--eval-every", "128", "--out", str(out), "--quick",
+                       "--no-progress"]) == 0
+    folder = out / "kin" / "runs" / "ArmRod-ReachPoint-v0" / "sac" / "s0"
+    hp = json.loads((folder / "job.json").read_text())["hyperparams"]
+    assert hp["env_wrapper"] == "arm_env.train.wrappers.KinematicObservation"
+    meta = json.loads((folder / "meta.json").read_text())
+    assert meta["observation_wrappers"] == [hp["env_wrapper"]]
+    md = (tmp_path / "sac-256.md").read_text()
+    assert md.startswith("# SAC sweep") and "| kin | the observation with" in md
+    with pytest.raises(SystemExit):
+        sweep.main(["--algo", "sac", "--variants", "gamma999"])  # a PPO variant

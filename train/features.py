@@ -49,18 +49,26 @@ def check_features(spec: Any, where: str = "features") -> dict[str, Any] | None:
 
 
 def kinematic_features(obs: Any, lengths: Any) -> Any:
-    """The 17 features of goal observations ``(..., 17)`` (torch tensors)."""
-    import torch
+    """The 17 features of goal observations ``(..., 17)``: torch tensors (differentiable, in
+    the imitation learners' network) or numpy arrays (the RL observation wrapper
+    :class:`arm_env.train.wrappers.KinematicObservation`), the same formulas for both."""
+    if isinstance(obs, np.ndarray):
+        xp, cat = np, np.concatenate
+        norm = lambda v: np.linalg.norm(v, axis=-1, keepdims=True)  # noqa: E731
+    else:
+        import torch
 
+        xp, cat = torch, torch.cat
+        norm = lambda v: torch.linalg.vector_norm(v, dim=-1, keepdim=True)  # noqa: E731
     theta, dtheta, goal = obs[..., 0:3], obs[..., 3:6], obs[..., 10:17]
-    s, c = torch.sin(theta), torch.cos(theta)
-    e = torch.stack(((lengths * c).sum(-1), (lengths * s).sum(-1)), -1)
+    s, c = xp.sin(theta), xp.cos(theta)
+    e = xp.stack(((lengths * c).sum(-1), (lengths * s).sum(-1)), -1)
     lw = lengths * dtheta
-    de = torch.stack((-(lw * s).sum(-1), (lw * c).sum(-1)), -1)
+    de = xp.stack((-(lw * s).sum(-1), (lw * c).sum(-1)), -1)
     to_obstacle = goal[..., 4:6] - e
-    clearance = torch.linalg.vector_norm(to_obstacle, dim=-1, keepdim=True) - goal[..., 6:7]
-    return torch.cat((s, c, e, de, goal[..., 0:2] - e, goal[..., 2:4] - de, to_obstacle,
-                      clearance), -1)
+    clearance = norm(to_obstacle) - goal[..., 6:7]
+    return cat((s, c, e, de, goal[..., 0:2] - e, goal[..., 2:4] - de, to_obstacle,
+                clearance), -1)
 
 
 def build_features(spec: dict[str, Any], o_mean: np.ndarray, o_std: np.ndarray,

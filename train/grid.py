@@ -59,7 +59,14 @@ from typing import Any
 import numpy as np
 
 from arm_env.train.common import int_arg, limit_threads, script_main, write_json
-from arm_env.train.zoo import ALGOS, HYPERPARAMS_DIR, algorithm, load_hyperparams
+from arm_env.train.zoo import (
+    ALGOS,
+    HYPERPARAMS_DIR,
+    algorithm,
+    load_hyperparams,
+    observation_wrapper_names,
+    wrap_for_evaluation,
+)
 
 EVAL_SEED0 = 1_000_000  # eval instance i: reset(seed=EVAL_SEED0 + i), as rl_defaults.py
 DEFAULT_OUT = "results/rl_grid"
@@ -281,7 +288,7 @@ def run_job(job: Job, j_star: list[float], out: str, extend: bool = False
     else:
         model, venv = build_model(job.algo, job.env_id, hp, job.seed)
     model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-<date> folders
-    eval_env = gym.make(job.env_id, **(hp.get("env_kwargs") or {}))
+    eval_env = wrap_for_evaluation(gym.make(job.env_id, **(hp.get("env_kwargs") or {})), hp)
     seeds = eval_seeds(job.eval_episodes)
 
     def point(step: int) -> None:
@@ -347,6 +354,7 @@ def run_job(job: Job, j_star: list[float], out: str, extend: bool = False
             "control_dt": float(env_kwargs.get("dt", RL_DT)), "action_low": -bound,
             "action_high": bound, "action_rescaled": True, "normalize": normalized,
             "timesteps": int(model.num_timesteps), "seed": job.seed,
+            "observation_wrappers": observation_wrapper_names(hp.get("env_wrapper")),
             "trained_by": "arm-rod grid"})
         write_json(tmp / "curve.json", {**summary, "points": points})
         write_json(tmp / "job.json", {**asdict(job), "key": job.key,

@@ -62,6 +62,7 @@ from arm_env.train.common import (
     script_main,
     write_json,
 )
+from arm_env.train.features import N_FEATURES, OBS_DIM, kinematic_features
 
 CONFIG_PATH = Path(__file__).with_name("ppo.yaml")
 NON_PPO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "eval_freq",
@@ -413,9 +414,10 @@ def _check_spaces(data: dict[str, Any], path: Path) -> None:
 
     obs_type, obs_shape = shape("observation_space")
     act_type, act_shape = shape("action_space")
-    if obs_shape is not None and obs_shape not in ([9], [17]):
+    if obs_shape is not None and obs_shape not in ([9], [17], [OBS_DIM + N_FEATURES]):
         raise ValueError(f"SB3 model {path} observes shape {tuple(obs_shape)}; {ENV_ID} "
-                         f"observes 9 values (observation='state') or 17 ('goal')")
+                         f"observes 9 values (observation='state') or 17 ('goal'), or 34 "
+                         f"with the kinematic features (KinematicObservation)")
     if act_shape is not None and (act_shape != [3] or "Box" not in act_type):
         raise ValueError(f"SB3 model {path} acts in {act_type or 'a space'} of shape "
                          f"{tuple(act_shape)}; {ENV_ID} takes 3 continuous torque rates")
@@ -485,6 +487,13 @@ def _read_meta(folder: Path) -> dict[str, Any]:
         except (ValueError, UnicodeDecodeError) as exc:
             raise ValueError(f"{place} is not valid JSON ({exc})") from None
         if isinstance(meta, dict) and meta.get("format") == META_FORMAT:
+            job = place.with_name("job.json")  # a grid job's: its hyperparameters
+            if job.is_file() and "observation_wrappers" not in meta:
+                try:
+                    hp = json.loads(job.read_text(encoding="utf-8")).get("hyperparams")
+                except (ValueError, UnicodeDecodeError, AttributeError) as exc:
+                    raise ValueError(f"{job} is not valid JSON ({exc})") from None
+                meta = {**meta, "job_hyperparams": hp if isinstance(hp, dict) else {}}
             return meta
     return {}
 
@@ -562,12 +571,45 @@ def _trained_with_normalization(meta: dict[str, Any], zoo: dict[str, Any]
     return None, ""
 
 
-def load_vecnormalize(path: str | Path, observation: str) -> Any:
+def _observation_wrappers(meta: dict[str, Any], zoo: dict[str, Any]) -> list[str]:
+    """The observation wrappers the model was trained behind: ``meta.json``'s
+    ``observation_wrappers`` (``arm-rod grid``), else those its ``job.json``'s hyperparameters
+    (a grid job written before that key) or rl-zoo3's ``config.yml`` name in ``env_wrapper``
+    (other wrappers there, e.g. reward shaping, do not change what the policy
+    sees); only names of :data:`arm_env.train.wrappers.OBSERVATION_WRAPPERS`."""
+    from arm_env.train.wrappers import OBSERVATION_WRAPPERS
+
+    job = meta.get("job_hyperparams")
+    if "observation_wrappers" in meta:
+        names = meta["observation_wrappers"]
+    else:
+        value = (job if isinstance(job, dict) else zoo.get("config", {})).get("env_wrapper")
+        items = value if isinstance(value, list) else [] if value is None else [value]
+        names = [next(iter(i)) if isinstance(i, dict) and len(i) == 1 else i for i in items]
+        names = [n for n in names if n in OBSERVATION_WRAPPERS]
+    if not isinstance(names, list) or any(n not in OBSERVATION_WRAPPERS for n in names):
+        raise ValueError(f"unknown observation wrappers {names!r} in the run's records "
+                         f"(known: {', '.join(OBSERVATION_WRAPPERS)})")
+    return list(names)
+
+
+def load_vecnormalize(path: str | Path, observation: str,
+                      observation_wrappers: Sequence[str] = ()) -> Any:
     """``VecNormalize`` statistics from ``path`` (SB3's ``VecNormalize.load``), frozen for
-    evaluation. A pickle: it runs code when loaded; call this only on a file you trust."""
+    evaluation; ``observation_wrappers``: names of
+    :data:`arm_env.train.wrappers.OBSERVATION_WRAPPERS` the model observed through. A pickle:
+    it runs code when loaded; call this only on a file you trust."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-    venv = DummyVecEnv([lambda: make_env(observation=observation)])
+    from arm_env.train.wrappers import OBSERVATION_WRAPPERS
+
+    def make() -> Any:
+        env = make_env(observation=observation)
+        for name in observation_wrappers:
+            env = OBSERVATION_WRAPPERS[name](env)
+        return env
+
+    venv = DummyVecEnv([make])
     try:
         vn = VecNormalize.load(str(path), venv)
     except Exception as exc:  # a foreign pickle, other spaces, a truncated file
@@ -641,9 +683,17 @@ class SB3Policy:
         obs_dim = int(self.model.observation_space.shape[0])
         self.observation = self.meta.get("observation") or env_kwargs.get(
             "observation", "state" if obs_dim == 9 else "goal")
-        if (self.observation, obs_dim) not in (("state", 9), ("goal", 17)):
+        self.observation_wrappers = _observation_wrappers(self.meta, zoo)
+        self.lengths = None  # the segment lengths of KinematicObservation's features
+        if self.observation_wrappers:
+            self.lengths = np.asarray(make_env(**env_kwargs).unwrapped.params.lengths,
+                                      dtype=np.float64)
+        expected = {"state": 9, "goal": OBS_DIM}.get(self.observation, -1) + (
+            N_FEATURES if self.observation_wrappers else 0)
+        if obs_dim != expected:
             raise ValueError(f"SB3 model {path} observes {obs_dim} values, but its records "
-                             f"say observation={self.observation!r}")
+                             f"say observation={self.observation!r} with the observation "
+                             f"wrappers {self.observation_wrappers or 'none'} ({expected})")
         dt = self.meta.get("control_dt", env_kwargs.get("dt"))
         self.control_dt = float(dt) if isinstance(dt, (int, float)) and dt > 0 else None
         unit = bool(np.allclose(space.low, -1) and np.allclose(space.high, 1))
@@ -666,7 +716,8 @@ class SB3Policy:
         else:
             stats = next((p for p in vecnormalize_candidates(path) if p.is_file()), None)
         if stats is not None:
-            self.vecnormalize = load_vecnormalize(stats, self.observation)
+            self.vecnormalize = load_vecnormalize(stats, self.observation,
+                                                  self.observation_wrappers)
             self.vecnormalize_path = stats
         elif not off:
             trained, why = _trained_with_normalization(self.meta, zoo)
@@ -690,6 +741,8 @@ class SB3Policy:
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         """Actions [N·m/s] for raw observations (single or batched)."""
         obs = np.asarray(observation, dtype=np.float64)
+        if self.lengths is not None:  # KinematicObservation, as in training
+            obs = np.concatenate((obs, kinematic_features(obs, self.lengths)), axis=-1)
         if self.vecnormalize is not None:
             obs = self.vecnormalize.normalize_obs(obs)
         act, state = self.model.predict(obs.astype(np.float32), state=state,

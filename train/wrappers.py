@@ -26,6 +26,13 @@ task and ``dt`` from the environment.
   optimal policies are the same; the terminal cost, which the reward pays all at the last
   step, is paid instead as the progress of each step. Evaluation stays on the unshaped
   environment (docs/rl_baselines.md).
+* :class:`KinematicObservation` -- an *observation* wrapper for RL: the goal observation
+  with the 17 task-space features of the imitation learners appended
+  (:func:`arm_env.train.features.kinematic_features`: gripper position and velocity (2.1),
+  target and velocity errors, obstacle offset and clearance), so that the policy sees where
+  the gripper is relative to the target instead of learning the forward kinematics first.
+  A model trained with it is evaluated with it (the grid and the leaderboard read it from
+  the job's hyperparameters).
 """
 
 from __future__ import annotations
@@ -187,8 +194,44 @@ class TerminalCostShaping(gym.Wrapper):
         return obs, shaped, terminated, truncated, info
 
 
+class KinematicObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
+    """The goal observation (17 values) followed by its 17 kinematic features (module
+    docstring): 34 values, float64. The segment lengths are the environment's own
+    (``env.unwrapped.params``); a ``"state"`` observation is refused. The features' bounds
+    follow from the observation's: ``|sin|, |cos| <= 1``, every other feature at most
+    ``3 G (1 + L)`` in size (``G`` the largest observation bound, ``L`` the arm's length)."""
+
+    def __init__(self, env: gym.Env) -> None:
+        from arm_env.train.features import N_FEATURES, OBS_DIM
+
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.ObservationWrapper.__init__(self, env)
+        space = env.observation_space
+        if not isinstance(space, gym.spaces.Box) or space.shape != (OBS_DIM,):
+            raise ValueError(f"KinematicObservation needs the goal observation ({OBS_DIM} "
+                             f"values, observation='goal'), got {space}")
+        self._lengths = np.asarray(env.unwrapped.params.lengths, dtype=np.float64)
+        big = 3.0 * float(np.max(np.abs([space.low, space.high]))) * (
+            1.0 + float(self._lengths.sum()))
+        bound = np.concatenate((np.ones(6), np.full(N_FEATURES - 6, big)))
+        self.observation_space = gym.spaces.Box(np.concatenate((space.low, -bound)),
+                                                np.concatenate((space.high, bound)),
+                                                dtype=np.float64)
+
+    def observation(self, observation: Any) -> np.ndarray:
+        from arm_env.train.features import kinematic_features
+
+        obs = np.asarray(observation, dtype=np.float64)
+        return np.concatenate((obs, kinematic_features(obs, self._lengths)))
+
+
 SHAPING_WRAPPERS = {"arm_env.train.wrappers.TerminalCostShaping": TerminalCostShaping}
-"""The wrappers an rl-zoo3 ``env_wrapper`` entry may name (:mod:`arm_env.train.zoo`)."""
+"""Training-only wrappers (the reward) an rl-zoo3 ``env_wrapper`` entry may name
+(:mod:`arm_env.train.zoo`); evaluation runs without them."""
+OBSERVATION_WRAPPERS = {"arm_env.train.wrappers.KinematicObservation": KinematicObservation}
+"""Observation wrappers an ``env_wrapper`` entry may name: part of the policy's input, so
+applied in training and in every evaluation of the model."""
+ENV_WRAPPERS = {**SHAPING_WRAPPERS, **OBSERVATION_WRAPPERS}
 
 
 ROBUSTNESS_TRACKS = {

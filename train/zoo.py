@@ -19,10 +19,11 @@ What rl-zoo3 does with the keys that are not algorithm arguments, and so what
 * a list ``train_freq`` becomes a tuple; numbers for ``learning_rate`` / ``clip_range`` are
   constants (rl-zoo3's ``lin_<x>`` linear schedules are read too);
 * ``env_wrapper``: each training environment wrapped (inside its ``Monitor``, as rl-zoo3
-  does), but only by a wrapper of :data:`arm_env.train.wrappers.SHAPING_WRAPPERS`, named as
+  does), but only by a wrapper of :data:`arm_env.train.wrappers.ENV_WRAPPERS`, named as
   rl-zoo3 names it (``arm_env.train.wrappers.TerminalCostShaping``, a string, a list of
   them, or ``{name: {}}``): rl-zoo3 imports whatever the file names, this reader imports
-  nothing.
+  nothing. The observation wrappers among them (``KinematicObservation``) are applied to
+  every evaluation environment of the model too (:func:`wrap_for_evaluation`).
 """
 
 from __future__ import annotations
@@ -115,8 +116,8 @@ def _check(hp: dict[str, Any], where: str) -> None:
 
 def env_wrappers(value: Any, where: str = "env_wrapper") -> list[type]:
     """The wrapper classes of an rl-zoo3 ``env_wrapper`` value (``None``: none), looked up in
-    :data:`arm_env.train.wrappers.SHAPING_WRAPPERS`; anything else is refused by name."""
-    from arm_env.train.wrappers import SHAPING_WRAPPERS
+    :data:`arm_env.train.wrappers.ENV_WRAPPERS`; anything else is refused by name."""
+    from arm_env.train.wrappers import ENV_WRAPPERS
 
     if value is None:
         return []
@@ -130,11 +131,36 @@ def env_wrappers(value: Any, where: str = "env_wrapper") -> list[type]:
                                  f"{kwargs!r}")
         else:
             name = item
-        if not isinstance(name, str) or name not in SHAPING_WRAPPERS:
+        if not isinstance(name, str) or name not in ENV_WRAPPERS:
             raise ValueError(f"{where}: env_wrapper {name!r} is not supported (choose from "
-                             f"{', '.join(SHAPING_WRAPPERS)})")
-        out.append(SHAPING_WRAPPERS[name])
+                             f"{', '.join(ENV_WRAPPERS)})")
+        out.append(ENV_WRAPPERS[name])
     return out
+
+
+def observation_wrappers(value: Any) -> list[type]:
+    """Those of :func:`env_wrappers` that change the observation
+    (:data:`arm_env.train.wrappers.OBSERVATION_WRAPPERS`), in their order: what an evaluation
+    of the model must apply too."""
+    from arm_env.train.wrappers import OBSERVATION_WRAPPERS
+
+    return [c for c in env_wrappers(value) if c in OBSERVATION_WRAPPERS.values()]
+
+
+def observation_wrapper_names(value: Any) -> list[str]:
+    """The names (as :data:`arm_env.train.wrappers.OBSERVATION_WRAPPERS` keys them) of the
+    observation wrappers of an ``env_wrapper`` value, in order."""
+    from arm_env.train.wrappers import OBSERVATION_WRAPPERS
+
+    names = {cls: name for name, cls in OBSERVATION_WRAPPERS.items()}
+    return [names[c] for c in observation_wrappers(value)]
+
+
+def wrap_for_evaluation(env: Any, hp: dict[str, Any]) -> Any:
+    """``env`` wrapped in the observation wrappers of ``hp["env_wrapper"]`` (none: ``env``)."""
+    for cls in observation_wrappers(hp.get("env_wrapper")):
+        env = cls(env)
+    return env
 
 
 def _wrapper_class(classes: list[type]) -> Any:

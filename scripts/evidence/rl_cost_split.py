@@ -28,6 +28,7 @@ def main() -> int:
     from arm_env.atomic import write_text
     from arm_env.train.grid import deterministic_actor, eval_seeds
     from arm_env.train.ppo import SB3Policy
+    from arm_env.train.zoo import wrap_for_evaluation
 
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -50,8 +51,8 @@ def main() -> int:
         folder = Path(job)
         curve = json.loads((folder / "curve.json").read_text(encoding="utf-8"))
         env_id, j_star = curve["env_id"], np.asarray(curve["j_star"], dtype=np.float64)
-        policy = SB3Policy(folder)
-        env = gym.make(env_id)
+        policy = SB3Policy(folder)  # behind the observation wrappers it was trained with
+        env = wrap_for_evaluation(gym.make(env_id), {"env_wrapper": policy.observation_wrappers})
         act = deterministic_actor(policy.model, policy.vecnormalize)
 
         rows = []

@@ -1,0 +1,110 @@
+"""``KinematicObservation``: the RL observation with the imitation learners' 17 kinematic
+features appended (the same function for numpy and torch), accepted by the environment
+checkers and the rl-zoo3 ``env_wrapper`` reader; a grid job trained behind it is evaluated
+behind it, by the grid and through ``SB3Policy`` (meta.json, or job.json for older jobs)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import arm_env  # noqa: F401  (registers the ids)
+from arm_env.train.features import N_FEATURES, OBS_DIM, kinematic_features
+from arm_env.train.wrappers import KinematicObservation, TerminalCostShaping
+
+KIN = "arm_env.train.wrappers.KinematicObservation"
+SHAPING = "arm_env.train.wrappers.TerminalCostShaping"
+ENV_ID = "ArmRod-Obstacle-v1"
+
+
+def test_wrapper_appends_the_features_of_the_observation() -> None:
+    env = KinematicObservation(gym.make(ENV_ID))
+    assert env.observation_space.shape == (OBS_DIM + N_FEATURES,)
+    obs, _ = env.reset(seed=3)
+    lengths = np.asarray(env.unwrapped.params.lengths)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        base = env.unwrapped._observation()
+        np.testing.assert_array_equal(obs[:OBS_DIM], base)
+        np.testing.assert_allclose(obs[OBS_DIM:], kinematic_features(base, lengths),
+                                   rtol=0, atol=0)
+        obs, *_ = env.step(rng.uniform(-0.3, 0.3, 3).astype(np.float32))
+    torch = pytest.importorskip("torch")
+    batch = np.stack([obs, obs * 0.5])[:, :OBS_DIM]
+    f_np = kinematic_features(batch, lengths)
+    f_t = kinematic_features(torch.tensor(batch), torch.tensor(lengths)).numpy()
+    assert f_np.shape == (2, N_FEATURES)
+    np.testing.assert_allclose(f_np, f_t, rtol=1e-12, atol=1e-12)
+
+
+def test_wrapper_passes_the_checkers_and_refuses_the_state_observation() -> None:
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(KinematicObservation(gym.make(ENV_ID)), skip_render_check=True)
+    sb3 = pytest.importorskip("stable_baselines3.common.env_checker")
+    sb3.check_env(KinematicObservation(gym.make(ENV_ID)), warn=False)
+    with pytest.raises(ValueError, match="goal observation"):
+        KinematicObservation(gym.make("ArmHoldingRod-v0", observation="state"))
+
+
+def test_zoo_names_it_and_evaluation_applies_only_observation_wrappers() -> None:
+    pytest.importorskip("yaml")
+    from arm_env.train.zoo import env_wrappers, observation_wrapper_names, wrap_for_evaluation
+
+    assert env_wrappers([SHAPING, KIN]) == [TerminalCostShaping, KinematicObservation]
+    assert observation_wrapper_names([SHAPING, {KIN: {}}]) == [KIN]
+    assert observation_wrapper_names(SHAPING) == []
+    env = wrap_for_evaluation(gym.make(ENV_ID), {"env_wrapper": [SHAPING, KIN]})
+    assert isinstance(env, KinematicObservation) and not isinstance(env.env,
+                                                                    TerminalCostShaping)
+    plain = gym.make(ENV_ID)
+    assert wrap_for_evaluation(plain, {}) is plain
+
+
+def test_grid_job_behind_it_scores_the_same_through_sb3policy(tmp_path: Path) -> None:
+    pytest.importorskip("stable_baselines3")
+    from dataclasses import replace
+
+    from arm_env.registration import RL_ACTION_BOUNDS
+    from arm_env.train.grid import make_jobs, run_episode, run_grid
+    from arm_env.train.ppo import SB3Policy
+
+    job = make_jobs(["ppo"], ["ArmRod-ReachPoint-v0"], [0], 256, 128, 2, quick=True)[0]
+    job = replace(job, hyperparams={**job.hyperparams, "env_wrapper": KIN})
+    run_grid([job], tmp_path, backend="serial", progress=False, report=False)
+    folder = tmp_path / "runs" / "ArmRod-ReachPoint-v0" / "ppo" / "s0"
+    meta = json.loads((folder / "meta.json").read_text())
+    assert meta["observation_wrappers"] == [KIN]
+    curve = json.loads((folder / "curve.json").read_text())
+    env = gym.make("ArmRod-ReachPoint-v0")  # the plain id: the policy adds the features
+    bound = RL_ACTION_BOUNDS["reach_point"]
+
+    def ratios(policy: SB3Policy) -> list[float]:
+        out = []
+        for i, seed in enumerate(curve["eval_seeds"]):
+            ret, _ = run_episode(env, seed, lambda o: policy.predict(o)[0] / bound)
+            out.append(-ret / curve["j_star"][i])
+        return out
+
+    policy = SB3Policy(folder)
+    assert policy.observation_wrappers == [KIN]
+    assert int(policy.model.observation_space.shape[0]) == OBS_DIM + N_FEATURES
+    np.testing.assert_allclose(ratios(policy), curve["points"][-1]["j_ratios"], rtol=1e-6)
+    # a job written before meta.json named its wrappers: read from job.json
+    older = tmp_path / "older"
+    shutil.copytree(folder, older)
+    del meta["observation_wrappers"]
+    (older / "meta.json").write_text(json.dumps(meta))
+    assert SB3Policy(older).observation_wrappers == [KIN]
+    # records that contradict the model, or name an unknown wrapper, are refused
+    (older / "job.json").write_text(json.dumps({"hyperparams": {}}))
+    with pytest.raises(ValueError, match="observes 34 values"):
+        SB3Policy(older)
+    (older / "meta.json").write_text(json.dumps({**meta, "observation_wrappers": ["os.system"]}))
+    with pytest.raises(ValueError, match="unknown observation wrappers"):
+        SB3Policy(older)
