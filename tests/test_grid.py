@@ -286,11 +286,12 @@ def test_hyperparams_files_load_in_the_grid_and_build(algo: str) -> None:
 @pytest.mark.parametrize("algo,file,extra,written", [
     ("sac", "sac.yml", ["learning_starts:200", "buffer_size:1000"], "use_sde"),
     ("ppo", "shaped/ppo.yml", ["n_steps:32", "batch_size:32"], "TerminalCostShaping"),
+    ("ppo", "kinematic/ppo.yml", ["n_steps:32", "batch_size:32"], "KinematicObservation"),
 ])
 def test_rl_zoo3_loads_the_files_unchanged(tmp_path: Path, algo: str, file: str,
                                            extra: list[str], written: str) -> None:
-    """The documented commands: rl-zoo3 reads train/hyperparams/sac.yml (and the shaped PPO
-    file, whose env_wrapper it imports itself) as they are and trains."""
+    """The documented commands: rl-zoo3 reads train/hyperparams/sac.yml (and the shaped and
+    kinematic PPO files, whose env_wrapper it imports itself) as they are and trains."""
     # not importorskip: importing rl_zoo3 patches Gymnasium's TimeLimit for the whole process
     # (rl_zoo3.gym_patches), which changes other tests' truncation flags
     if importlib.util.find_spec("rl_zoo3") is None:
@@ -305,6 +306,15 @@ def test_rl_zoo3_loads_the_files_unchanged(tmp_path: Path, algo: str, file: str,
     assert (run / f"{ENV_ID}.zip").is_file()
     assert (run / ENV_ID / "vecnormalize.pkl").is_file()
     assert written in (run / ENV_ID / "config.yml").read_text()
+    if written == "KinematicObservation":  # scored behind the wrapper config.yml names
+        import gymnasium as gym
+
+        from arm_env.train.ppo import SB3Policy
+
+        policy = SB3Policy(run)
+        assert policy.observation_wrappers == ["arm_env.train.wrappers.KinematicObservation"]
+        obs, _ = gym.make(ENV_ID).reset(seed=0)
+        assert np.all(np.isfinite(policy.predict(obs)[0]))
 
 
 def test_zoo_reader_refuses_what_it_would_have_to_evaluate(tmp_path: Path) -> None:
