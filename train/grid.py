@@ -750,7 +750,8 @@ def plot_curves(agg: dict[tuple[str, str], dict[str, Any]], path: Path,
         axes[2 * (idx // cols), idx % cols].axis("off")
         axes[2 * (idx // cols) + 1, idx % cols].axis("off")
     colors = {"ppo": "tab:blue", "sac": "tab:orange", "td3": "tab:green", "tqc": "tab:purple"}
-    palette = ("tab:red", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
+    palette = ("tab:red", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray", "black",
+               "gold", "navy", "lime")
     others = sorted({algo for _, algo in agg} - set(colors))  # e.g. a sweep's variants
     colors.update({algo: palette[i % len(palette)] for i, algo in enumerate(others)})
     kfmt = FuncFormatter(lambda v, _pos: f"{v / 1000:g}k")
