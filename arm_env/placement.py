@@ -94,6 +94,11 @@ CLOSE_RADIUS = (1.0 / 12.0, 1.0 / 9.0)  # "close": r ~ U(CLOSE_RADIUS) * reach
 CLEARANCE = 1.0 / 30.0  # start gripper and target at least r + CLEARANCE * reach from the centre
 MAX_DRAWS = 1000
 
+
+class PlacementError(ValueError):
+    """No obstacle fits between a start gripper and a target (they are too close for the
+    circle and its clearances); :func:`arm_env.tasks.sample_task` then redraws the target."""
+
 # Domain of the calibration instances (sample_task's start and target distribution): phi [rad],
 # rho = |target| / reach, theta_1..3 [rad]. Features are clipped to it.
 FEATURE_DOMAIN = ((-math.pi / 3, math.pi / 2), (0.4, 0.9), (-1.6, -1.2), (-1.6, -1.2),
@@ -214,8 +219,9 @@ def place_obstacle(params: ArmParams, x_start, target, rng: np.random.Generator,
             v3), ``"approach"`` (suite v2) or ``"path"`` (an earlier fit), module docstring.
 
     Raises:
-        ValueError: an unknown ``placement``, or no draw in ``max_draws`` leaves the start and
-            the target ``r + reach / 30`` clear.
+        ValueError: an unknown ``placement``.
+        PlacementError: no draw in ``max_draws`` leaves the start and the target
+            ``r + reach / 30`` clear.
     """
     if placement not in COEFS:
         raise ValueError(f"unknown placement {placement!r}; choose one of {list(PLACEMENTS)}")
@@ -241,5 +247,6 @@ def place_obstacle(params: ArmParams, x_start, target, rng: np.random.Generator,
         if (math.hypot(s[0] - cx, s[1] - cy) > r + margin
                 and math.hypot(t[0] - cx, t[1] - cy) > r + margin):
             return float(cx), float(cy), float(r)
-    raise ValueError(f"could not place an obstacle between the start gripper {tuple(s)} and the "
-                     f"target {tuple(t)} in {max_draws} draws")
+    raise PlacementError(f"could not place an obstacle between the start gripper "
+                         f"{(float(s[0]), float(s[1]))} and the target "
+                         f"{(float(t[0]), float(t[1]))} in {max_draws} draws")

@@ -43,7 +43,7 @@ from arm_env.costs import (
 )
 from arm_env.dynamics import DIVERGENCE_LIMIT, gripper_position, gripper_velocity
 from arm_env.params import ArmParams
-from arm_env.placement import place_obstacle
+from arm_env.placement import PlacementError, place_obstacle
 from arm_env.validation import (
     ArgumentTypeError,
     check_choice,
@@ -62,6 +62,7 @@ PRESETS = ("default", "thesis")
 # earlier fit, suite v1's
 OBSTACLE_PLACEMENTS = ("close", "approach", "path", "segment")
 DEFAULT_OBSTACLE_PLACEMENT = "close"
+TARGET_DRAWS = 100  # point targets drawn before sample_task gives up placing an obstacle
 
 # ---------------------------------------------------------------------- accepted ranges
 # Chosen so that no accepted combination can overflow float64 anywhere in the cost (3.5)
@@ -524,6 +525,21 @@ def _check_params(params: Any) -> ArmParams:
 
 
 # ---------------------------------------------------------------------- random tasks
+def _segment_obstacle(params: ArmParams, xs: np.ndarray, target: tuple[float, float],
+                      rng: np.random.Generator, outer: float) -> tuple[float, float, float]:
+    """Suite v1's ``"segment"`` placement (:func:`sample_task`), or :class:`PlacementError`."""
+    start = gripper_position(params, xs)
+    margin = outer / 30  # 0.1 m for the default arm
+    for _ in range(1000):
+        frac, r = rng.uniform(0.35, 0.65), rng.uniform(outer * 5 / 100, outer * 10 / 100)
+        c = start + frac * (np.asarray(target) - start)
+        if (np.hypot(*(start - c)) > r + margin
+                and np.hypot(*(np.asarray(target) - c)) > r + margin):
+            return float(c[0]), float(c[1]), float(r)
+    raise PlacementError(f"could not place an obstacle between the start gripper "
+                         f"{tuple(float(v) for v in start)} and the target {target} in 1000 draws")
+
+
 def sample_task(name: str, rng: np.random.Generator, params: ArmParams | None = None,
                 preset: str = "default", *, obstacle_placement: str = DEFAULT_OBSTACLE_PLACEMENT,
                 **overrides: Any) -> Task:
@@ -564,28 +580,26 @@ def sample_task(name: str, rng: np.random.Generator, params: ArmParams | None = 
                              np.asarray(FIG3_DTHETA_FINAL) + rng.uniform(-1, 1, 3), np.zeros(3)])
         return make_task(name, params, preset=preset, x_start=xs, target_state=xf, **overrides)
     inner, outer = (round(r, 12) for r in workspace_radii(params))
-    radius = rng.uniform(max(outer * 4 / 10, inner + outer / 20), outer * 9 / 10)
-    angle = rng.uniform(-np.pi / 3, np.pi / 2)
-    target = (radius * np.cos(angle), radius * np.sin(angle))
-    kwargs: dict[str, Any] = {}
-    if name == "reach_speed":
-        speed, direction = rng.uniform(0.0, 2.0), rng.uniform(-np.pi, np.pi)
-        kwargs["target_velocity"] = (speed * np.cos(direction), speed * np.sin(direction))
-    if name in ("obstacle", "obstacle_less") and obstacle_placement != "segment":
-        kwargs["obstacle"] = place_obstacle(params, xs, target, rng,
-                                            placement=obstacle_placement)
-    elif name in ("obstacle", "obstacle_less"):
-        start = gripper_position(params, xs)
-        margin = outer / 30  # 0.1 m for the default arm
-        for _ in range(1000):
-            frac, r = rng.uniform(0.35, 0.65), rng.uniform(outer * 5 / 100, outer * 10 / 100)
-            c = start + frac * (np.asarray(target) - start)
-            if (np.hypot(*(start - c)) > r + margin
-                    and np.hypot(*(np.asarray(target) - c)) > r + margin):
-                break
-        else:
-            raise ValueError(f"could not place an obstacle between the start gripper {start} "
-                             f"and the target {target} in 1000 draws")
-        kwargs["obstacle"] = (float(c[0]), float(c[1]), float(r))
+    for _ in range(TARGET_DRAWS):  # a target too close to the start for an obstacle: redrawn
+        radius = rng.uniform(max(outer * 4 / 10, inner + outer / 20), outer * 9 / 10)
+        angle = rng.uniform(-np.pi / 3, np.pi / 2)
+        target = (radius * np.cos(angle), radius * np.sin(angle))
+        kwargs: dict[str, Any] = {}
+        if name == "reach_speed":
+            speed, direction = rng.uniform(0.0, 2.0), rng.uniform(-np.pi, np.pi)
+            kwargs["target_velocity"] = (speed * np.cos(direction), speed * np.sin(direction))
+        if name not in ("obstacle", "obstacle_less"):
+            break
+        try:
+            kwargs["obstacle"] = (
+                place_obstacle(params, xs, target, rng, placement=obstacle_placement)
+                if obstacle_placement != "segment" else _segment_obstacle(params, xs, target,
+                                                                          rng, outer))
+            break
+        except PlacementError:
+            continue
+    else:
+        raise PlacementError(f"no target of the {TARGET_DRAWS} drawn from start {list(xs[:3])} "
+                             f"leaves room for an obstacle")
     return make_task(name, params, preset=preset, x_start=xs, target=target, **kwargs,
                      **overrides)

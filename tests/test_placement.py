@@ -150,3 +150,55 @@ def test_quick_run_writes_its_report(script, tmp_path, capsys):
     capsys.readouterr()
     assert script.main(["--fit", str(saved)]) == 0
     assert "BULGE_COEF = np.array([" in capsys.readouterr().out
+
+
+# default_rng(25907) draws, as the first target of an obstacle instance, one too close to the
+# start for any obstacle (found by scanning seeds: about one draw in 70 000 is such a target)
+NO_ROOM_SEED = 25907
+
+
+def test_a_target_without_room_for_an_obstacle_is_redrawn_not_raised() -> None:
+    import gymnasium as gym
+
+    import arm_env  # noqa: F401  (registers the ids)
+    from arm_env.tasks import THETA_START, sample_task, workspace_radii
+
+    params = ArmParams(dt=1e-2)
+    # replay sample_task's first draws: the start, then the first target
+    rng = np.random.default_rng(NO_ROOM_SEED)
+    xs = np.concatenate([np.asarray(THETA_START) + rng.uniform(-0.2, 0.2, 3), np.zeros(6)])
+    inner, outer = (round(r, 12) for r in workspace_radii(params))
+    radius = rng.uniform(max(outer * 4 / 10, inner + outer / 20), outer * 9 / 10)
+    angle = rng.uniform(-np.pi / 3, np.pi / 2)
+    first = (radius * np.cos(angle), radius * np.sin(angle))
+    with pytest.raises(placement.PlacementError, match="could not place an obstacle"):
+        placement.place_obstacle(params, xs, first, rng)
+    for name in ("obstacle", "obstacle_less"):
+        for where in ("close", "approach", "segment"):  # segment's smaller circles fit at once
+            task = sample_task(name, np.random.default_rng(NO_ROOM_SEED), params,
+                               obstacle_placement=where)
+            assert np.allclose(task.x_start, xs)
+            assert (task.target_point != first) == (where != "segment")
+            s = gripper_position(params, np.asarray(task.x_start))
+            cx, cy, r = task.obstacle
+            for p in (s, task.target_point):
+                assert math.hypot(p[0] - cx, p[1] - cy) > r  # both outside the obstacle
+    # the RL ids draw their instance the same way: this reset used to raise mid-training
+    env = gym.make("ArmRod-Obstacle-v1")
+    env.reset(seed=NO_ROOM_SEED)
+    assert env.unwrapped.task.obstacle is not None
+    # an instance that fits at once keeps its draws (suite and training instances unchanged)
+    a = sample_task("obstacle", np.random.default_rng(7), params)
+    assert a.obstacle == placement.place_obstacle(
+        params, np.asarray(a.x_start), a.target_point, _rng_after_target(7, params))
+
+
+def _rng_after_target(seed: int, params: ArmParams) -> np.random.Generator:
+    from arm_env.tasks import workspace_radii
+
+    rng = np.random.default_rng(seed)
+    rng.uniform(-0.2, 0.2, 3)
+    inner, outer = (round(r, 12) for r in workspace_radii(params))
+    rng.uniform(max(outer * 4 / 10, inner + outer / 20), outer * 9 / 10)
+    rng.uniform(-np.pi / 3, np.pi / 2)
+    return rng
