@@ -382,3 +382,19 @@ def test_sb3_does_not_change_a_jobs_settings_and_old_job_files_still_match(
     assert job_status(job, out) == "done"
     longer = make_jobs(["sac"], [ENV_ID], [0], 512, 128, 2, quick=True)[0]
     assert job_status(longer, out) == "extend"
+
+
+def test_report_names_the_committed_hyperparameter_folder_a_job_used() -> None:
+    pytest.importorskip("yaml")
+    from arm_env.train.grid import hyperparams_changes, hyperparams_folder
+    from arm_env.train.zoo import HYPERPARAMS_DIR, load_hyperparams
+
+    for sub in ("", "kinematic", "shaped"):
+        folder = HYPERPARAMS_DIR / sub if sub else HYPERPARAMS_DIR
+        hp = load_hyperparams("ppo", ENV_ID, folder / "ppo.yml")
+        curve = {"algo": "ppo", "env_id": ENV_ID, "hyperparams": {**hp, "n_timesteps": 5}}
+        assert hyperparams_folder(curve) == folder  # the budget aside
+        assert bool(hyperparams_changes(curve)) == bool(sub)
+    other = {"algo": "ppo", "env_id": ENV_ID,
+             "hyperparams": {**load_hyperparams("ppo", ENV_ID), "gamma": 0.5}}
+    assert hyperparams_folder(other) is None and hyperparams_changes(other) == {"gamma": 0.5}

@@ -561,17 +561,31 @@ def load_curves(out: str | Path) -> list[dict[str, Any]]:
     return curves
 
 
-def hyperparams_changes(curve: dict[str, Any]) -> dict[str, Any]:
+def hyperparams_changes(curve: dict[str, Any], folder: Path = HYPERPARAMS_DIR
+                        ) -> dict[str, Any]:
     """The hyperparameters of a finished job that differ from its entry in the committed
-    ``train/hyperparams/<algo>.yml`` (budget aside): what a report must name for a run made
-    with another file (``--hyperparams``) or ``--quick``."""
+    ``<folder>/<algo>.yml`` (default ``train/hyperparams``; budget aside): what a report must
+    name for a run made with another file (``--hyperparams``) or ``--quick``."""
     try:
-        default = load_hyperparams(curve["algo"], curve["env_id"])
+        default = load_hyperparams(curve["algo"], curve["env_id"],
+                                   Path(folder) / f"{curve['algo']}.yml")
     except (OSError, ValueError):
         default = {}
     used = canonical({"hyperparams": curve.get("hyperparams") or {}})["hyperparams"]
     return {k: used.get(k) for k in sorted(set(used) | set(default))
             if k != "n_timesteps" and used.get(k) != default.get(k)}
+
+
+def hyperparams_folder(curve: dict[str, Any]) -> Path | None:
+    """The committed folder (``train/hyperparams`` or one of its sub-folders, e.g.
+    ``kinematic``) whose ``<algo>.yml`` entry is exactly the job's settings (budget aside), so
+    that a report can give the ``--hyperparams`` that reruns it; None if none is."""
+    subs = sorted(p for p in HYPERPARAMS_DIR.iterdir() if p.is_dir())
+    for folder in [HYPERPARAMS_DIR, *subs]:
+        if (folder / f"{curve['algo']}.yml").is_file() and not hyperparams_changes(curve,
+                                                                                   folder):
+            return folder
+    return None
 
 
 def seed_band(values: np.ndarray, n_boot: int = 2000) -> tuple[float, float, float]:
@@ -682,7 +696,10 @@ def write_report(out: str | Path) -> tuple[Path, Path]:
         c0 = g["curves"][0]
         seeds = ",".join(str(c["seed"]) for c in g["curves"])
         where = "" if out.as_posix().endswith(DEFAULT_OUT) else f" --out {out.as_posix()}"
-        changes = hyperparams_changes(c0)
+        folder = hyperparams_folder(c0)
+        if folder is not None and folder != HYPERPARAMS_DIR:  # a committed file: name it
+            where += f" --hyperparams train/hyperparams/{folder.name}"
+        changes = {} if folder is not None else hyperparams_changes(c0)
         changed = ("; hyperparameters that differ from `train/hyperparams/" + algo + ".yml`: "
                    + ", ".join(f"`{k}: {json.dumps(v)}`" for k, v in changes.items())
                    ) if changes else ""
