@@ -1,4 +1,5 @@
-"""Task-space input features for the imitation learners' MLP (docs/imitation.md#features).
+"""Task-space input features for the imitation learners' MLP and the RL observation wrapper
+(docs/imitation.md#features; train/wrappers.py::KinematicObservation).
 
 The goal observation (docs/benchmark.md#rl-ready-ids) gives the joint state, the time phase
 and the goal in task space (gripper target, target velocity, obstacle). What the expert's
