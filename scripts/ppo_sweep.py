@@ -28,53 +28,44 @@ BASE_NET = {"pi": [128, 128], "vf": [128, 128]}
 KINEMATIC = "arm_env.train.wrappers.KinematicObservation"
 SLACK = 16_384
 """Steps past the budget a job's last point may lie (its last rollout: up to 16 x 1024)."""
+# the one changes the variants combine
+STD2 = {"policy_kwargs": {"log_std_init": -2.0, "net_arch": BASE_NET}}
+G999 = {"gamma": 0.999, "gae_lambda": 0.98}
+G9995 = {"gamma": 0.9995, "gae_lambda": 0.99}
+KIN = {"env_wrapper": KINEMATIC}
+LIN = {"learning_rate": "lin_3e-4"}
+B8K = {"n_envs": 16, "n_steps": 512, "batch_size": 1024}
+SDE = {"use_sde": True, "sde_sample_freq": 4}
 VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "std2": ("initial action std 0.14 instead of 0.37 (log_std_init -2): less effort spent "
-             "on exploration noise", {"policy_kwargs": {"log_std_init": -2.0,
-                                                         "net_arch": BASE_NET}}),
+             "on exploration noise", STD2),
     "net256": ("256x256 actor and critic instead of 128x128",
                {"policy_kwargs": {"log_std_init": -1.0,
                                   "net_arch": {"pi": [256, 256], "vf": [256, 256]}}}),
     "batch8k": ("16 envs x 512 steps (8192 transitions, 80 episodes per update), batch 1024",
-                {"n_envs": 16, "n_steps": 512, "batch_size": 1024}),
-    "gamma999": ("gamma 0.999 and GAE lambda 0.98 (longer credit assignment)",
-                 {"gamma": 0.999, "gae_lambda": 0.98}),
-    "gamma9995": ("gamma 0.9995 and GAE lambda 0.99 (longer still)",
-                  {"gamma": 0.9995, "gae_lambda": 0.99}),
-    "gamma999-std2": ("gamma999 and std2 together",
-                      {"gamma": 0.999, "gae_lambda": 0.98,
-                       "policy_kwargs": {"log_std_init": -2.0, "net_arch": BASE_NET}}),
+                B8K),
+    "gamma999": ("gamma 0.999 and GAE lambda 0.98 (longer credit assignment)", G999),
+    "gamma9995": ("gamma 0.9995 and GAE lambda 0.99 (longer still)", G9995),
+    "gamma999-std2": ("gamma999 and std2 together", {**G999, **STD2}),
     "gamma999-kin": ("gamma999, the observation with its 17 kinematic features appended "
                      "(gripper, errors to the target: train/wrappers.KinematicObservation)",
-                     {"gamma": 0.999, "gae_lambda": 0.98, "env_wrapper": KINEMATIC}),
-    "gamma9995-kin": ("gamma9995 and the kinematic features",
-                      {"gamma": 0.9995, "gae_lambda": 0.99, "env_wrapper": KINEMATIC}),
+                     {**G999, **KIN}),
+    "gamma9995-kin": ("gamma9995 and the kinematic features", {**G9995, **KIN}),
     "gamma999-kin-lin": ("gamma999-kin with the learning rate annealed linearly to 0 "
-                         "(rl-zoo3's lin_3e-4)",
-                         {"gamma": 0.999, "gae_lambda": 0.98, "env_wrapper": KINEMATIC,
-                          "learning_rate": "lin_3e-4"}),
+                         "(rl-zoo3's lin_3e-4)", {**G999, **KIN, **LIN}),
     "kin-lin-std2": ("gamma999-kin-lin with the initial std 0.14 (log_std_init -2)",
-                     {"gamma": 0.999, "gae_lambda": 0.98, "env_wrapper": KINEMATIC,
-                      "learning_rate": "lin_3e-4",
-                      "policy_kwargs": {"log_std_init": -2.0, "net_arch": BASE_NET}}),
+                     {**G999, **KIN, **LIN, **STD2}),
     "kin-lin-9995": ("gamma9995-kin with the learning rate annealed linearly to 0",
-                     {"gamma": 0.9995, "gae_lambda": 0.99, "env_wrapper": KINEMATIC,
-                      "learning_rate": "lin_3e-4"}),
+                     {**G9995, **KIN, **LIN}),
     "kin-lin-b8k": ("gamma999-kin-lin with batch8k's rollouts (16 envs x 512 steps, batch 1024)",
-                    {"gamma": 0.999, "gae_lambda": 0.98, "env_wrapper": KINEMATIC,
-                     "learning_rate": "lin_3e-4", "n_envs": 16, "n_steps": 512,
-                     "batch_size": 1024}),
+                    {**G999, **KIN, **LIN, **B8K}),
     "gamma999-kin-sde": ("gamma999-kin with gSDE exploration (noise resampled every 4 steps, "
-                         "initial std 0.14)",
-                         {"gamma": 0.999, "gae_lambda": 0.98, "env_wrapper": KINEMATIC,
-                          "use_sde": True, "sde_sample_freq": 4,
-                          "policy_kwargs": {"log_std_init": -2.0, "net_arch": BASE_NET}}),
+                         "initial std 0.14)", {**G999, **KIN, **SDE, **STD2}),
 }
 SAC_VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "kin": ("the observation with its 17 kinematic features appended "
-            "(train/wrappers.KinematicObservation)", {"env_wrapper": KINEMATIC}),
-    "kin-g999": ("the kinematic features and gamma 0.999", {"env_wrapper": KINEMATIC,
-                                                           "gamma": 0.999}),
+            "(train/wrappers.KinematicObservation)", KIN),
+    "kin-g999": ("the kinematic features and gamma 0.999", {**KIN, "gamma": 0.999}),
 }
 ALGO_VARIANTS = {"ppo": VARIANTS, "sac": SAC_VARIANTS}
 

@@ -487,13 +487,6 @@ def _read_meta(folder: Path) -> dict[str, Any]:
         except (ValueError, UnicodeDecodeError) as exc:
             raise ValueError(f"{place} is not valid JSON ({exc})") from None
         if isinstance(meta, dict) and meta.get("format") == META_FORMAT:
-            job = place.with_name("job.json")  # a grid job's: its hyperparameters
-            if job.is_file() and "observation_wrappers" not in meta:
-                try:
-                    hp = json.loads(job.read_text(encoding="utf-8")).get("hyperparams")
-                except (ValueError, UnicodeDecodeError, AttributeError) as exc:
-                    raise ValueError(f"{job} is not valid JSON ({exc})") from None
-                meta = {**meta, "job_hyperparams": hp if isinstance(hp, dict) else {}}
             return meta
     return {}
 
@@ -571,7 +564,8 @@ def _trained_with_normalization(meta: dict[str, Any], zoo: dict[str, Any]
     return None, ""
 
 
-def _observation_wrappers(meta: dict[str, Any], zoo: dict[str, Any]) -> list[str]:
+def _observation_wrappers(meta: dict[str, Any], zoo: dict[str, Any], folder: Path
+                          ) -> list[str]:
     """The observation wrappers the model was trained behind: ``meta.json``'s
     ``observation_wrappers`` (``arm-rod grid``), else those its ``job.json``'s hyperparameters
     (a grid job written before that key) or rl-zoo3's ``config.yml`` name in ``env_wrapper``
@@ -579,11 +573,18 @@ def _observation_wrappers(meta: dict[str, Any], zoo: dict[str, Any]) -> list[str
     sees); only names of :data:`arm_env.train.wrappers.OBSERVATION_WRAPPERS`."""
     from arm_env.train.wrappers import OBSERVATION_WRAPPERS
 
-    job = meta.get("job_hyperparams")
+    job = folder / "job.json"
     if "observation_wrappers" in meta:
         names = meta["observation_wrappers"]
     else:
-        value = (job if isinstance(job, dict) else zoo.get("config", {})).get("env_wrapper")
+        source = zoo.get("config", {})
+        if meta and job.is_file():  # a grid job's hyperparameters
+            try:
+                source = json.loads(job.read_text(encoding="utf-8")).get("hyperparams")
+            except (ValueError, UnicodeDecodeError, AttributeError) as exc:
+                raise ValueError(f"{job} is not valid JSON ({exc})") from None
+            source = source if isinstance(source, dict) else {}
+        value = source.get("env_wrapper")
         items = value if isinstance(value, list) else [] if value is None else [value]
         names = [next(iter(i)) if isinstance(i, dict) and len(i) == 1 else i for i in items]
         names = [n for n in names if n in OBSERVATION_WRAPPERS]
@@ -683,7 +684,7 @@ class SB3Policy:
         obs_dim = int(self.model.observation_space.shape[0])
         self.observation = self.meta.get("observation") or env_kwargs.get(
             "observation", "state" if obs_dim == 9 else "goal")
-        self.observation_wrappers = _observation_wrappers(self.meta, zoo)
+        self.observation_wrappers = _observation_wrappers(self.meta, zoo, path.parent)
         self.lengths = None  # the segment lengths of KinematicObservation's features
         if self.observation_wrappers:
             self.lengths = np.asarray(make_env(**env_kwargs).unwrapped.params.lengths,

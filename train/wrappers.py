@@ -31,8 +31,8 @@ task and ``dt`` from the environment.
   (:func:`arm_env.train.features.kinematic_features`: gripper position and velocity (2.1),
   target and velocity errors, obstacle offset and clearance), so that the policy sees where
   the gripper is relative to the target instead of learning the forward kinematics first.
-  A model trained with it is evaluated with it (the grid and the leaderboard read it from
-  the job's hyperparameters).
+  A model trained with it is evaluated with it (the grid from the job's hyperparameters,
+  ``SB3Policy`` from the run's records).
 """
 
 from __future__ import annotations
@@ -43,6 +43,7 @@ import gymnasium as gym
 import numpy as np
 
 from arm_env.train.common import env_dt, env_task
+from arm_env.train.features import N_FEATURES, OBS_DIM, kinematic_features
 
 TORQUE = slice(6, 9)
 
@@ -202,8 +203,6 @@ class KinematicObservation(gym.ObservationWrapper, gym.utils.RecordConstructorAr
     ``3 G (1 + L)`` in size (``G`` the largest observation bound, ``L`` the arm's length)."""
 
     def __init__(self, env: gym.Env) -> None:
-        from arm_env.train.features import N_FEATURES, OBS_DIM
-
         gym.utils.RecordConstructorArgs.__init__(self)
         gym.ObservationWrapper.__init__(self, env)
         space = env.observation_space
@@ -219,8 +218,6 @@ class KinematicObservation(gym.ObservationWrapper, gym.utils.RecordConstructorAr
                                                 dtype=np.float64)
 
     def observation(self, observation: Any) -> np.ndarray:
-        from arm_env.train.features import kinematic_features
-
         obs = np.asarray(observation, dtype=np.float64)
         return np.concatenate((obs, kinematic_features(obs, self._lengths)))
 
