@@ -8,8 +8,12 @@ Each job folder's model (SB3's format, with its ``VecNormalize`` statistics, as
 :class:`arm_env.train.ppo.SB3Policy` reads it) drives the grid's 20 fixed evaluation
 instances (``reset(seed=1000000 + i)``, deterministic); per instance the effort and the
 terminal cost over the instance's ``J*`` (the grid's cached ``J*``), and the final gripper
-distance [m]. Also the effort that the zero-mean Gaussian exploration noise of the initial
-policy alone would cost (``--noise-std``, in units of the ``[-1, 1]`` action).
+distance [m]; the effort split over the three joints (shoulder, elbow, wrist: the effort
+``w2 |u|^2 dt`` of (3.5) is isotropic, so each joint's share is its ``sum_k u_i^2``), next to
+the expert's own split on the same instances (its plan at the environment's ``dt``, from
+:func:`arm_env.baselines.expert.solve_expert`, the solver that gave the grid's ``J*``).
+Also the effort that the zero-mean Gaussian exploration noise of the initial policy alone
+would cost (``--noise-std``, in units of the ``[-1, 1]`` action).
 """
 
 from __future__ import annotations
@@ -21,11 +25,18 @@ from pathlib import Path
 import numpy as np
 
 
+def joints(split: np.ndarray) -> str:
+    """Medians over instances of each joint's effort share, ``"a / b / c"``."""
+    return " / ".join(f"{v:.2g}" for v in np.median(split, axis=0))
+
+
 def main() -> int:
     import gymnasium as gym
 
     import arm_env  # noqa: F401
     from arm_env.atomic import write_text
+    from arm_env.baselines.expert import solve_expert
+    from arm_env.train.common import env_dt, env_task
     from arm_env.train.grid import deterministic_actor, eval_seeds
     from arm_env.train.ppo import SB3Policy
     from arm_env.train.zoo import wrap_for_evaluation
@@ -43,10 +54,12 @@ def main() -> int:
              f"--noise-std {' '.join(map(str, args.noise_std))} --out {args.out}`", "",
              "Per job: medians over the grid's 20 evaluation instances of the effort and the "
              "terminal cost over `J*`, of the final gripper distance, and the success rate "
-             "(final distance within 5 cm).", "",
-             "| job | median J/J* | effort / J* | terminal / J* | final distance [m] | "
-             "success |", "|---|---|---|---|---|---|"]
+             "(final distance within 5 cm); the effort per joint over `J*` (shoulder / elbow / "
+             "wrist), the expert's in the last row.", "",
+             "| job | median J/J* | effort / J* | effort per joint / J* | terminal / J* | "
+             "final distance [m] | success |", "|---|---|---|---|---|---|---|"]
     env_id = None
+    expert_split: list[np.ndarray] = []
     for job in args.jobs:
         folder = Path(job)
         curve = json.loads((folder / "curve.json").read_text(encoding="utf-8"))
@@ -59,19 +72,32 @@ def main() -> int:
         for i, seed in enumerate(eval_seeds(len(j_star))):
             obs, _ = env.reset(seed=seed)
             eff = term = cost = 0.0
+            squares = np.zeros(3)
             for _ in range(env.spec.max_episode_steps):
-                obs, r, terminated, truncated, info = env.step(act(obs))
+                action = act(obs)
+                obs, r, terminated, truncated, info = env.step(action)
+                squares += np.clip(np.asarray(action, dtype=np.float64), -1, 1) ** 2
                 eff += info["cost_effort"]
                 term += info["cost_terminal"]
                 cost -= float(r)
                 if terminated or truncated:
                     break
+            split = eff * squares / max(squares.sum(), 1e-300) / j_star[i]
             rows.append((cost / j_star[i], eff / j_star[i], term / j_star[i],
-                         info["distance"], bool(info["is_success"])))
+                         info["distance"], bool(info["is_success"]), *split))
+            if len(expert_split) < len(j_star):  # the same instances for every job
+                task = env_task(env)
+                plan = solve_expert(task, env.unwrapped.params)
+                u2 = (np.asarray(plan.controls, dtype=np.float64) ** 2).sum(0)
+                expert_split.append([plan.cost / j_star[i],
+                                     *(task.w2 * env_dt(env) * u2 / j_star[i])])
         a = np.array(rows, dtype=np.float64)
         lines.append(f"| {job} | {np.median(a[:, 0]):.3g} | {np.median(a[:, 1]):.3g} | "
-                     f"{np.median(a[:, 2]):.3g} | {np.median(a[:, 3]):.3f} | "
-                     f"{a[:, 4].mean():.0%} |")
+                     f"{joints(a[:, 5:8])} | {np.median(a[:, 2]):.3g} | "
+                     f"{np.median(a[:, 3]):.3f} | {a[:, 4].mean():.0%} |")
+    e = np.array(expert_split)  # its J / J* (1 when the plan is the grid's optimum), split
+    lines.append(f"| expert (solve_expert at the id's dt) | {np.median(e[:, 0]):.3g} | "
+                 f"{np.median(e[:, 1:].sum(1)):.3g} | {joints(e[:, 1:])} | - | - | - |")
     env = gym.make(env_id)
     j_star = np.asarray(json.loads((Path(args.jobs[0]) / "curve.json").read_text())["j_star"])
     lines += ["", f"Exploration noise alone on {env_id} (actions `N(0, std^2)` clipped to "
