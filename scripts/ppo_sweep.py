@@ -6,7 +6,9 @@ grid's own runs of the same algorithm and seeds at the same budget.
 --timesteps 1000000`` writes ``results/rl_sweep/<variant>/runs/...`` (the grid's job folders,
 so a rerun skips finished jobs and ``--extend`` continues them) and ``results/rl_sweep-1M.md``
 (the budget in the name; each variant is read at that budget). ``--algo sac`` sweeps the
-SAC variants into ``results/rl_sweep_sac/`` and ``results/rl_sweep_sac-<budget>.md``.
+SAC variants into ``results/rl_sweep_sac/`` and ``results/rl_sweep_sac-<budget>.md``. On
+another id (``--env-id ArmRod-ReachState-v0``) the summary is ``results/rl_sweep-ReachState-
+<budget>.md``.
 Why each variant: docs/rl_baselines.md.
 """
 
@@ -26,6 +28,7 @@ from arm_env.train.grid import make_jobs, run_grid
 REPO = Path(__file__).resolve().parents[1]
 BASE_NET = {"pi": [128, 128], "vf": [128, 128]}
 KINEMATIC = "arm_env.train.wrappers.KinematicObservation"
+DEFAULT_ENV_ID = "ArmRod-ReachPoint-v0"
 SLACK = 16_384
 """Steps past the budget a job's last point may lie (its last rollout: up to 16 x 1024)."""
 # the one changes the variants combine
@@ -33,8 +36,11 @@ STD2 = {"policy_kwargs": {"log_std_init": -2.0, "net_arch": BASE_NET}}
 G999 = {"gamma": 0.999, "gae_lambda": 0.98}
 G9995 = {"gamma": 0.9995, "gae_lambda": 0.99}
 KIN = {"env_wrapper": KINEMATIC}
+TARGET = {"env_wrapper": "arm_env.train.wrappers.TargetStateObservation"}  # reach_state only
 LIN = {"learning_rate": "lin_3e-4"}
 B8K = {"n_envs": 16, "n_steps": 512, "batch_size": 1024}
+B16K = {"n_envs": 32, "n_steps": 512, "batch_size": 2048}
+E20 = {"n_epochs": 20}
 SDE = {"use_sde": True, "sde_sample_freq": 4}
 VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "std2": ("initial action std 0.14 instead of 0.37 (log_std_init -2): less effort spent "
@@ -59,6 +65,14 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
                      {**G9995, **KIN, **LIN}),
     "kin-lin-b8k": ("gamma999-kin-lin with batch8k's rollouts (16 envs x 512 steps, batch 1024)",
                     {**G999, **KIN, **LIN, **B8K}),
+    "kin-lin-b16k": ("gamma999-kin-lin with 32 envs x 512 steps (16384 transitions, 160 "
+                     "episodes per update), batch 2048", {**G999, **KIN, **LIN, **B16K}),
+    "kin-lin-b8k-e20": ("kin-lin-b8k with 20 epochs per update instead of 10",
+                        {**G999, **KIN, **LIN, **B8K, **E20}),
+    "target-lin-b8k": ("kin-lin-b8k with reach_state's features instead (its target state's "
+                       "gripper point and the joint-space errors: train/wrappers."
+                       "TargetStateObservation; ReachState only)", {**G999, **TARGET, **LIN,
+                                                                     **B8K}),
     "gamma999-kin-sde": ("gamma999-kin with gSDE exploration (noise resampled every 4 steps, "
                          "initial std 0.14)", {**G999, **KIN, **SDE, **STD2}),
 }
@@ -154,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--variants", nargs="+", metavar="VARIANT",
                         help=f"PPO: {', '.join(VARIANTS)}; SAC: {', '.join(SAC_VARIANTS)} "
                              f"(default: all of the algorithm's)")
-    parser.add_argument("--env-id", default="ArmRod-ReachPoint-v0")
+    parser.add_argument("--env-id", default=DEFAULT_ENV_ID)
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
     parser.add_argument("--timesteps", type=int, default=1_000_000)
     parser.add_argument("--eval-every", type=int, default=25_000)
@@ -192,7 +206,8 @@ def main(argv: list[str] | None = None) -> int:
     rows = summary_rows(out, args.env_id, args.variants, args.seeds, args.timesteps, args.algo)
     budget = (f"{args.timesteps // 1_000_000}M" if args.timesteps % 1_000_000 == 0
               else str(args.timesteps))
-    stem = out.parent / f"{out.name}-{budget}"
+    name = "" if args.env_id == DEFAULT_ENV_ID else args.env_id.split("-")[1] + "-"
+    stem = out.parent / f"{out.name}-{name}{budget}"
     path = write_text(stem.with_suffix(".md"), markdown(rows, argv, args.env_id,
                                                         args.timesteps, args.algo) +
                       f"\n![curves]({stem.name}.png)\n")

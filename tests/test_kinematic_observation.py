@@ -108,3 +108,83 @@ def test_grid_job_behind_it_scores_the_same_through_sb3policy(tmp_path: Path) ->
     (older / "meta.json").write_text(json.dumps({**meta, "observation_wrappers": ["os.system"]}))
     with pytest.raises(ValueError, match="unknown observation wrappers"):
         SB3Policy(older)
+
+
+TARGET = "arm_env.train.wrappers.TargetStateObservation"
+
+
+def test_target_state_features_measure_the_gap_to_the_target_state() -> None:
+    from arm_env.train.features import N_TARGET_STATE_FEATURES, target_state_features
+    from arm_env.train.wrappers import TargetStateObservation
+
+    env = TargetStateObservation(gym.make("ArmRod-ReachState-v0"))
+    assert env.observation_space.shape == (OBS_DIM + N_TARGET_STATE_FEATURES,)
+    obs, _ = env.reset(seed=4)
+    base, extra = obs[:OBS_DIM], obs[OBS_DIM:]
+    lengths = np.asarray(env.unwrapped.params.lengths)
+    np.testing.assert_array_equal(extra, target_state_features(base, lengths))
+    theta_f, dtheta_f = base[10:13], base[13:16]
+    np.testing.assert_allclose(extra[17:23], base[0:6] - base[10:16], rtol=0, atol=0)
+    # the gripper error is the target state's gripper point minus the gripper's (2.1)
+    e = np.array([lengths @ np.cos(base[0:3]), lengths @ np.sin(base[0:3])])
+    e_f = np.array([lengths @ np.cos(theta_f), lengths @ np.sin(theta_f)])
+    v_f = np.array([-(lengths * dtheta_f) @ np.sin(theta_f),
+                    (lengths * dtheta_f) @ np.cos(theta_f)])
+    np.testing.assert_allclose(extra[6:8], e, atol=1e-12)
+    np.testing.assert_allclose(extra[10:12], e_f - e, atol=1e-12)
+    de = extra[8:10]
+    np.testing.assert_allclose(extra[12:14], v_f - de, atol=1e-12)
+    # at the target state every error vanishes
+    at = base.copy()
+    at[0:6] = base[10:16]
+    f = target_state_features(at, lengths)
+    np.testing.assert_allclose(f[10:14], 0.0, atol=1e-12)
+    np.testing.assert_array_equal(f[17:23], 0.0)
+    torch = pytest.importorskip("torch")
+    batch = np.stack([base, at])
+    np.testing.assert_allclose(
+        target_state_features(torch.tensor(batch), torch.tensor(lengths)).numpy(),
+        target_state_features(batch, lengths), rtol=1e-12, atol=1e-12)
+
+
+def test_target_state_wrapper_passes_the_checkers_and_refuses_point_tasks() -> None:
+    from gymnasium.utils.env_checker import check_env
+
+    from arm_env.train.wrappers import ENV_WRAPPERS, TargetStateObservation
+
+    assert ENV_WRAPPERS[TARGET] is TargetStateObservation
+    check_env(TargetStateObservation(gym.make("ArmRod-ReachState-v0")), skip_render_check=True)
+    sb3 = pytest.importorskip("stable_baselines3.common.env_checker")
+    sb3.check_env(TargetStateObservation(gym.make("ArmRod-ReachState-v0")), warn=False)
+    with pytest.raises(ValueError, match="reads a reach_state goal, got a 'reach_point'"):
+        TargetStateObservation(gym.make("ArmRod-ReachPoint-v0"))
+    env = TargetStateObservation(gym.make("ArmHoldingRod-v0", task="reach_state",
+                                          observation="goal"))
+    with pytest.raises(ValueError, match="got a 'obstacle' task"):
+        env.reset(seed=0, options={"task": "obstacle"})
+
+
+def test_grid_job_behind_the_target_state_wrapper_scores_the_same_through_sb3policy(
+        tmp_path: Path) -> None:
+    pytest.importorskip("stable_baselines3")
+    from dataclasses import replace
+
+    from arm_env.registration import RL_ACTION_BOUNDS
+    from arm_env.train.features import N_TARGET_STATE_FEATURES
+    from arm_env.train.grid import make_jobs, run_episode, run_grid
+    from arm_env.train.ppo import SB3Policy
+
+    env_id = "ArmRod-ReachState-v0"
+    job = make_jobs(["ppo"], [env_id], [0], 256, 128, 2, quick=True)[0]
+    job = replace(job, hyperparams={**job.hyperparams, "env_wrapper": TARGET})
+    run_grid([job], tmp_path, backend="serial", progress=False, report=False)
+    folder = tmp_path / "runs" / env_id / "ppo" / "s0"
+    assert json.loads((folder / "meta.json").read_text())["observation_wrappers"] == [TARGET]
+    curve = json.loads((folder / "curve.json").read_text())
+    policy = SB3Policy(folder)
+    assert int(policy.model.observation_space.shape[0]) == OBS_DIM + N_TARGET_STATE_FEATURES
+    env = gym.make(env_id)
+    bound = RL_ACTION_BOUNDS["reach_state"]
+    got = [-run_episode(env, seed, lambda o: policy.predict(o)[0] / bound)[0] / j
+           for seed, j in zip(curve["eval_seeds"], curve["j_star"], strict=True)]
+    np.testing.assert_allclose(got, curve["points"][-1]["j_ratios"], rtol=1e-6)

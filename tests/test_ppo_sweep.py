@@ -55,3 +55,18 @@ def test_quick_sac_sweep_trains_behind_the_kinematic_observation(tmp_path: Path)
     assert md.startswith("# SAC sweep") and "| kin | the observation with" in md
     with pytest.raises(SystemExit):
         sweep.main(["--algo", "sac", "--variants", "gamma999"])  # a PPO variant
+
+
+def test_quick_sweep_on_reach_state_behind_its_target_state_features(tmp_path: Path) -> None:
+    sweep = _sweep()
+    out = tmp_path / "sweep"
+    assert sweep.main(["--env-id", "ArmRod-ReachState-v0", "--variants", "target-lin-b8k",
+                       "--seeds", "0", "--timesteps", "256", "--eval-every", "128", "--out",
+                       str(out), "--quick", "--no-progress"]) == 0
+    folder = out / "target-lin-b8k" / "runs" / "ArmRod-ReachState-v0" / "ppo" / "s0"
+    hp = json.loads((folder / "job.json").read_text())["hyperparams"]
+    assert hp["env_wrapper"] == "arm_env.train.wrappers.TargetStateObservation"
+    assert hp["learning_rate"] == "lin_3e-4" and hp["n_envs"] == 16
+    md = (tmp_path / "sweep-ReachState-256.md").read_text()  # the id in the name
+    assert md.startswith("# PPO sweep on ArmRod-ReachState-v0")
+    assert "| target-lin-b8k | kin-lin-b8k with reach_state's features" in md

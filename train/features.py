@@ -29,6 +29,7 @@ import numpy as np
 
 FEATURE_KINDS = ("none", "kinematic")
 N_FEATURES = 17
+N_TARGET_STATE_FEATURES = N_FEATURES + 6
 OBS_DIM = 17  # goal observation: state (9), phase (1), goal (7)
 
 
@@ -70,6 +71,27 @@ def kinematic_features(obs: Any, lengths: Any) -> Any:
     clearance = norm(to_obstacle) - goal[..., 6:7]
     return cat((s, c, e, de, goal[..., 0:2] - e, goal[..., 2:4] - de, to_obstacle,
                 clearance), -1)
+
+
+def target_state_features(obs: Any, lengths: Any) -> Any:
+    """The 23 features of ``reach_state`` goal observations ``(..., 17)`` (numpy or torch), whose
+    goal is the target state ``[theta_final (3), dtheta_final (3), 0]`` (4.14), not a point:
+    the 17 :func:`kinematic_features` measured against the target state's own gripper point
+    and gripper velocity (2.1) (for this goal those of :func:`kinematic_features` mix the
+    target angles with gripper coordinates), then the joint-space errors
+    ``theta - theta_final`` and ``dtheta - dtheta_final`` (6). The obstacle entries are those
+    of an absent obstacle (``-e`` and ``|e|``)."""
+    if isinstance(obs, np.ndarray):
+        cat = np.concatenate
+    else:
+        import torch
+
+        cat = torch.cat
+    state, goal = obs[..., 0:10], obs[..., 10:17]
+    at_target = cat((goal[..., 0:6], state[..., 6:10], goal), -1)  # the arm at its target
+    gripper = kinematic_features(at_target, lengths)[..., 6:10]  # e_final, de_final/dt
+    as_point = cat((state, gripper, 0 * goal[..., 4:7]), -1)  # a point goal, no obstacle
+    return cat((kinematic_features(as_point, lengths), state[..., 0:6] - goal[..., 0:6]), -1)
 
 
 def build_features(spec: dict[str, Any], o_mean: np.ndarray, o_std: np.ndarray,

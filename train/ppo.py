@@ -62,7 +62,7 @@ from arm_env.train.common import (
     script_main,
     write_json,
 )
-from arm_env.train.features import N_FEATURES, OBS_DIM, kinematic_features
+from arm_env.train.features import N_FEATURES, N_TARGET_STATE_FEATURES, OBS_DIM
 
 CONFIG_PATH = Path(__file__).with_name("ppo.yaml")
 NON_PPO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "eval_freq",
@@ -414,10 +414,12 @@ def _check_spaces(data: dict[str, Any], path: Path) -> None:
 
     obs_type, obs_shape = shape("observation_space")
     act_type, act_shape = shape("action_space")
-    if obs_shape is not None and obs_shape not in ([9], [17], [OBS_DIM + N_FEATURES]):
+    if obs_shape is not None and obs_shape not in (
+            [9], [17], [OBS_DIM + N_FEATURES], [OBS_DIM + N_TARGET_STATE_FEATURES]):
         raise ValueError(f"SB3 model {path} observes shape {tuple(obs_shape)}; {ENV_ID} "
                          f"observes 9 values (observation='state') or 17 ('goal'), or 34 "
-                         f"with the kinematic features (KinematicObservation)")
+                         f"with the kinematic features (KinematicObservation), 40 with "
+                         f"reach_state's (TargetStateObservation)")
     if act_shape is not None and (act_shape != [3] or "Box" not in act_type):
         raise ValueError(f"SB3 model {path} acts in {act_type or 'a space'} of shape "
                          f"{tuple(act_shape)}; {ENV_ID} takes 3 continuous torque rates")
@@ -604,8 +606,10 @@ def load_vecnormalize(path: str | Path, observation: str,
 
     from arm_env.train.wrappers import OBSERVATION_WRAPPERS
 
-    def make() -> Any:
-        env = make_env(observation=observation)
+    def make() -> Any:  # only its spaces matter; a wrapper for one task gets that task
+        task = next((OBSERVATION_WRAPPERS[n].task for n in observation_wrappers
+                     if OBSERVATION_WRAPPERS[n].task), None)
+        env = make_env(observation=observation, **({"task": task} if task else {}))
         for name in observation_wrappers:
             env = OBSERVATION_WRAPPERS[name](env)
         return env
@@ -685,12 +689,16 @@ class SB3Policy:
         self.observation = self.meta.get("observation") or env_kwargs.get(
             "observation", "state" if obs_dim == 9 else "goal")
         self.observation_wrappers = _observation_wrappers(self.meta, zoo, path.parent)
-        self.lengths = None  # the segment lengths of KinematicObservation's features
+        from arm_env.train.wrappers import OBSERVATION_WRAPPERS
+
+        # what the observation wrappers append, computed here as in training
+        self._features = [OBSERVATION_WRAPPERS[n].features for n in self.observation_wrappers]
+        self.lengths = None  # the segment lengths the features use
         if self.observation_wrappers:
             self.lengths = np.asarray(make_env(**env_kwargs).unwrapped.params.lengths,
                                       dtype=np.float64)
-        expected = {"state": 9, "goal": OBS_DIM}.get(self.observation, -1) + (
-            N_FEATURES if self.observation_wrappers else 0)
+        expected = {"state": 9, "goal": OBS_DIM}.get(self.observation, -1) + sum(
+            OBSERVATION_WRAPPERS[n].n_features for n in self.observation_wrappers)
         if obs_dim != expected:
             raise ValueError(f"SB3 model {path} observes {obs_dim} values, but its records "
                              f"say observation={self.observation!r} with the observation "
@@ -742,8 +750,8 @@ class SB3Policy:
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         """Actions [N·m/s] for raw observations (single or batched)."""
         obs = np.asarray(observation, dtype=np.float64)
-        if self.lengths is not None:  # KinematicObservation, as in training
-            obs = np.concatenate((obs, kinematic_features(obs, self.lengths)), axis=-1)
+        for features in self._features:  # the observation wrappers, as in training
+            obs = np.concatenate((obs, features(obs, self.lengths)), axis=-1)
         if self.vecnormalize is not None:
             obs = self.vecnormalize.normalize_obs(obs)
         act, state = self.model.predict(obs.astype(np.float32), state=state,

@@ -33,6 +33,9 @@ task and ``dt`` from the environment.
   the gripper is relative to the target instead of learning the forward kinematics first.
   A model trained with it is evaluated with it (the grid from the job's hyperparameters,
   ``SB3Policy`` from the run's records).
+* :class:`TargetStateObservation` -- the same for ``reach_state``, whose goal is a joint-space
+  state: the kinematic features against the target state's gripper point and velocity, and
+  the joint-space errors to the target state.
 """
 
 from __future__ import annotations
@@ -43,7 +46,13 @@ import gymnasium as gym
 import numpy as np
 
 from arm_env.train.common import env_dt, env_task
-from arm_env.train.features import N_FEATURES, OBS_DIM, kinematic_features
+from arm_env.train.features import (
+    N_FEATURES,
+    N_TARGET_STATE_FEATURES,
+    OBS_DIM,
+    kinematic_features,
+    target_state_features,
+)
 
 TORQUE = slice(6, 9)
 
@@ -202,30 +211,71 @@ class KinematicObservation(gym.ObservationWrapper, gym.utils.RecordConstructorAr
     follow from the observation's: ``|sin|, |cos| <= 1``, every other feature at most
     ``3 G (1 + L)`` in size (``G`` the largest observation bound, ``L`` the arm's length)."""
 
+    n_features = N_FEATURES
+    """How many values the wrapper appends to the goal observation."""
+    task: str | None = None
+    """The only task whose goal the features describe (``None``: every task)."""
+
+    @staticmethod
+    def features(obs: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+        """The appended values of goal observations ``(..., 17)``: what ``SB3Policy`` computes
+        for a model trained behind the wrapper."""
+        return kinematic_features(obs, lengths)
+
     def __init__(self, env: gym.Env) -> None:
         gym.utils.RecordConstructorArgs.__init__(self)
         gym.ObservationWrapper.__init__(self, env)
         space = env.observation_space
+        name = type(self).__name__
         if not isinstance(space, gym.spaces.Box) or space.shape != (OBS_DIM,):
-            raise ValueError(f"KinematicObservation needs the goal observation ({OBS_DIM} "
+            raise ValueError(f"{name} needs the goal observation ({OBS_DIM} "
                              f"values, observation='goal'), got {space}")
         self._lengths = np.asarray(env.unwrapped.params.lengths, dtype=np.float64)
+        self._check_task()
         big = 3.0 * float(np.max(np.abs([space.low, space.high]))) * (
             1.0 + float(self._lengths.sum()))
-        bound = np.concatenate((np.ones(6), np.full(N_FEATURES - 6, big)))
+        bound = np.concatenate((np.ones(6), np.full(self.n_features - 6, big)))
         self.observation_space = gym.spaces.Box(np.concatenate((space.low, -bound)),
                                                 np.concatenate((space.high, bound)),
                                                 dtype=np.float64)
 
+    def _check_task(self) -> None:
+        """Refuse a task whose goal the features do not describe (:attr:`task`)."""
+        name = env_task(self.env).name
+        if self.task is not None and name != self.task:
+            raise ValueError(f"{type(self).__name__} reads a {self.task} goal, got a {name!r} "
+                             f"task; use KinematicObservation")
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._check_task()  # options may have changed the task
+        return self.observation(obs), info
+
     def observation(self, observation: Any) -> np.ndarray:
         obs = np.asarray(observation, dtype=np.float64)
-        return np.concatenate((obs, kinematic_features(obs, self._lengths)))
+        return np.concatenate((obs, self.features(obs, self._lengths)))
+
+
+class TargetStateObservation(KinematicObservation):
+    """For ``reach_state`` (``ArmRod-ReachState-v0``): the goal observation followed by the 23
+    :func:`arm_env.train.features.target_state_features`: the kinematic features measured
+    against the target state's gripper point and velocity, and the joint-space errors
+    ``theta - theta_final``, ``dtheta - dtheta_final``; 40 values. A task other than
+    ``reach_state`` is refused (its goal is a point, read by :class:`KinematicObservation`)."""
+
+    n_features = N_TARGET_STATE_FEATURES
+    task = "reach_state"
+
+    @staticmethod
+    def features(obs: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+        return target_state_features(obs, lengths)
 
 
 SHAPING_WRAPPERS = {"arm_env.train.wrappers.TerminalCostShaping": TerminalCostShaping}
 """Training-only wrappers (the reward) an rl-zoo3 ``env_wrapper`` entry may name
 (:mod:`arm_env.train.zoo`); evaluation runs without them."""
-OBSERVATION_WRAPPERS = {"arm_env.train.wrappers.KinematicObservation": KinematicObservation}
+OBSERVATION_WRAPPERS = {"arm_env.train.wrappers.KinematicObservation": KinematicObservation,
+                        "arm_env.train.wrappers.TargetStateObservation": TargetStateObservation}
 """Observation wrappers an ``env_wrapper`` entry may name: part of the policy's input, so
 applied in training and in every evaluation of the model."""
 ENV_WRAPPERS = {**SHAPING_WRAPPERS, **OBSERVATION_WRAPPERS}
