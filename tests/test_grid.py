@@ -398,3 +398,21 @@ def test_report_names_the_committed_hyperparameter_folder_a_job_used() -> None:
     other = {"algo": "ppo", "env_id": ENV_ID,
              "hyperparams": {**load_hyperparams("ppo", ENV_ID), "gamma": 0.5}}
     assert hyperparams_folder(other) is None and hyperparams_changes(other) == {"gamma": 0.5}
+
+
+def test_linear_schedule_stops_at_zero_when_the_last_rollout_overshoots_the_budget() -> None:
+    from arm_env.train.grid import make_jobs
+    from arm_env.train.zoo import build_model
+
+    job = make_jobs(["ppo"], [ENV_ID], [0], 200, 100, 2, quick=True)[0]
+    hp = {**job.hyperparams, "learning_rate": "lin_3e-4"}
+    model, _ = build_model("ppo", ENV_ID, hp, 0)
+    rollout = hp["n_envs"] * hp["n_steps"]
+    assert 200 % rollout, "the budget must not be a multiple of the rollout for this check"
+    model.learn(total_timesteps=200)
+    assert model.num_timesteps > 200  # whole rollouts: the last one overshoots
+    assert model._current_progress_remaining < 0
+    assert model.lr_schedule(model._current_progress_remaining) == 0.0
+    assert model.policy.optimizer.param_groups[0]["lr"] == 0.0  # rl-zoo3's would be < 0
+    assert model.lr_schedule(1.0) == pytest.approx(3e-4)
+    assert model.lr_schedule(0.5) == pytest.approx(1.5e-4)

@@ -196,10 +196,17 @@ def normalize_kwargs(value: Any, where: str = "normalize") -> dict[str, Any] | N
 
 
 def _schedule(value: Any) -> Any:
-    """rl-zoo3's ``lin_<x>`` (linear from x to 0) or a constant."""
+    """rl-zoo3's ``lin_<x>`` (linear from x to 0) or a constant.
+
+    The linear schedule stops at 0. SB3 passes ``1 - num_timesteps / total_timesteps``, and
+    an on-policy run collects whole rollouts of ``n_envs x n_steps``, so when the budget is
+    not a multiple of that the last rollout overshoots it and the progress is negative;
+    rl-zoo3's own ``SimpleLinearSchedule`` then returns a negative learning rate, which SB3
+    writes into the optimizer unchecked: the last update ascends the loss (what it cost:
+    docs/rl_baselines.md#the-last-update)."""
     if isinstance(value, str) and value.startswith("lin_"):
         start = float(value[4:])
-        return lambda progress: progress * start
+        return lambda progress: max(progress, 0.0) * start
     return value
 
 
