@@ -771,6 +771,8 @@ def plot_curves(agg: dict[tuple[str, str], dict[str, Any]], path: Path,
                "gold", "navy", "lime")
     others = sorted({algo for _, algo in agg} - set(colors))  # e.g. a sweep's variants
     colors.update({algo: palette[i % len(palette)] for i, algo in enumerate(others)})
+    # past the palette the colours come round again, dashed: no two curves look the same
+    styles = {algo: "--" if i >= len(palette) else "-" for i, algo in enumerate(others)}
     kfmt = FuncFormatter(lambda v, _pos: f"{v / 1000:g}k")
     for idx, env_id in enumerate(ids):
         row, col = 2 * (idx // cols), idx % cols
@@ -784,7 +786,8 @@ def plot_curves(agg: dict[tuple[str, str], dict[str, Any]], path: Path,
                 med = [p[key][0] * scale for p in g["points"]]
                 lo = [p[key][1] * scale for p in g["points"]]
                 hi = [p[key][2] * scale for p in g["points"]]
-                ax.plot(x, med, color=colors.get(algo), lw=1.5, marker=".", ms=3,
+                ax.plot(x, med, color=colors.get(algo), ls=styles.get(algo, "-"), lw=1.5,
+                        marker=".", ms=3,
                         label=f"{algo.upper()} ({n} seed{'s' if n > 1 else ''})")
                 ax.fill_between(x, lo, hi, color=colors.get(algo), alpha=0.2, lw=0)
         if zero and env_id in zero:
