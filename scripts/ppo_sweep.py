@@ -73,6 +73,11 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
                        "gripper point and the joint-space errors: train/wrappers."
                        "TargetStateObservation; ReachState only)", {**G999, **TARGET, **LIN,
                                                                      **B8K}),
+    "target-lin-b8k-shaped": ("target-lin-b8k with the terminal-cost shaping "
+                              "(train/wrappers.TerminalCostShaping) in training",
+                              {**G999, **LIN, **B8K, "env_wrapper": [
+                                  "arm_env.train.wrappers.TerminalCostShaping",
+                                  TARGET["env_wrapper"]]}),
     "gamma999-kin-sde": ("gamma999-kin with gSDE exploration (noise resampled every 4 steps, "
                          "initial std 0.14)", {**G999, **KIN, **SDE, **STD2}),
 }
