@@ -41,6 +41,7 @@ LIN = {"learning_rate": "lin_3e-4"}
 B8K = {"n_envs": 16, "n_steps": 512, "batch_size": 1024}
 B16K = {"n_envs": 32, "n_steps": 512, "batch_size": 2048}
 E20 = {"n_epochs": 20}
+E40 = {"n_epochs": 40}
 SDE = {"use_sde": True, "sde_sample_freq": 4}
 VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "std2": ("initial action std 0.14 instead of 0.37 (log_std_init -2): less effort spent "
@@ -69,6 +70,8 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
                      "episodes per update), batch 2048", {**G999, **KIN, **LIN, **B16K}),
     "kin-lin-b8k-e20": ("kin-lin-b8k with 20 epochs per update instead of 10",
                         {**G999, **KIN, **LIN, **B8K, **E20}),
+    "kin-lin-b8k-e40": ("kin-lin-b8k with 40 epochs per update instead of 10",
+                        {**G999, **KIN, **LIN, **B8K, **E40}),
     "target-lin-b8k": ("kin-lin-b8k with reach_state's features instead (its target state's "
                        "gripper point and the joint-space errors: train/wrappers."
                        "TargetStateObservation; ReachState only)", {**G999, **TARGET, **LIN,
