@@ -241,8 +241,10 @@ class KinematicObservation(gym.ObservationWrapper, gym.utils.RecordConstructorAr
 
     def _check_task(self) -> None:
         """Refuse a task whose goal the features do not describe (:attr:`task`)."""
+        if self.task is None:
+            return
         name = env_task(self.env).name
-        if self.task is not None and name != self.task:
+        if name != self.task:
             raise ValueError(f"{type(self).__name__} reads a {self.task} goal, got a {name!r} "
                              f"task; use KinematicObservation")
 
