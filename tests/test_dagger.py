@@ -284,3 +284,29 @@ def test_gate_relabel_fits_the_gate_to_the_policys_own_best_mode(tmp_path) -> No
 
     with pytest.raises(ValueError, match="mode-gated"):
         dagger.forced_mode_costs(SimpleNamespace(gate=None), [], suite["env"])
+
+
+def test_final_weight_fits_the_last_steps_labels_closer() -> None:
+    """``final_weight`` weighs the samples of the last step (phase ``(N - 1) / N``) in the
+    action loss: on labels a small network cannot fit everywhere (noise), the last step's
+    are fitted closer with a large weight than without, and the weight is recorded."""
+    rng = np.random.default_rng(0)
+    n_steps = 100
+    obs = rng.normal(size=(400, 17)).astype(np.float32)
+    obs[:, 9] = rng.integers(0, n_steps, size=400) / n_steps
+    obs[:40, 9] = (n_steps - 1) / n_steps
+    act = rng.normal(size=(400, 3)).astype(np.float32)
+    last = np.rint(obs[:, 9] * n_steps) == n_steps - 1
+    errors = {}
+    for weight in (1.0, 1000.0):
+        cfg = dagger.ImitationConfig(hidden=(32, 32), steps=1000, batch_size=128,
+                                     final_weight=weight).validate()
+        policy = dagger.fit(obs, act, cfg, seed=0, bound=1e3, meta={"dt": 1e-2})
+        pred, _ = policy.predict(obs)
+        errors[weight] = float(np.mean((pred[last] - act[last]) ** 2))
+        assert policy.meta["final_weight"] == weight
+    assert errors[1000.0] < 0.5 * errors[1.0]
+    with pytest.raises(ValueError, match="final_weight"):
+        dagger.ImitationConfig(final_weight=0.0).validate()
+    with pytest.raises(ValueError, match="final_weight"):
+        dagger.ImitationConfig(final_weight=float("nan")).validate()

@@ -148,6 +148,7 @@ class ImitationConfig:
     lr: float = 1e-3
     max_iter: int = 50
     gain_weight: float = 1.0
+    final_weight: float = 1.0
     modes: int = 8
     features: str = "none"
     refuse_factor: float = 100.0
@@ -219,6 +220,7 @@ class ImitationConfig:
         number("beta_decay", 0.0, 1.0)
         number("dart_scale", 0.0, 1e6)
         number("gain_weight", 0.0, 1e6)
+        number("final_weight", 0.0, 1e6, lo_open=True)
         number("refuse_factor", 1.0, 1e12, lo_open=True)
         if not isinstance(self.tag, str) or not all(c.isalnum() or c in "_." for c in
                                                     self.tag):
@@ -416,6 +418,13 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
     must change off it, and its closed loop diverges from the very states it was trained on
     (docs/imitation.md).
 
+    ``cfg.final_weight``: the weight of the samples of the last step ``k = N - 1`` (read
+    from the observation's phase ``k / N``) in the action term, the batch's weighted mean.
+    The last action alone sets the final torques (the Euler step (3.4): ``tau^{N+1} = tau^N
+    + u dt``), which a terminal state cost such as ``reach_state``'s weighs with
+    ``w_final dt^2`` per unit of action error, where an earlier action's error is corrected
+    by the actions after it (docs/imitation.md#the-last-action).
+
     ``norm_rows``: standardize with the moments of the first ``norm_rows`` samples only (the
     expert plans' states, ahead of DAgger's aggregate), so that large labels far from the
     plans do not coarsen the scale of the states that matter.
@@ -452,6 +461,18 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
         g_scale = np.maximum(g_ref.std(0), 1e-6 * max(float(g_ref.std()), 1e-12))
         z_gain_t = torch.from_numpy((z_gain / g_scale).astype(np.float32))
         g_scale_t = torch.from_numpy(g_scale.astype(np.float32))
+    weight = None
+    if cfg.final_weight != 1.0:
+        n_steps = round(1.0 / float(meta["dt"]))  # the RL-ready horizon of 1 s
+        last = np.rint(obs[:, 9] * n_steps) == n_steps - 1
+        weight = torch.from_numpy(np.where(last, cfg.final_weight, 1.0).astype(np.float32))
+
+    def action_loss(idx: Any) -> Any:
+        if weight is None:  # the plain mean, as before the weight existed
+            return torch.mean((net(z_obs[idx]) - z_act[idx]) ** 2)
+        err = torch.mean((net(z_obs[idx]) - z_act[idx]) ** 2, dim=1)
+        return torch.sum(weight[idx] * err) / torch.sum(weight[idx])
+
     net.train()
     loss = torch.zeros(())
     for _ in range(cfg.steps):
@@ -459,10 +480,10 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
         if sobolev:
             sub = idx[:SOBOLEV_BATCH]
             jac = torch.func.vmap(torch.func.jacrev(net))(z_obs[sub])[:, :, :9]
-            loss = torch.mean((net(z_obs[idx]) - z_act[idx]) ** 2) + cfg.gain_weight * \
+            loss = action_loss(idx) + cfg.gain_weight * \
                 torch.mean((jac / g_scale_t - z_gain_t[sub]) ** 2)
         else:
-            loss = torch.mean((net(z_obs[idx]) - z_act[idx]) ** 2)
+            loss = action_loss(idx)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -470,6 +491,7 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
     net.eval()
     env_kwargs = {"observation": "goal", "dt": float(meta["dt"]), "horizon": 1.0}
     meta = {**meta, "hidden": list(cfg.hidden), "transitions": int(n), "features": features,
+            "final_weight": float(cfg.final_weight),
             "final_train_loss": float(loss.item())}
     return BCPolicy(net, o_mean, o_std, a_mean, a_std, np.full(3, -bound),
                     np.full(3, bound), env_kwargs, meta)
@@ -1018,6 +1040,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--gain-weight", type=float_arg(0.0, 1e6), default=None,
                         help=f"Sobolev weight on the expert's gains, 0: off (default "
                              f"{d.gain_weight})")
+    parser.add_argument("--final-weight", type=float_arg(0.0, 1e6, low_open=True),
+                        default=None,
+                        help="weight of the last step's samples in the action loss "
+                             f"(docs/imitation.md#the-last-action; default {d.final_weight})")
     parser.add_argument("--modes", type=int_arg(1), default=None,
                         help=f"mbcs: k of the k-means on the plans' angle paths (default "
                              f"{d.modes})")
@@ -1057,7 +1083,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 
 _FIELDS = ("methods", "demos", "sobolev_demos", "pool", "seeds", "init_demos", "rounds",
-           "dart_rounds", "episodes", "beta_decay", "dart_scale", "gain_weight", "modes",
+           "dart_rounds", "episodes", "beta_decay", "dart_scale", "gain_weight",
+           "final_weight", "modes",
            "features", "hidden", "steps", "batch_size", "lr", "max_iter", "refuse_factor",
            "expert_norm", "grow_steps", "gate_relabel", "tag", "eval_episodes", "out",
            "cache", "backend", "workers", "address")

@@ -8,7 +8,9 @@ settings) the model drives one episode and the instance's expert plan is re-solv
 (``solve_expert``, as the suite's ``J*``). Per instance: ``J*``; the learner's ``J`` split
 into its effort ``w2 sum |u|^2 dt``, its running cost (barrier, twist) and its terminal cost
 ``w_final q_final``; the final gripper's distance to the target and, for ``reach_speed``,
-its velocity error ``|de/dt - v_final|`` [m/s] and the target speed; and the gripper's
+its velocity error ``|de/dt - v_final|`` [m/s] and the target speed; for ``reach_state``
+the terminal cost ``w_final |x - x_final|^2`` split into its angles', rates' and torques'
+parts; and the gripper's
 distance from the plan's gripper at 25, 50, 75, 90 and 100 % of the horizon [m].
 """
 
@@ -19,6 +21,26 @@ import argparse
 import numpy as np
 
 FRACTIONS = (0.25, 0.5, 0.75, 0.9, 1.0)
+
+
+class ExactLastStep:
+    """``model`` with its action at the last step ``k = N - 1`` replaced by the one-step
+    optimum of ``reach_state``'s cost: under the Euler step (3.4) the action moves only the
+    next torques, ``tau^{N+1} = tau^N + u dt``, so ``min_u w2 |u|^2 dt + w_final |tau^N +
+    u dt - tau_final|^2`` (the rest of ``x^{N+1}`` does not depend on ``u``) is ``u =
+    -w_final (tau^N - tau_final) / (w2 + w_final dt)`` per joint (the twist term is 0 on
+    this task)."""
+
+    def __init__(self, model, task, n_steps: int, dt: float) -> None:
+        self.model, self.task, self.n_steps, self.dt = model, task, n_steps, dt
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        action, state = self.model.predict(obs, state=state, episode_start=episode_start,
+                                           deterministic=deterministic)
+        if round(float(obs[9]) * self.n_steps) == self.n_steps - 1:
+            tau_err = np.asarray(obs[6:9]) - np.asarray(self.task.target_state)[6:9]
+            action = -self.task.w_final * tau_err / (self.task.w2 + self.task.w_final * self.dt)
+        return action, state
 
 
 def main() -> int:
@@ -32,23 +54,41 @@ def main() -> int:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", required=True)
-    ap.add_argument("--task", default="reach_speed", choices=TASK_NAMES)
+    ap.add_argument("--task", default=None, choices=TASK_NAMES,
+                    help="default: the task the model was trained on (its file's meta)")
+    ap.add_argument("--exact-last-step", action="store_true",
+                    help="reach_state: replace the model's last action by the one-step "
+                         "optimum (a probe of how much of J the last action costs)")
     ap.add_argument("--out", default=None, help="also write the table here (markdown)")
     args = ap.parse_args()
 
-    policy = BCPolicy.load(args.model)
+    model = policy = BCPolicy.load(args.model)
+    trained = policy.meta.get("task")
+    if args.task is None:
+        if trained not in TASK_NAMES:
+            ap.error(f"{args.model} names no task it was trained on: give --task")
+        args.task = trained
+    elif trained in TASK_NAMES and trained != args.task:
+        ap.error(f"{args.model} was trained on {trained!r}, not {args.task!r}")
+    if args.exact_last_step and args.task != "reach_state":
+        ap.error("--exact-last-step is for reach_state (its terminal cost weighs the torques)")
     suite, episodes, _, params = dagger.task_suite(args.task)
     env_cfg = suite["env"]
     head = ["instance", "J*", "J", "effort", "running", "terminal", "final distance [m]",
-            "final speed error [m/s]", "target speed [m/s]"] + [
+            "final speed error [m/s]", "target speed [m/s]",
+            "terminal: angles / rates / torques"] + [
             f"off plan at {int(100 * f)} % [m]" for f in FRACTIONS]
+    probe = " --exact-last-step" if args.exact_last_step else ""
     lines = [f"# Where the cost goes: {args.model.split('/')[-1]} on {args.task} "
-             f"({len(episodes)} suite instances, nominal)", "",
-             f"Command: `python scripts/evidence/terminal_errors.py --model {args.model} "
-             f"--task {args.task}`", "", "| " + " | ".join(head) + " |", "|---" * len(head) + "|"]
+             f"({len(episodes)} suite instances, nominal{', the last action exact' * bool(probe)})",
+             "", f"Command: `python scripts/evidence/terminal_errors.py --model {args.model} "
+             f"--task {args.task}{probe}`", "", "| " + " | ".join(head) + " |",
+             "|---" * len(head) + "|"]
     summary: list[tuple[float, ...]] = []
     for ep in episodes:
         task = Task.from_dict(ep["task"], params)
+        if args.exact_last_step:
+            policy = ExactLastStep(model, task, params.n_steps, params.dt)
         env = make_env(task=task, observation="goal", dt=env_cfg["dt"],
                        horizon=env_cfg["horizon"], action_bound=NOMINAL_BOUND)
         try:
@@ -68,6 +108,13 @@ def main() -> int:
             speed = float(np.linalg.norm(task.target_velocity))
         else:
             dv = speed = float("nan")
+        if task.target_state is not None:  # reach_state: w_final |x - x_final|^2 by group
+            err = states[-1] - np.asarray(task.target_state)
+            parts = [task.w_final * float(err[g] @ err[g])
+                     for g in (slice(0, 3), slice(3, 6), slice(6, 9))]
+            split = " / ".join(f"{v:.3g}" for v in parts)
+        else:
+            parts, split = [float("nan")] * 3, "-"
         n = len(states) - 1
         off = []
         for f in FRACTIONS:
@@ -75,17 +122,25 @@ def main() -> int:
             off.append(float(np.linalg.norm(gripper_position(params, states[k])
                                             - gripper_position(params, plan.states[k]))))
         cost = effort + running + terminal
-        summary.append((cost / ep["optimal_cost"], effort / ep["optimal_cost"], dist, dv, *off))
+        summary.append((cost / ep["optimal_cost"], effort / ep["optimal_cost"], dist, dv, *off,
+                        *parts))
         cells = [ep["id"], f"{ep['optimal_cost']:.3g}", f"{cost:.3g}", f"{effort:.3g}",
                  f"{running:.3g}", f"{terminal:.3g}", f"{dist:.3f}", f"{dv:.3f}",
-                 f"{speed:.2f}"] + [f"{o:.3f}" for o in off]
+                 f"{speed:.2f}", split] + [f"{o:.3f}" for o in off]
         lines.append("| " + " | ".join(cells) + " |")
         print(" ".join(cells), flush=True)
-    med = np.nanmedian(np.array(summary), axis=0)
+    table = np.array(summary)
+    med = [float(np.median(c)) if np.isfinite(c).any() else float("nan") for c in table.T]
+    speed_error = f"{med[3]:.3f} m/s" if np.isfinite(med[3]) else "- (no target velocity)"
     lines += ["", f"Medians over the instances: J/J* {med[0]:.3g}, effort/J* {med[1]:.3g}, "
-              f"final distance {med[2]:.3f} m, final speed error {med[3]:.3f} m/s; off the "
-              "plan's gripper " + ", ".join(f"{o:.3f} m at {int(100 * f)} %"
-                                            for f, o in zip(FRACTIONS, med[4:])) + "."]
+              f"final distance {med[2]:.3f} m, final speed error {speed_error}; off the "
+              "plan's gripper " + ", ".join(
+                  f"{o:.3f} m at {int(100 * f)} %"
+                  for f, o in zip(FRACTIONS, med[4:4 + len(FRACTIONS)])) + "."]
+    if task.target_state is not None:
+        a, r, q = med[4 + len(FRACTIONS):]
+        lines[-1] += (f" Terminal cost by part of the state: angles {a:.3g}, rates {r:.3g}, "
+                      f"torques {q:.3g}.")
     text = "\n".join(lines) + "\n"
     print(lines[-1])
     if args.out:
