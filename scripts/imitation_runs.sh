@@ -153,6 +153,34 @@ $L --task reach_state --methods mbcs --demos 1000 --pool 1000 --steps 100000 --t
 $PY scripts/evidence/score_models.py --task reach_state --models \
   $D/reach_state/mbcs-p1000L-relabel-1000-s0.pt $D/reach_state/mbcs-p1000LR-1000-s{1,2}.pt \
   --out results/score_reach_state_relabel.md
+# reach_speed on 4000 plans (3000 solved more), relabelled in the run; then 3 modes
+$L --task reach_speed --methods mbcs --demos 4000 --pool 4000 --steps 100000 --tag n4000LR \
+  --gate-relabel --seeds 0
+$L --task reach_speed --methods mbcs --demos 4000 --pool 4000 --steps 100000 --modes 3 \
+  --tag n4000LRm3 --gate-relabel --seeds 0
+$PY scripts/evidence/score_models.py --task reach_speed --models $D/reach_speed/mbcs-n4000LR-4000-s0.pt \
+  --out results/score_reach_speed_n4000LR.md
+# reach_state on 2000 plans (1000 solved more): where its cost goes, the last action exact,
+# the J* its episode polishes to, and the last step's samples weighted (docs/imitation.md#the-last-action-2026-12-21)
+$L --task reach_state --methods mbcs --demos 2000 --pool 2000 --steps 100000 --tag p2000LR \
+  --gate-relabel --seeds 0
+$PY scripts/evidence/terminal_errors.py --model $D/reach_state/mbcs-p2000LR-2000-s0.pt \
+  --out results/terminal_errors_reach_state.md
+$PY scripts/evidence/terminal_errors.py --model $D/reach_state/mbcs-p2000LR-2000-s0.pt \
+  --exact-last-step --out results/terminal_errors_reach_state_exact_last.md
+for suite in train/eval_suite_v3.json train/eval_suite_v2.json; do
+  $PY scripts/evidence/policy_start_polish.py --policy \
+    mbcs@reach_state=$D/reach_state/mbcs-p2000LR-2000-s0.pt --max-ratio 1.5 --suite $suite --store
+done
+$L --task reach_state --methods mbcs --demos 2000 --pool 2000 --steps 100000 --final-weight 100 \
+  --tag p2000LRf100 --gate-relabel --seeds 0 1
+$L --task reach_state --methods mbcs --demos 2000 --pool 2000 --steps 100000 --final-weight 1000 \
+  --tag p2000LRf1000 --gate-relabel --seeds 0
+$PY scripts/evidence/terminal_errors.py --model $D/reach_state/mbcs-p2000LRf100-2000-s0.pt \
+  --out results/terminal_errors_reach_state_f100.md
+$PY scripts/evidence/score_models.py --task reach_state --models \
+  $D/reach_state/mbcs-p2000LR-2000-s0.pt $D/reach_state/mbcs-p2000LRf100-2000-s{0,1}.pt \
+  $D/reach_state/mbcs-p2000LRf1000-2000-s0.pt --out results/score_reach_state_final_weight.md
 $PY scripts/plan_modes.py --record results/models/dagger/reach_point-n1000long.json
 $PY scripts/imitation_observability.py
 $PY scripts/imitation_report.py --runs results/models/dagger results/models/dagger/seed1 \
