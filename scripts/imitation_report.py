@@ -396,6 +396,7 @@ def run_command(task: str, cfg: dict[str, Any]) -> str:
     flags = [f"--task {task}"]
     for key in ("methods", "demos", "sobolev_demos", "seeds", "pool", "init_demos", "rounds",
                 "dart_rounds", "episodes", "beta_decay", "dart_scale", "gain_weight",
+                "final_weight", "modes",
                 "features", "hidden", "steps", "batch_size", "lr", "max_iter", "refuse_factor"):
         if key in cfg and cfg[key] != base.get(key):
             v = cfg[key]
