@@ -423,7 +423,7 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
     The last action alone sets the final torques (the Euler step (3.4): ``tau^{N+1} = tau^N
     + u dt``), which a terminal state cost such as ``reach_state``'s weighs with
     ``w_final dt^2`` per unit of action error, where an earlier action's error is corrected
-    by the actions after it (docs/imitation.md#the-last-action).
+    by the actions after it (docs/imitation.md#the-last-action-2026-12-21).
 
     ``norm_rows``: standardize with the moments of the first ``norm_rows`` samples only (the
     expert plans' states, ahead of DAgger's aggregate), so that large labels far from the
@@ -1043,7 +1043,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--final-weight", type=float_arg(0.0, 1e6, low_open=True),
                         default=None,
                         help="weight of the last step's samples in the action loss "
-                             f"(docs/imitation.md#the-last-action; default {d.final_weight})")
+                             "(docs/imitation.md#the-last-action-2026-12-21; default "
+                             f"{d.final_weight})")
     parser.add_argument("--modes", type=int_arg(1), default=None,
                         help=f"mbcs: k of the k-means on the plans' angle paths (default "
                              f"{d.modes})")
