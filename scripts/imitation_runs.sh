@@ -173,13 +173,16 @@ for suite in train/eval_suite_v3.json train/eval_suite_v2.json; do
     mbcs@reach_state=$D/reach_state/mbcs-p2000LR-2000-s0.pt --max-ratio 1.5 --suite $suite --store
 done
 $L --task reach_state --methods mbcs --demos 2000 --pool 2000 --steps 100000 --final-weight 100 \
-  --tag p2000LRf100 --gate-relabel --seeds 0 1
+  --tag p2000LRf100 --gate-relabel --seeds 0 1 2
+$L --task reach_state --methods mbcs --demos 2000 --pool 2000 --steps 100000 --final-weight 30 \
+  --tag p2000LRf30 --gate-relabel --seeds 0
 $L --task reach_state --methods mbcs --demos 2000 --pool 2000 --steps 100000 --final-weight 1000 \
   --tag p2000LRf1000 --gate-relabel --seeds 0
 $PY scripts/evidence/terminal_errors.py --model $D/reach_state/mbcs-p2000LRf100-2000-s0.pt \
   --out results/terminal_errors_reach_state_f100.md
 $PY scripts/evidence/score_models.py --task reach_state --models \
-  $D/reach_state/mbcs-p2000LR-2000-s0.pt $D/reach_state/mbcs-p2000LRf100-2000-s{0,1}.pt \
+  $D/reach_state/mbcs-p2000LR-2000-s0.pt $D/reach_state/mbcs-p2000LRf30-2000-s0.pt \
+  $D/reach_state/mbcs-p2000LRf100-2000-s{0,1,2}.pt \
   $D/reach_state/mbcs-p2000LRf1000-2000-s0.pt --out results/score_reach_state_final_weight.md
 $PY scripts/plan_modes.py --record results/models/dagger/reach_point-n1000long.json
 $PY scripts/imitation_observability.py
