@@ -25,22 +25,28 @@ FRACTIONS = (0.25, 0.5, 0.75, 0.9, 1.0)
 
 class ExactLastStep:
     """``model`` with its action at the last step ``k = N - 1`` replaced by the one-step
-    optimum of ``reach_state``'s cost: under the Euler step (3.4) the action moves only the
-    next torques, ``tau^{N+1} = tau^N + u dt``, so ``min_u w2 |u|^2 dt + w_final |tau^N +
-    u dt - tau_final|^2`` (the rest of ``x^{N+1}`` does not depend on ``u``) is ``u =
-    -w_final (tau^N - tau_final) / (w2 + w_final dt)`` per joint (the twist term is 0 on
-    this task)."""
+    optimum of the task's cost: the last action enters ``J`` only through its effort and the
+    terminal cost of the next state, ``min_u w2 |u|^2 dt + w_final q_final(f(x^N, u))``,
+    solved by one Newton step from the model's action with the project's own step Jacobian
+    (3.4) and cost derivatives (exact where ``q_final`` is quadratic in the state and the step
+    linear in ``u``, as for ``reach_state``: the action moves only the next torques)."""
 
-    def __init__(self, model, task, n_steps: int, dt: float) -> None:
-        self.model, self.task, self.n_steps, self.dt = model, task, n_steps, dt
+    def __init__(self, model, task, params) -> None:
+        self.model, self.task, self.params = model, task, params
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        from arm_env.dynamics import step, step_jacobians
+
         action, state = self.model.predict(obs, state=state, episode_start=episode_start,
                                            deterministic=deterministic)
-        if round(float(obs[9]) * self.n_steps) == self.n_steps - 1:
-            tau_err = np.asarray(obs[6:9]) - np.asarray(self.task.target_state)[6:9]
-            action = -self.task.w_final * tau_err / (self.task.w2 + self.task.w_final * self.dt)
-        return action, state
+        p = self.params
+        if round(float(obs[9]) * p.n_steps) != p.n_steps - 1:
+            return action, state
+        x, u = np.asarray(obs[:9], dtype=np.float64), np.asarray(action, dtype=np.float64)
+        _, g_x, h_xx = self.task.terminal_derivatives(p, step(p, x, u))
+        _, g_u, h_uu = self.task.effort_derivatives(u, scale=p.dt)
+        f_u = step_jacobians(p, x)[1]
+        return u - np.linalg.solve(h_uu + f_u.T @ h_xx @ f_u, g_u + f_u.T @ g_x), state
 
 
 def main() -> int:
@@ -57,8 +63,9 @@ def main() -> int:
     ap.add_argument("--task", default=None, choices=TASK_NAMES,
                     help="default: the task the model was trained on (its file's meta)")
     ap.add_argument("--exact-last-step", action="store_true",
-                    help="reach_state: replace the model's last action by the one-step "
-                         "optimum (a probe of how much of J the last action costs)")
+                    help="replace the model's last action by the one-step optimum (a "
+                         "probe of how much of J the last action costs; reach_state's "
+                         "terminal cost weighs the torques it sets)")
     ap.add_argument("--out", default=None, help="also write the table here (markdown)")
     args = ap.parse_args()
 
@@ -70,8 +77,6 @@ def main() -> int:
         args.task = trained
     elif trained in TASK_NAMES and trained != args.task:
         ap.error(f"{args.model} was trained on {trained!r}, not {args.task!r}")
-    if args.exact_last_step and args.task != "reach_state":
-        ap.error("--exact-last-step is for reach_state (its terminal cost weighs the torques)")
     suite, episodes, _, params = dagger.task_suite(args.task)
     env_cfg = suite["env"]
     head = ["instance", "J*", "J", "effort", "running", "terminal", "final distance [m]",
@@ -88,7 +93,7 @@ def main() -> int:
     for ep in episodes:
         task = Task.from_dict(ep["task"], params)
         if args.exact_last_step:
-            policy = ExactLastStep(model, task, params.n_steps, params.dt)
+            policy = ExactLastStep(model, task, params)
         env = make_env(task=task, observation="goal", dt=env_cfg["dt"],
                        horizon=env_cfg["horizon"], action_bound=NOMINAL_BOUND)
         try:
@@ -137,7 +142,7 @@ def main() -> int:
               "plan's gripper " + ", ".join(
                   f"{o:.3f} m at {int(100 * f)} %"
                   for f, o in zip(FRACTIONS, med[4:4 + len(FRACTIONS)])) + "."]
-    if task.target_state is not None:
+    if args.task == "reach_state":
         a, r, q = med[4 + len(FRACTIONS):]
         lines[-1] += (f" Terminal cost by part of the state: angles {a:.3g}, rates {r:.3g}, "
                       f"torques {q:.3g}.")
