@@ -138,7 +138,8 @@ def _gains_and_value(k, Qx, Qu, Qxx, Quu, Qux, Qreg, rhs, sol, K, d, v, S, mu, r
 
 
 @njit(nogil=True)
-def _backward_arm(X, U, run_spec, term_spec, kc, dt, gn, second_order, mu, reg_state, K, d):
+def _backward_arm(X, U, run_spec, term_spec, kc, dt, gn, second_order, mu, reg_state, K, d,
+                  quu_out):
     """The solver's backward pass for the arm (3.4), fused with the expansion of §4.
 
     At each step ``k = N .. 1`` it builds, in registers, the exact ``f_x = I + dt E``
@@ -148,7 +149,8 @@ def _backward_arm(X, U, run_spec, term_spec, kc, dt, gn, second_order, mu, reg_s
     (``f_ux = f_uu = 0`` here: ``u`` enters the step linearly and alone). The products with
     ``f_x, f_u`` use their structure (a third of the dense flops); the recursion is
     the generic one's (``tests/reference_ilqr.py``). Returns ``(fail, dv1, dv2)``;
-    ``fail = -1`` on success.
+    ``fail = -1`` on success. ``quu_out (N, 3, 3)`` receives each step's unregularized
+    ``Q_uu``.
     """
     n_steps = U.shape[0]
     nx, nu = 9, 3
@@ -223,6 +225,9 @@ def _backward_arm(X, U, run_spec, term_spec, kc, dt, gn, second_order, mu, reg_s
             for j in range(nx):
                 Qux[i, j] = dt * SA[6 + i, j]
         for i in range(nu):
+            for j in range(nu):
+                quu_out[k, i, j] = Quu[i, j]
+        for i in range(nu):
             for j in range(nx):
                 rhs[i, j] = Qux[i, j]
             if reg_state:  # + mu f_u' f_x = mu dt [0 0 I]
@@ -241,13 +246,17 @@ def _backward_arm(X, U, run_spec, term_spec, kc, dt, gn, second_order, mu, reg_s
 
 
 def backward_pass_arm(X, U, run_spec, term_spec, params, gauss_newton=False,
-                      second_order=True, mu=1e-8, reg_state=False, compiled=True):
+                      second_order=True, mu=1e-8, reg_state=False, compiled=True,
+                      quu_out=None):
     """The solver's backward pass of one problem along ``X (N+1, 9)``, ``U (N, 3)``.
 
     The cost is given by its cost vectors (``Task.running_spec`` with the effort weight,
     ``Task.terminal_spec``, shape ``(SPEC_SIZE,)``); ``second_order`` adds DDP's term.
     Returns ``K (N,3,9)``, ``d (N,3)``, ``fail`` (``-1``, or the step whose ``Q_uu`` was not
-    positive definite), ``dv1``, ``dv2`` (``K``, ``d`` zero before a failed step). Compiled
+    positive definite), ``dv1``, ``dv2`` (``K``, ``d`` zero before a failed step).
+    ``quu_out``: an ``(N, 3, 3)`` float64 array that receives each step's ``Q_uu`` (without
+    ``mu``): the Hessian of the cost-to-go in that step's control when the later controls
+    follow the feedback law (:func:`action_hessians`). Compiled
     with numba (then it releases the GIL); the same code in the interpreter without it or
     with ``compiled=False`` (slow).
     """
@@ -258,9 +267,34 @@ def backward_pass_arm(X, U, run_spec, term_spec, params, gauss_newton=False,
     term_spec = as_float_array(term_spec, (SPEC_SIZE,), "term_spec")
     K = np.zeros((n, 3, 9))
     d = np.zeros((n, 3))
+    if quu_out is None:
+        quu_out = np.empty((n, 3, 3))
+    elif quu_out.shape != (n, 3, 3) or quu_out.dtype != np.float64 \
+            or not quu_out.flags.c_contiguous:
+        raise ValueError(f"quu_out must be a C-contiguous float64 array of shape ({n}, 3, 3)")
     backward = _backward_arm if compiled else uncompiled(_backward_arm)
     with np.errstate(all="ignore"):  # uncompiled: numpy scalars warn where numba does not
         fail, dv1, dv2 = backward(X, U, run_spec, term_spec, params.constants, float(params.dt),
                                   bool(gauss_newton), bool(second_order), float(mu),
-                                  bool(reg_state), K, d)
+                                  bool(reg_state), K, d, quu_out)
     return K, d, int(fail), float(dv1), float(dv2)
+
+
+def action_hessians(X, U, task, params) -> np.ndarray:
+    """``Q_uu`` of every step along a plan ``X (N+1, 9)``, ``U (N, 3)`` of ``task``:
+    ``r_uu I + dt^2 S^{k+1}_{tau tau}`` (the recursion above, DDP's term included, no
+    regularization), ``(N, 3, 3)``, symmetric.
+
+    At a converged plan ``Q_u = 0``, so ``dU^T Q_uu dU / 2`` is, to second order, what an
+    error ``dU`` in the control of step ``k`` costs when the later controls follow the
+    plan's feedback law (4.8): the weight of each step's action error in a cost-aware
+    imitation loss (docs/imitation.md).
+    """
+    n = int(params.n_steps)
+    quu = np.empty((n, 3, 3))
+    _, _, fail, _, _ = backward_pass_arm(X, U, task.running_spec, task.terminal_spec,
+                                         params, quu_out=quu)
+    if fail >= 0:
+        raise ValueError(f"Q_uu is not positive definite at step {fail} of the plan: "
+                         "not a local minimum")
+    return 0.5 * (quu + quu.transpose(0, 2, 1))

@@ -4,6 +4,7 @@ quick run end to end and the saved models through the leaderboard's loader."""
 from __future__ import annotations
 
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -280,8 +281,6 @@ def test_gate_relabel_fits_the_gate_to_the_policys_own_best_mode(tmp_path) -> No
     assert costs.shape == (4, 2) and np.all(np.isfinite(costs)) and np.all(costs > 0)
     first = dagger.first_observations(plans, params.n_steps)
     np.testing.assert_array_equal(policy.gate.modes(first), costs.argmin(1))
-    from types import SimpleNamespace
-
     with pytest.raises(ValueError, match="mode-gated"):
         dagger.forced_mode_costs(SimpleNamespace(gate=None), [], suite["env"])
 
@@ -310,3 +309,128 @@ def test_final_weight_fits_the_last_steps_labels_closer() -> None:
         dagger.ImitationConfig(final_weight=0.0).validate()
     with pytest.raises(ValueError, match="final_weight"):
         dagger.ImitationConfig(final_weight=float("nan")).validate()
+
+
+def test_final_steps_extends_the_weight_to_the_last_steps() -> None:
+    """``final_steps = M`` weighs the samples of the last ``M`` steps: with noise labels on
+    the last ten steps, ``final_steps = 10`` fits those closer than ``final_steps = 1``
+    (which weighs the last step alone), and the setting is recorded and checked."""
+    rng = np.random.default_rng(1)
+    n_steps = 100
+    obs = rng.normal(size=(600, 17)).astype(np.float32)
+    obs[:, 9] = rng.integers(0, n_steps - 10, size=600) / n_steps
+    obs[:100, 9] = rng.integers(n_steps - 10, n_steps - 1, size=100) / n_steps  # 90..98
+    act = rng.normal(size=(600, 3)).astype(np.float32)
+    late = slice(0, 100)
+    errors = {}
+    for m in (1, 10):
+        cfg = dagger.ImitationConfig(hidden=(64, 64), steps=1500, batch_size=128,
+                                     final_weight=1000.0, final_steps=m).validate()
+        policy = dagger.fit(obs, act, cfg, seed=0, bound=1e3, meta={"dt": 1e-2})
+        pred, _ = policy.predict(obs)
+        errors[m] = float(np.mean((pred[late] - act[late]) ** 2))
+        assert policy.meta["final_steps"] == m
+    assert errors[10] < 0.5 * errors[1]
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="final_steps"):
+            dagger.ImitationConfig(final_steps=bad).validate()
+
+
+def test_time_to_go_features_are_saved_and_reloaded(tmp_path) -> None:
+    """``features="time_to_go"``: the network reads ``1 / t`` and ``log t / log N`` of the
+    steps left beside the observation (here behind a mode one-hot, 20 inputs); the saved
+    file reloads to the same actions, and a spec without a valid horizon is refused."""
+    from arm_env.train.bc import BCPolicy
+    from arm_env.train.features import check_features, time_to_go_features
+
+    torch = pytest.importorskip("torch")
+    phase = torch.tensor([[0.0], [0.5], [0.99]])
+    obs = torch.zeros((3, 17))
+    obs[:, 9:10] = phase
+    f = time_to_go_features(obs, 100).numpy()
+    np.testing.assert_allclose(f[:, 0], [0.01, 0.02, 1.0], rtol=1e-5)
+    np.testing.assert_allclose(f[:, 1], [1.0, np.log(50) / np.log(100), 0.0], atol=1e-6)
+    rng = np.random.default_rng(2)
+    x = rng.normal(size=(300, 20)).astype(np.float32)
+    x[:, 9] = rng.integers(0, 100, size=300) / 100
+    act = rng.normal(size=(300, 3)).astype(np.float32)
+    cfg = dagger.ImitationConfig(hidden=(16,), steps=50, batch_size=64,
+                                 features="time_to_go").validate()
+    policy = dagger.fit(x, act, cfg, seed=0, bound=1e3, meta={"dt": 1e-2})
+    assert policy.meta["features"] == {"kind": "time_to_go", "n_steps": 100}
+    path = tmp_path / "m.pt"
+    policy.save(path)
+    again = BCPolicy.load(path)
+    np.testing.assert_array_equal(again.predict(x)[0], policy.predict(x)[0])
+    for spec in ({"kind": "time_to_go"}, {"kind": "time_to_go", "n_steps": 0},
+                 {"kind": "time_to_go", "n_steps": 1.5}, {"kind": "other"}):
+        with pytest.raises(ValueError, match="features"):
+            check_features(spec)
+    with pytest.raises(ValueError, match="features"):
+        dagger.ImitationConfig(features="time").validate()
+
+
+class _PlanReplay:
+    """A stand-in for a mode-gated learner that replays its plans' controls (with an
+    optional offset from step ``kick`` on); the gate puts every episode in mode 1 of 2."""
+
+    def __init__(self, plans, kick: int = 10**9, offset: float = 0.0) -> None:
+        from arm_env.train.modes import ModeGate
+
+        self.plans, self.kick, self.offset, self.k = plans, kick, offset, 0
+        self.gate = SimpleNamespace(n_modes=2,
+                                    one_hot=lambda m: ModeGate.one_hot(self.gate, m))
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        k = int(round(float(obs[0, 9]) * PARAMS.n_steps))
+        u = np.stack([p.controls[k] for p in self.plans])
+        u = u + (self.offset if k >= self.kick else 0.0)
+        return u.astype(np.float32), np.ones(len(obs), dtype=np.int64)
+
+
+def test_late_labels_are_the_plans_on_the_plan_and_correct_the_learner_off_it(plan) -> None:
+    """``late_labels``: a learner on the expert's plan gets the plan's own controls as labels
+    from the start step on (the principle of optimality), with the plan's state in the
+    observation and the one-hot of the mode that drove; a learner pushed off the plan (its
+    actions offset by +20 from step 60 on) gets labels that push the other way, within the
+    bound."""
+    n = PARAMS.n_steps
+    obs, act, gains, info = dagger.late_labels(_PlanReplay([plan]), [plan], PARAMS, 150.0, 90)
+    assert info["late_labels"] == len(obs) == 10 and info["late_unlabelled"] == 0
+    np.testing.assert_allclose(act, plan.controls[90:], rtol=1e-4, atol=1e-3)
+    np.testing.assert_allclose(obs[:, :9], plan.states[90:n], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(obs[:, 9], np.arange(90, n) / n)
+    np.testing.assert_array_equal(obs[:, -2:], np.tile([0.0, 1.0], (10, 1)))
+    assert gains.shape == (10, 3, 9) and np.all(np.isfinite(gains))
+    pushed = _PlanReplay([plan], kick=60, offset=20.0)
+    obs, act, gains, info = dagger.late_labels(pushed, [plan], PARAMS, 150.0, 80)
+    assert info["late_labels"] == 20
+    assert np.abs(act[0] - (plan.controls[80] + 20.0)).max() > 1.0
+    assert np.mean(act[:5] - plan.controls[80:85]) < 0  # against the push, not along it
+    assert np.all(np.abs(act) <= 150.0)
+    with pytest.raises(ValueError, match="start"):
+        dagger.late_labels(pushed, [plan], PARAMS, 150.0, n)
+    with pytest.raises(ValueError, match="late_from"):
+        dagger.ImitationConfig(late_from=1.0).validate()
+    with pytest.raises(ValueError, match="late_labels"):
+        dagger.ImitationConfig(late_labels=-1).validate()
+
+
+def test_quick_run_with_late_labels_records_the_refitted_model(tmp_path) -> None:
+    """``--late-labels``: the run records ``mbcs-late`` beside ``mbcs``, with its labels
+    counted, its data grown by them, and the model loadable and acting."""
+    from arm_env.train.bc import BCPolicy
+
+    out = tmp_path / "dagger"
+    rc = dagger.main(["--quick", "--no-progress", "--methods", "mbcs", "--late-labels", "2",
+                      "--late-from", "0.9", "--out", str(out), "--cache",
+                      str(tmp_path / "plans")])
+    assert rc == 0
+    recs = json.loads((out / "reach_point.json").read_text())["records"]
+    assert [r["method"] for r in recs] == ["mbcs", "mbcs-late"] * 2
+    for base, late in zip(recs[::2], recs[1::2]):
+        assert late["expert_labels"] == 2 * 10 - late["late_unlabelled"] > 0
+        assert late["transitions"] == base["transitions"] + late["expert_labels"]
+    policy = BCPolicy.load(out / "reach_point" / "mbcs-late-4-s0.pt")
+    act, state = policy.predict(np.zeros(17, dtype=np.float32))
+    assert act.shape == (3,) and np.all(np.isfinite(act)) and state is not None

@@ -437,3 +437,36 @@ def test_stacked_task_is_refused_on_the_numpy_path_too() -> None:
         terminal=GripperPointError(np.array([[1.6, 1.2], [1.0, 2.0]])))
     with pytest.raises(ValueError, match="stacked"):
         solve(task, SHORT, config=ILQRConfig(backend="numpy"))
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+def test_action_hessians_are_the_closed_loop_curvature_of_one_control() -> None:
+    """``action_hessians``: ``Q_uu`` of step ``k`` is the second derivative of ``J`` in the
+    control of step ``k`` when the later controls follow the pass's feedback law (central
+    differences through the solver's own forward pass); at the last step of ``reach_state``
+    it is ``(2 w2 dt + 2 w_final dt^2) I``, the effort's and the final torques' curvature."""
+    from arm_env.baselines.forward import forward_pass_arm
+    from arm_env.baselines.riccati import action_hessians, backward_pass_arm
+
+    task = sample_task("reach_state", np.random.default_rng(3), params=SHORT)
+    sol = solve(task, SHORT)
+    X, U = sol.states, sol.controls
+    quu = action_hessians(X, U, task, SHORT)
+    assert quu.shape == (SHORT.n_steps, 3, 3)
+    np.testing.assert_array_equal(quu, quu.transpose(0, 2, 1))
+    assert np.linalg.eigvalsh(quu).min() > 0
+    dt = SHORT.dt
+    np.testing.assert_allclose(quu[-1], (2 * task.w2 * dt + 2 * task.w_final * dt ** 2)
+                               * np.eye(3), rtol=1e-9)
+    rs, ts = task.running_spec, task.terminal_spec
+    K = backward_pass_arm(X, U, rs, ts, SHORT)[0]
+    eps = 1e-2
+    for k in (SHORT.n_steps // 2, SHORT.n_steps - 2):
+        for i in range(3):
+            costs = []
+            for s in (1.0, -1.0, 0.0):
+                d = np.zeros_like(U)
+                d[k, i] = s * eps
+                costs.append(forward_pass_arm(X[0], X, U, K, d, 1.0, rs, ts, SHORT)[3])
+            fd = (costs[0] + costs[1] - 2 * costs[2]) / eps ** 2
+            assert fd == pytest.approx(quu[k, i, i], rel=1e-3)

@@ -404,8 +404,8 @@ class BCPolicy:
         try:
             net.load_state_dict(state)
         except RuntimeError as exc:
-            raise bad(f"weights do not fit an MLP {obs_dim} -> {hidden} -> {act_dim}"
-                      f"{' with kinematic features' if features else ''}: "
+            kind = f" with {features['kind']} features" if features else ""
+            raise bad(f"weights do not fit an MLP {obs_dim} -> {hidden} -> {act_dim}{kind}: "
                       f"{str(exc).splitlines()[0]}") from None
         gate = None
         if "gate_n_modes" in payload:

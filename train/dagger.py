@@ -104,9 +104,15 @@ class ImitationConfig:
             for ``bcs``, ``dart``, ``dagger`` and ``mbcs``.
         modes: ``mbcs``: k of the k-means that labels the plans' modes (at most the number
             of plans).
-        features: ``"none"`` (the MLP reads the standardized observation) or
-            ``"kinematic"`` (also the gripper, its velocity and their errors to the goal:
-            :mod:`arm_env.train.features`).
+        late_labels: ``mbcs``: after the fit (and the gate's relabelling), run the learner on
+            this many of its training instances, label its states from phase ``late_from``
+            on with the expert's re-solve (:func:`late_labels`), refit on the plans and these
+            labels and record that model as ``mbcs-late`` (0: off).
+        late_from: the phase ``k / N`` from which :func:`late_labels` labels.
+        features: ``"none"`` (the MLP reads the standardized observation),
+            ``"kinematic"`` (also the gripper, its velocity and their errors to the goal) or
+            ``"time_to_go"`` (also ``1 / t`` and ``log t / log N`` of the steps left ``t``):
+            :mod:`arm_env.train.features`.
         refuse_factor: the labeller refuses states whose remaining optimal cost exceeds this
             many times ``J*`` (the episode's labelling stops there).
         expert_norm: DAgger/DART standardize with the initial plans' moments (:func:`fit`'s
@@ -149,6 +155,9 @@ class ImitationConfig:
     max_iter: int = 50
     gain_weight: float = 1.0
     final_weight: float = 1.0
+    final_steps: int = 1
+    late_labels: int = 0
+    late_from: float = 0.8
     modes: int = 8
     features: str = "none"
     refuse_factor: float = 100.0
@@ -221,6 +230,9 @@ class ImitationConfig:
         number("dart_scale", 0.0, 1e6)
         number("gain_weight", 0.0, 1e6)
         number("final_weight", 0.0, 1e6, lo_open=True)
+        integer("final_steps", self.final_steps, 1, 100_000)
+        integer("late_labels", self.late_labels, 0, 10_000_000)
+        number("late_from", 0.0, 0.99)
         number("refuse_factor", 1.0, 1e12, lo_open=True)
         if not isinstance(self.tag, str) or not all(c.isalnum() or c in "_." for c in
                                                     self.tag):
@@ -418,8 +430,9 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
     must change off it, and its closed loop diverges from the very states it was trained on
     (docs/imitation.md).
 
-    ``cfg.final_weight``: the weight of the samples of the last step ``k = N - 1`` (read
-    from the observation's phase ``k / N``) in the action term, the batch's weighted mean.
+    ``cfg.final_weight``: the weight of the samples of the last ``cfg.final_steps`` steps
+    ``k >= N - final_steps`` (read from the observation's phase ``k / N``; default the last
+    step alone) in the action term, the batch's weighted mean.
     The last action alone sets the final torques (the Euler step (3.4): ``tau^{N+1} = tau^N
     + u dt``), which a terminal state cost such as ``reach_state``'s weighs with
     ``w_final dt^2`` per unit of action error, where an earlier action's error is corrected
@@ -443,10 +456,13 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
     z_obs = torch.from_numpy((obs - o_mean) / o_std)
     z_act = torch.from_numpy((act - a_mean) / a_std)
     features = None
+    n_steps = round(1.0 / float(meta["dt"]))  # the RL-ready horizon of 1 s
     if cfg.features == "kinematic":
         from arm_env.params import ArmParams
 
         features = {"kind": "kinematic", "lengths": list(ArmParams(dt=meta["dt"]).lengths)}
+    elif cfg.features == "time_to_go":
+        features = {"kind": "time_to_go", "n_steps": n_steps}
     net = feature_net(features, build_mlp, obs.shape[1], act.shape[1], cfg.hidden, o_mean,
                       o_std, obs[:norm_rows])
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
@@ -463,8 +479,7 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
         g_scale_t = torch.from_numpy(g_scale.astype(np.float32))
     weight = None
     if cfg.final_weight != 1.0:
-        n_steps = round(1.0 / float(meta["dt"]))  # the RL-ready horizon of 1 s
-        last = np.rint(obs[:, 9] * n_steps) == n_steps - 1
+        last = np.rint(obs[:, 9] * n_steps) >= n_steps - cfg.final_steps
         weight = torch.from_numpy(np.where(last, cfg.final_weight, 1.0).astype(np.float32))
 
     def action_loss(idx: Any) -> Any:
@@ -491,7 +506,7 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
     net.eval()
     env_kwargs = {"observation": "goal", "dt": float(meta["dt"]), "horizon": 1.0}
     meta = {**meta, "hidden": list(cfg.hidden), "transitions": int(n), "features": features,
-            "final_weight": float(cfg.final_weight),
+            "final_weight": float(cfg.final_weight), "final_steps": int(cfg.final_steps),
             "final_train_loss": float(loss.item())}
     return BCPolicy(net, o_mean, o_std, a_mean, a_std, np.full(3, -bound),
                     np.full(3, bound), env_kwargs, meta)
@@ -647,6 +662,75 @@ def forced_mode_costs(policy: Any, tasks: Sequence[Any], env_cfg: dict[str, Any]
     return costs
 
 
+def late_labels(policy: Any, plans: Sequence[Plan], params: Any, bound: float,
+                start: int, progress: bool = False
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+    """DAgger's labels where the learner loses the optimum: the end of the horizon
+    (docs/imitation.md#the-end-of-the-horizon-2026-12-21).
+
+    The mode-gated ``policy`` drives one episode on each plan's instance (its own gate,
+    nominal, all episodes in one batch; an episode stops where the arm diverges), and each
+    of its states from step ``start`` on is labelled with the first control (clipped to
+    ``+-bound``) and gain of the optimal plan of the remaining horizon from there
+    (:func:`~arm_env.train.labeller.best_rest_plan` from the learner's own remaining actions
+    and from the previous label's plan, shifted; the first from the expert's plan). The
+    labelled observations carry the one-hot of the mode that drove them, so the labels
+    correct the policy that made the error. Returns the observations (with the one-hot),
+    labels, gains and ``{"late_labels", "late_unlabelled", "late_label_s"}``.
+    """
+    from tqdm.auto import tqdm
+
+    from arm_env.dynamics import step
+    from arm_env.kernels import DIVERGENCE_LIMIT
+    from arm_env.train.labeller import best_rest_plan
+
+    t0 = time.perf_counter()
+    n = params.n_steps
+    if not 0 <= start < n:
+        raise ValueError(f"start must be a step in [0, {n}), got {start}")
+    goals = np.stack([p.task.goal() for p in plans])
+    x = np.stack([np.asarray(p.task.x_start, dtype=np.float64) for p in plans])
+    states = np.full((len(plans), n + 1, 9), np.nan)
+    actions = np.zeros((len(plans), n, 3))
+    alive = np.ones(len(plans), dtype=bool)
+    modes = None
+    for k in range(n):
+        states[alive, k] = x[alive]
+        obs = np.concatenate([x, np.full((len(x), 1), k / n), goals], axis=1)
+        safe = np.where(alive[:, None], obs, 0.0)
+        u, modes = policy.predict(safe.astype(np.float32), state=modes,
+                                  episode_start=np.array([k == 0]))
+        actions[:, k] = np.clip(u, -bound, bound)
+        x = np.where(alive[:, None], step(params, x, actions[:, k]), x)
+        alive &= np.all(np.isfinite(x), axis=1) & np.all(np.abs(x) <= DIVERGENCE_LIMIT, axis=1)
+    states[alive, n] = x[alive]
+    rows, row_modes, labels, gains = [], [], [], []
+    missing = 0
+    for i in tqdm(range(len(plans)), desc="late labels", unit="episode",
+                  disable=not progress, dynamic_ncols=True):
+        prev, prev_k = plans[i].controls, 0
+        for k in range(start, n):
+            if not np.all(np.isfinite(states[i, k])):
+                break
+            sol = best_rest_plan(plans[i].task, params, states[i, k], k,
+                                 [actions[i, k:], prev[k - prev_k:]])
+            if sol is None or not np.all(np.isfinite(sol.controls[0])):
+                missing += 1
+                continue
+            prev, prev_k = sol.controls, k
+            rows.append(observation(states[i, k], k, n, goals[i]))
+            row_modes.append(int(modes[i]))
+            labels.append(np.clip(sol.controls[0], -bound, bound))
+            gains.append(sol.gains[0])
+    obs_rows = np.asarray(rows).reshape(-1, 17)
+    onehot = policy.gate.one_hot(np.asarray(row_modes, dtype=np.int64)) if rows else \
+        np.zeros((0, policy.gate.n_modes))
+    return (np.concatenate([obs_rows, onehot], axis=1), np.asarray(labels).reshape(-1, 3),
+            np.asarray(gains).reshape(-1, 3, 9),
+            {"late_labels": len(rows), "late_unlabelled": missing,
+             "late_label_s": time.perf_counter() - t0})
+
+
 def relabel_gate(policy: Any, plans: Sequence[Plan], params: Any, env_cfg: dict[str, Any],
                  seed: int, hidden: Sequence[int], progress: bool = False
                  ) -> tuple[Any, dict[str, Any]]:
@@ -684,6 +768,53 @@ def task_suite(task: str) -> tuple[dict[str, Any], list[dict[str, Any]], dict[st
 
     suite, episodes = suite_instances(ImitationConfig(task=task))
     return suite, episodes, references_for(suite, episodes), suite_params(suite)
+
+
+def model_task(policy: Any, task: str | None, path: str) -> str:
+    """The task a probe of a saved model runs: ``task``, or the one the model was trained
+    on (its meta) when ``task`` is None; ``ValueError`` naming ``path`` when neither names
+    one or they differ."""
+    from arm_env.tasks import TASK_NAMES
+
+    trained = policy.meta.get("task")
+    if task is None:
+        if trained not in TASK_NAMES:
+            raise ValueError(f"{path} names no task it was trained on: give --task")
+        return str(trained)
+    if trained in TASK_NAMES and trained != task:
+        raise ValueError(f"{path} was trained on {trained!r}, not {task!r}")
+    return task
+
+
+def probe_setup(path: str, task: str | None) -> tuple[Any, str, dict[str, Any],
+                                                     list[dict[str, Any]], Any]:
+    """What a probe of the saved model at ``path`` runs on: the model
+    (:class:`~arm_env.train.bc.BCPolicy`), its task (:func:`model_task`), the current suite,
+    its episodes of the task and its :class:`~arm_env.params.ArmParams`."""
+    from arm_env.train.bc import BCPolicy
+
+    policy = BCPolicy.load(path)
+    task = model_task(policy, task, path)
+    suite, episodes, _, params = task_suite(task)
+    return policy, task, suite, episodes, params
+
+
+def suite_episode(policy: Any, task: Any, episode: dict[str, Any], env_cfg: dict[str, Any]
+                  ) -> Any:
+    """One recorded nominal episode of ``policy`` on a suite instance (goal observation,
+    actions clipped to the RL-ready bound): :func:`arm_env.rollout.rollout_episode`'s
+    :class:`~arm_env.rollout.Episode`, as the probes in ``scripts/evidence`` replay them."""
+    from arm_env.rollout import rollout_episode
+    from arm_env.train.common import make_env
+    from arm_env.train.policies import NOMINAL_BOUND
+
+    env = make_env(task=task, observation="goal", dt=env_cfg["dt"],
+                   horizon=env_cfg["horizon"], action_bound=NOMINAL_BOUND)
+    try:
+        return rollout_episode(env, policy, seed=episode["seed"], record=True,
+                               transform=lambda a: np.clip(a, -NOMINAL_BOUND, NOMINAL_BOUND))
+    finally:
+        env.close()
 
 
 def load_gated(path: str | Path) -> Any:
@@ -806,7 +937,35 @@ class _Run:
                     train_wall_s=time.perf_counter() - t0,
                     plan_solve_s=float(sum(p.wall_s for p in plans)), **relabel)
         self._mfits[key] = (policy, (x, act, gains), centres)
+        if cfg.late_labels:
+            self._late(seed, n, plans, policy, (x, act, gains), m)
         return self._mfits[key]
+
+    def _late(self, seed: int, n: int, plans: Sequence[Plan], policy: Any,
+              data: tuple[np.ndarray, ...], m: int) -> None:
+        """``mbcs-late``: the mode-gated learner refitted on its plans and on the expert's
+        labels of its own late states on ``late_labels`` of them (:func:`late_labels`)."""
+        cfg = self.cfg
+        t0 = time.perf_counter()
+        start = min(round(cfg.late_from * self.params.n_steps), self.params.n_steps - 1)
+        lobs, lact, lgain, late = late_labels(policy, plans[:cfg.late_labels], self.params,
+                                              self.bound, start, cfg.progress)
+        x, act, gains = (np.concatenate([a, b]) for a, b in zip(data, (lobs, lact, lgain)))
+        late_policy = fit(x, act, cfg, seed, self.bound,
+                          self.meta("mbcs-late", seed, demos=n, gain_weight=cfg.gain_weight,
+                                    modes=m, late_from=cfg.late_from), gains=gains,
+                          norm_rows=len(data[0]))
+        late_policy.gate = policy.gate
+        relabel: dict[str, Any] = {}
+        if cfg.gate_relabel and m > 1:
+            late_policy.gate, relabel = relabel_gate(late_policy, plans, self.params,
+                                                     self.suite["env"], seed, cfg.hidden,
+                                                     cfg.progress)
+        self.record("mbcs-late", seed, late_policy, f"mbcs-late-{n}", demos=n,
+                    expert_plans=n, expert_labels=late["late_labels"], transitions=len(x),
+                    modes=m, late_from=cfg.late_from, late_episodes=len(plans[:cfg.late_labels]),
+                    late_unlabelled=late["late_unlabelled"], late_label_s=late["late_label_s"],
+                    train_wall_s=time.perf_counter() - t0, **relabel)
 
     def mbcs(self, seed: int) -> None:
         """BC + Sobolev given the plan's mode, with the gate that picks it
@@ -1042,15 +1201,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                              f"{d.gain_weight})")
     parser.add_argument("--final-weight", type=float_arg(0.0, 1e6, low_open=True),
                         default=None,
-                        help="weight of the last step's samples in the action loss "
+                        help="weight of the last steps' samples in the action loss "
                              "(docs/imitation.md#the-last-action-2026-12-21; default "
                              f"{d.final_weight})")
+    parser.add_argument("--final-steps", type=int_arg(1), default=None,
+                        help="how many of the last steps --final-weight weighs (default "
+                             f"{d.final_steps})")
+    parser.add_argument("--late-labels", type=int_arg(0), default=None, metavar="N",
+                        help="mbcs: also label the learner's own late states on N training "
+                             "instances with the expert's re-solve and refit ('mbcs-late'; "
+                             "docs/imitation.md#the-end-of-the-horizon-2026-12-21; default "
+                             f"{d.late_labels})")
+    parser.add_argument("--late-from", type=float_arg(0.0, 0.99), default=None,
+                        metavar="PHASE", help="the phase k/N from which --late-labels labels "
+                                              f"(default {d.late_from})")
     parser.add_argument("--modes", type=int_arg(1), default=None,
                         help=f"mbcs: k of the k-means on the plans' angle paths (default "
                              f"{d.modes})")
-    parser.add_argument("--features", choices=("none", "kinematic"), default=None,
-                        help="MLP inputs: the observation, or also task-space features "
-                             f"(docs/imitation.md#features; default {d.features})")
+    parser.add_argument("--features", choices=("none", "kinematic", "time_to_go"),
+                        default=None,
+                        help="MLP inputs: the observation, or also task-space features, or "
+                             "functions of the steps left (docs/imitation.md#features; "
+                             f"default {d.features})")
     parser.add_argument("--refuse-factor", type=float_arg(1.0, 1e12, low_open=True),
                         default=None, help=f"refuse states whose remaining optimal cost "
                                            f"exceeds this times J* (default {d.refuse_factor})")
@@ -1085,7 +1257,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 _FIELDS = ("methods", "demos", "sobolev_demos", "pool", "seeds", "init_demos", "rounds",
            "dart_rounds", "episodes", "beta_decay", "dart_scale", "gain_weight",
-           "final_weight", "modes",
+           "final_weight", "final_steps", "late_labels", "late_from", "modes",
            "features", "hidden", "steps", "batch_size", "lr", "max_iter", "refuse_factor",
            "expert_norm", "grow_steps", "gate_relabel", "tag", "eval_episodes", "out",
            "cache", "backend", "workers", "address")

@@ -18,6 +18,13 @@ that the same saved model still takes the plain observation:
 17 features, standardized with moments of the training data (buffers of the module, saved
 with the weights), appended to the standardized observation. Everything is differentiable, so
 the Sobolev term on the expert's gains (:func:`arm_env.train.dagger.fit`) passes through.
+
+:class:`TimeToGo` (kind ``"time_to_go"``) appends instead two functions of the steps left,
+``t = N - k = N (1 - phase)``: ``1 / t`` and ``log t / log N``. A finite-horizon optimal
+feedback law stiffens as the horizon closes (the expert's gains grow about 160-fold over
+the last tenth of ``reach_speed``'s plans, docs/imitation.md#the-end-of-the-horizon-2026-12-21),
+which an MLP that sees only the phase ``k / N`` must build from a linear input; it reads the
+phase alone, so it works behind the mode-gated learner's one-hot too.
 """
 
 from __future__ import annotations
@@ -27,20 +34,29 @@ from typing import Any
 
 import numpy as np
 
-FEATURE_KINDS = ("none", "kinematic")
+FEATURE_KINDS = ("none", "kinematic", "time_to_go")
 N_FEATURES = 17
+N_TIME_FEATURES = 2
 N_TARGET_STATE_FEATURES = N_FEATURES + 6
 OBS_DIM = 17  # goal observation: state (9), phase (1), goal (7)
 
 
 def check_features(spec: Any, where: str = "features") -> dict[str, Any] | None:
-    """A feature specification (``None`` or ``{"kind": "kinematic", "lengths": [l1, l2,
-    l3]}``), checked: kind known, three finite positive lengths [m]."""
+    """A feature specification, checked: ``None``, ``{"kind": "kinematic", "lengths": [l1,
+    l2, l3]}`` (three finite positive lengths [m]) or ``{"kind": "time_to_go", "n_steps":
+    N}`` (an integer horizon in ``[1, 10^7]``)."""
     if spec is None:
         return None
-    if not isinstance(spec, dict) or spec.get("kind") != "kinematic":
-        raise ValueError(f"{where} must be None or {{'kind': 'kinematic', 'lengths': [...]}}, "
-                         f"got {spec!r}")
+    kind = spec.get("kind") if isinstance(spec, dict) else None
+    if kind == "time_to_go":
+        n = spec.get("n_steps")
+        if not (isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 10_000_000):
+            raise ValueError(f"{where}['n_steps'] must be an integer horizon in [1, 10^7], "
+                             f"got {n!r}")
+        return {"kind": "time_to_go", "n_steps": n}
+    if kind != "kinematic":
+        raise ValueError(f"{where} must be None, {{'kind': 'kinematic', 'lengths': [...]}} or "
+                         f"{{'kind': 'time_to_go', 'n_steps': N}}, got {spec!r}")
     lengths = spec.get("lengths")
     if not isinstance(lengths, list | tuple) or len(lengths) != 3 or not all(
             isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v)
@@ -48,6 +64,15 @@ def check_features(spec: Any, where: str = "features") -> dict[str, Any] | None:
         raise ValueError(f"{where}['lengths'] must be three segment lengths in (0, 100] m, "
                          f"got {lengths!r}")
     return {"kind": "kinematic", "lengths": [float(v) for v in lengths]}
+
+
+def time_to_go_features(obs: Any, n_steps: int) -> Any:
+    """``[1 / t, log t / log N]`` of observations ``(..., d >= 10)`` whose entry 9 is the
+    phase ``k / N`` (torch), ``t = N (1 - phase)`` the steps left, at least 1."""
+    import torch
+
+    t = torch.clamp(n_steps * (1.0 - obs[..., 9:10]), min=1.0)
+    return torch.cat((1.0 / t, torch.log(t) / max(np.log(n_steps), 1e-12)), -1)
 
 
 def kinematic_features(obs: Any, lengths: Any) -> Any:
@@ -103,23 +128,33 @@ def build_features(spec: dict[str, Any], o_mean: np.ndarray, o_std: np.ndarray,
     import torch
     import torch.nn as nn
 
-    class KinematicFeatures(nn.Module):
+    time_kind = spec["kind"] == "time_to_go"
+    width = N_TIME_FEATURES if time_kind else N_FEATURES
+
+    def compute(o: Any, layer: Any) -> Any:
+        if time_kind:
+            return time_to_go_features(o, spec["n_steps"])
+        return kinematic_features(o, layer.lengths)
+
+    class Features(nn.Module):
         def __init__(self) -> None:
             super().__init__()
             self.register_buffer("o_mean", torch.as_tensor(o_mean, dtype=torch.float32))
             self.register_buffer("o_std", torch.as_tensor(o_std, dtype=torch.float32))
-            self.register_buffer("lengths", torch.tensor(spec["lengths"], dtype=torch.float32))
-            self.register_buffer("f_mean", torch.zeros(N_FEATURES))
-            self.register_buffer("f_std", torch.ones(N_FEATURES))
+            if not time_kind:
+                self.register_buffer("lengths", torch.tensor(spec["lengths"],
+                                                             dtype=torch.float32))
+            self.register_buffer("f_mean", torch.zeros(width))
+            self.register_buffer("f_std", torch.ones(width))
 
         def forward(self, z: Any) -> Any:
-            f = kinematic_features(z * self.o_std + self.o_mean, self.lengths)
+            f = compute(z * self.o_std + self.o_mean, self)
             return torch.cat((z, (f - self.f_mean) / self.f_std), -1)
 
-    layer = KinematicFeatures()
+    layer = Features()
     if obs is not None:
         with torch.no_grad():
-            f = kinematic_features(torch.as_tensor(obs, dtype=torch.float32), layer.lengths)
+            f = compute(torch.as_tensor(obs, dtype=torch.float32), layer)
         std = f.std(0)
         layer.f_mean.copy_(f.mean(0))
         layer.f_std.copy_(torch.where(std > 1e-6, std, torch.ones_like(std)))
@@ -134,8 +169,15 @@ def feature_net(spec: dict[str, Any] | None, mlp_builder: Any, in_dim: int, out_
 
     if spec is None:
         return mlp_builder(in_dim, out_dim, hidden)
-    if in_dim != OBS_DIM:
+    if spec["kind"] == "time_to_go":
+        if in_dim < 10:
+            raise ValueError(f"time-to-go features need the phase (observation entry 9), got "
+                             f"{in_dim} values")
+        width = N_TIME_FEATURES
+    elif in_dim != OBS_DIM:
         raise ValueError(f"kinematic features need the goal observation ({OBS_DIM} values), "
                          f"got {in_dim}")
+    else:
+        width = N_FEATURES
     return nn.Sequential(build_features(spec, o_mean, o_std, obs),
-                         mlp_builder(in_dim + N_FEATURES, out_dim, hidden))
+                         mlp_builder(in_dim + width, out_dim, hidden))

@@ -140,3 +140,33 @@ class Labeller:
             clipped = True
             self.clipped += 1
         return Label(u, np.asarray(sol.gains[0]), float(sol.cost), True, clipped)
+
+
+def best_rest_plan(task: Task, params: ArmParams, x: np.ndarray, k: int,
+                   starts: list[np.ndarray], max_iter: int = 200) -> ILQRSolution | None:
+    """The optimal plan of the remaining horizon ``N - k`` from state ``x``: the lowest-cost of
+    iLQR solves (DDP's term, at most ``max_iter`` iterations) from each warm start in
+    ``starts`` (``(N - k, 3)`` controls each); ``None`` where every start diverges or fails.
+
+    Used where the chained :class:`Labeller` may lose its way, far from the expert's plan
+    late in the horizon: give it the learner's own remaining actions (its continuation then
+    costs at most what the learner's does) and the previous state's plan, shifted
+    (docs/imitation.md#the-end-of-the-horizon-2026-12-21)."""
+    rem = params.n_steps - k
+    if not 0 <= k < params.n_steps:
+        raise ValueError(f"step k must be in [0, {params.n_steps}), got {k}")
+    sub = task.replace(x_start=tuple(float(v) for v in x))
+    sub_params = params.replace(horizon=rem * params.dt)
+    config = ILQRConfig(max_iter=max_iter, parallel=False)
+    best = None
+    for init in starts:
+        init = np.array(init, dtype=np.float64)
+        if init.shape != (rem, 3):
+            raise ValueError(f"a warm start must have shape ({rem}, 3), got {init.shape}")
+        try:
+            sol = solve(sub, sub_params, init, config, start="rest")
+        except (ValueError, FloatingPointError):
+            continue
+        if math.isfinite(sol.cost) and (best is None or sol.cost < best.cost):
+            best = sol
+    return best

@@ -51,12 +51,9 @@ class ExactLastStep:
 
 def main() -> int:
     from arm_env.dynamics import gripper_position, gripper_velocity
-    from arm_env.rollout import rollout_episode
     from arm_env.tasks import TASK_NAMES, Task
     from arm_env.train import dagger
-    from arm_env.train.bc import BCPolicy
-    from arm_env.train.common import make_env, write_text
-    from arm_env.train.policies import NOMINAL_BOUND
+    from arm_env.train.common import write_text
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", required=True)
@@ -69,15 +66,11 @@ def main() -> int:
     ap.add_argument("--out", default=None, help="also write the table here (markdown)")
     args = ap.parse_args()
 
-    model = policy = BCPolicy.load(args.model)
-    trained = policy.meta.get("task")
-    if args.task is None:
-        if trained not in TASK_NAMES:
-            ap.error(f"{args.model} names no task it was trained on: give --task")
-        args.task = trained
-    elif trained in TASK_NAMES and trained != args.task:
-        ap.error(f"{args.model} was trained on {trained!r}, not {args.task!r}")
-    suite, episodes, _, params = dagger.task_suite(args.task)
+    try:
+        policy, args.task, suite, episodes, params = dagger.probe_setup(args.model, args.task)
+    except ValueError as exc:
+        ap.error(str(exc))
+    model = policy
     env_cfg = suite["env"]
     head = ["instance", "J*", "J", "effort", "running", "terminal", "final distance [m]",
             "final speed error [m/s]", "target speed [m/s]",
@@ -94,13 +87,7 @@ def main() -> int:
         task = Task.from_dict(ep["task"], params)
         if args.exact_last_step:
             policy = ExactLastStep(model, task, params)
-        env = make_env(task=task, observation="goal", dt=env_cfg["dt"],
-                       horizon=env_cfg["horizon"], action_bound=NOMINAL_BOUND)
-        try:
-            run = rollout_episode(env, policy, seed=ep["seed"], record=True,
-                                  transform=lambda a: np.clip(a, -NOMINAL_BOUND, NOMINAL_BOUND))
-        finally:
-            env.close()
+        run = dagger.suite_episode(policy, task, ep, env_cfg)
         plan = dagger.solve_plan((task, params))
         states = np.asarray(run.observations)[:, :9]
         effort = sum(i["cost_effort"] for i in run.infos[1:])

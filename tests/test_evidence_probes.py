@@ -1,0 +1,78 @@
+"""The probes of scripts/evidence that the imitation docs' findings rest on
+(docs/imitation.md#the-end-of-the-horizon-2026-12-21)."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from arm_env import ArmParams, sample_task
+from arm_env._jit import HAVE_NUMBA
+from arm_env.baselines.adjoint import cost_and_gradient
+from arm_env.baselines.ilqr import solve
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "evidence" / "regret_profile.py"
+PARAMS = ArmParams(dt=1e-2, horizon=0.3)  # N = 30
+
+
+def _probe():
+    spec = importlib.util.spec_from_file_location("regret_profile", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _stage_costs(task, params, controls):
+    """Per-step costs of a control sequence, through the environment's rewards."""
+    from arm_env.train.common import make_env
+
+    env = make_env(task=task, observation="goal", dt=params.dt, horizon=params.horizon,
+                   action_bound=1e6)
+    try:
+        env.reset(seed=0)
+        costs, states = [], [np.asarray(task.x_start, np.float64)]
+        for u in controls:
+            obs, r, *_ = env.step(np.asarray(u, np.float32))
+            costs.append(-float(r))
+            states.append(np.asarray(env.unwrapped.state, np.float64))
+    finally:
+        env.close()
+    return np.asarray(costs), np.asarray(states)
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+def test_achievable_cost_is_flat_on_the_plan_and_rises_off_it() -> None:
+    """``A(k)`` (the cost so far plus the expert's optimum of the rest) along the expert's
+    own plan stays at ``J*`` (the principle of optimality), bounded or not; along a perturbed
+    episode it starts at ``J*``, never exceeds that episode's ``J`` and ends at it, the
+    bounded ``A`` is never below the free one and, with a bound below the re-solves' peak
+    actions, above it somewhere; the controls returned cost the lowest free ``A``."""
+    mod = _probe()
+    task = sample_task("reach_point", np.random.default_rng(5), params=PARAMS)
+    plan = solve(task, PARAMS)
+    costs, states = _stage_costs(task, PARAMS, plan.controls.astype(np.float32))
+    res = mod.achievable(task, PARAMS, plan, states, plan.controls.astype(np.float32), costs,
+                         bound=1e4, every=3)
+    ks = np.flatnonzero(np.isfinite(res["free"]))
+    assert len(ks) >= 10 and ks[-1] == PARAMS.n_steps
+    np.testing.assert_allclose(res["free"][ks], plan.cost, rtol=1e-4)
+    np.testing.assert_allclose(res["bounded"][ks], plan.cost, rtol=1e-4)
+    noisy = plan.controls + np.random.default_rng(0).normal(0, 100, plan.controls.shape)
+    costs, states = _stage_costs(task, PARAMS, noisy.astype(np.float32))
+    J = costs.sum()
+    assert J > 1.5 * plan.cost
+    for bound in (1e4, 0.3 * np.abs(plan.controls).max()):
+        res = mod.achievable(task, PARAMS, plan, states, noisy.astype(np.float32), costs,
+                             bound=bound, every=3)
+        free, bounded = res["free"], res["bounded"]
+        assert free[0] == pytest.approx(plan.cost, rel=1e-4)
+        assert free[-1] == bounded[-1] == pytest.approx(J, rel=1e-12)
+        assert np.nanmax(bounded) <= J * (1 + 1e-9)
+        assert np.all(bounded[ks] >= free[ks] * (1 - 1e-9))
+        assert free[PARAMS.n_steps - 1] > free[0] * 1.01  # the noise's cost is lost on the way
+        assert cost_and_gradient(task, PARAMS, res["controls"])[0] == pytest.approx(
+            np.nanmin(free), rel=1e-6)
+    assert np.any(bounded[ks] > free[ks] * 1.01)  # the tight bound costs something
