@@ -184,6 +184,21 @@ $PY scripts/evidence/score_models.py --task reach_state --models \
   $D/reach_state/mbcs-p2000LR-2000-s0.pt $D/reach_state/mbcs-p2000LRf30-2000-s0.pt \
   $D/reach_state/mbcs-p2000LRf100-2000-s{0,1,2}.pt \
   $D/reach_state/mbcs-p2000LRf1000-2000-s0.pt --out results/score_reach_state_final_weight.md
+# the end of the horizon (docs/imitation.md#the-end-of-the-horizon-2026-12-21): what one action
+# error costs, where the learners lose the optimum, and the time-to-go features
+$PY scripts/evidence/action_hessians.py --out results/action_hessians.md
+for m in reach_speed/mbcs-n4000LR-4000-s0 reach_state/mbcs-p2000LRf100-2000-s0 \
+    obstacle/mbcs-n4000L-relabel-4000-s0 obstacle_less/mbcs-n4000L-relabel-4000-s0; do
+  $PY scripts/evidence/regret_profile.py --model $D/$m.pt --out results/regret_profile_${m%%/*}.md
+done
+$L --task reach_speed --methods mbcs --demos 4000 --pool 4000 --steps 100000 --tag n4000LRt \
+  --gate-relabel --features time_to_go --seeds 0 1
+$L --task reach_speed --methods mbcs --demos 4000 --pool 4000 --steps 100000 --tag n4000LRw10x10 \
+  --gate-relabel --final-weight 10 --final-steps 10 --seeds 0
+$L --task reach_speed --methods mbcs --demos 4000 --pool 4000 --steps 100000 --tag n4000LRtD \
+  --gate-relabel --features time_to_go --late-labels 4000 --late-from 0.8 --seeds 0
+$L --task reach_state --methods mbcs --demos 2000 --pool 2000 --steps 100000 --final-weight 100 \
+  --tag p2000LRf100t --gate-relabel --features time_to_go --seeds 0 1 2
 $PY scripts/plan_modes.py --record results/models/dagger/reach_point-n1000long.json
 $PY scripts/imitation_observability.py
 $PY scripts/imitation_report.py --runs results/models/dagger results/models/dagger/seed1 \

@@ -104,10 +104,10 @@ def achievable(task, params, plan, states: np.ndarray, actions: np.ndarray,
 
 def main() -> int:
     from arm_env.baselines.verify import polish
+    from arm_env.registration import RL_ACTION_BOUNDS
     from arm_env.tasks import TASK_NAMES, Task
     from arm_env.train import dagger
     from arm_env.train.common import write_json, write_text
-    from arm_env.train.policies import NOMINAL_BOUND
     from arm_env.train.suite import LOWER_TOL, store_lower_optimum
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -126,6 +126,7 @@ def main() -> int:
         ap.error(str(exc))
     env_cfg = suite["env"]
     n = params.n_steps
+    bound = float(RL_ACTION_BOUNDS[args.task])
     head = (["instance", "J*", "J / J*"] + [f"A at {int(100 * f)} %" for f in STEPS]
             + [f"regret in {int(100 * a)}-{int(100 * b)} %" for a, b in SPANS]
             + ["free A at 90 %", "re-solve's peak at 90 % [N·m/s]"])
@@ -134,7 +135,8 @@ def main() -> int:
              f"Command: `python scripts/evidence/regret_profile.py --model {args.model} "
              f"--task {args.task}`", "",
              "`A(k) / J*`: the learner's cost of steps `0 .. k-1` plus the best continuation "
-             f"within the action bound ({NOMINAL_BOUND:g} N·m/s) found from the learner's "
+             f"within the RL-ready id's action bound ({bound:g} N·m/s, the learners' too) "
+             "found from the learner's "
              "state (the expert's re-solve followed with its feedback law, clipped, or the "
              "learner's own rest), over `J*` (`A(0) = J*`, `A(N) = J`); regret: the share of "
              "`J - J*` by which `A` rose in that part of the horizon. Free `A`: the same with "
@@ -151,7 +153,7 @@ def main() -> int:
         states = np.asarray(run.observations)[:, :9]
         stage = -np.asarray(run.rewards, dtype=np.float64)
         res = achievable(task, params, plan, states, np.asarray(run.actions, np.float64),
-                         stage, NOMINAL_BOUND)
+                         stage, bound)
         free = res["free"]
         if args.store and np.nanmin(free) < ep["optimal_cost"] * (1 - LOWER_TOL):
             _, J = polish(task, params, res["controls"])
