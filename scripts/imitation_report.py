@@ -389,22 +389,20 @@ def run_command(task: str, cfg: dict[str, Any]) -> str:
     whose values differ from the defaults of :class:`arm_env.train.dagger.ImitationConfig`)."""
     import dataclasses
 
-    from arm_env.train.dagger import ImitationConfig
+    from arm_env.train.dagger import _FIELDS, ImitationConfig
 
     base = json.loads(json.dumps(dataclasses.asdict(ImitationConfig()),
                                  default=lambda o: list(o)))
     flags = [f"--task {task}"]
-    for key in ("methods", "demos", "sobolev_demos", "seeds", "pool", "init_demos", "rounds",
-                "dart_rounds", "episodes", "beta_decay", "dart_scale", "gain_weight",
-                "final_weight", "modes",
-                "features", "hidden", "steps", "batch_size", "lr", "max_iter", "refuse_factor"):
+    booleans = ("expert_norm", "grow_steps", "gate_relabel")
+    where = ("tag", "eval_episodes", "out", "cache", "backend", "workers", "address")
+    for key in (k for k in _FIELDS if k not in booleans + where):  # the CLI's settings
         if key in cfg and cfg[key] != base.get(key):
             v = cfg[key]
             flags.append(f"--{key.replace('_', '-')} "
                          + (" ".join(map(str, v)) if isinstance(v, list) else f"{v:g}"
                             if isinstance(v, float) else str(v)))
-    flags += [f"--{k.replace('_', '-')}" for k in ("expert_norm", "grow_steps", "gate_relabel")
-              if cfg.get(k)]
+    flags += [f"--{k.replace('_', '-')}" for k in booleans if cfg.get(k)]
     if cfg.get("tag"):
         flags.append(f"--tag {cfg['tag']}")
     return "arm-rod dagger " + " ".join(flags)
