@@ -199,6 +199,18 @@ $L --task reach_speed --methods mbcs --demos 4000 --pool 4000 --steps 100000 --t
   --gate-relabel --features time_to_go --late-labels 4000 --late-from 0.8 --seeds 0
 $L --task reach_state --methods mbcs --demos 2000 --pool 2000 --steps 100000 --final-weight 100 \
   --tag p2000LRf100t --gate-relabel --features time_to_go --seeds 0 1 2
+$PY scripts/evidence/regret_profile.py --model $D/reach_speed/mbcs-n4000LR-4000-s0.pt \
+  --store train/eval_suite_v3.json --store train/eval_suite_v2.json  # three lower J*
+for m in reach_speed/mbcs-n4000LRt-4000-s0:reach_speed_time_to_go \
+    reach_state/mbcs-p2000LRf100t-2000-s0:reach_state_time_to_go \
+    reach_speed/mbcs-n4000LRtD-late-4000-s0:reach_speed_late; do
+  $PY scripts/evidence/regret_profile.py --model $D/${m%%:*}.pt --out results/regret_profile_${m##*:}.md
+done
+$PY scripts/evidence/score_models.py --task reach_state --models \
+  $D/reach_state/mbcs-p2000LRf100t-2000-s{0,1,2}.pt --out results/score_reach_state_time_to_go.md
+$PY scripts/evidence/score_models.py --task reach_speed --models $D/reach_speed/mbcs-n4000LR-4000-s0.pt \
+  $D/reach_speed/mbcs-n4000LRw10x10-4000-s0.pt $D/reach_speed/mbcs-n4000LRt-4000-s{0,1}.pt \
+  $D/reach_speed/mbcs-n4000LRtD-late-4000-s0.pt --out results/score_reach_speed_time_to_go.md
 $PY scripts/plan_modes.py --record results/models/dagger/reach_point-n1000long.json
 $PY scripts/imitation_observability.py
 $PY scripts/imitation_report.py --runs results/models/dagger results/models/dagger/seed1 \
