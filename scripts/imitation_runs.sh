@@ -211,6 +211,11 @@ $PY scripts/evidence/score_models.py --task reach_state --models \
 $PY scripts/evidence/score_models.py --task reach_speed --models $D/reach_speed/mbcs-n4000LR-4000-s0.pt \
   $D/reach_speed/mbcs-n4000LRw10x10-4000-s0.pt $D/reach_speed/mbcs-n4000LRt-4000-s{0,1}.pt \
   $D/reach_speed/mbcs-n4000LRtD-late-4000-s0.pt --out results/score_reach_speed_time_to_go.md
+$L --task obstacle_less --methods mbcs --demos 4000 --pool 4000 --steps 100000 --tag n4000LRt \
+  --gate-relabel --features time_to_go --seeds 1
+$PY scripts/evidence/score_models.py --task obstacle_less --models \
+  $D/obstacle_less/mbcs-n4000L-relabel-4000-s1.pt $D/obstacle_less/mbcs-n4000LRt-4000-s1.pt \
+  --out results/score_obstacle_less_time_to_go.md
 $PY scripts/plan_modes.py --record results/models/dagger/reach_point-n1000long.json
 $PY scripts/imitation_observability.py
 $PY scripts/imitation_report.py --runs results/models/dagger results/models/dagger/seed1 \
