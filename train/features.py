@@ -19,10 +19,11 @@ that the same saved model still takes the plain observation:
 with the weights), appended to the standardized observation. Everything is differentiable, so
 the Sobolev term on the expert's gains (:func:`arm_env.train.dagger.fit`) passes through.
 
-:class:`TimeToGo` (kind ``"time_to_go"``) appends instead two functions of the steps left,
-``t = N - k = N (1 - phase)``: ``1 / t`` and ``log t / log N``. A finite-horizon optimal
-feedback law stiffens as the horizon closes (the expert's gains grow about 160-fold over
-the last tenth of ``reach_speed``'s plans, docs/imitation.md#the-end-of-the-horizon-2026-12-21),
+The kind ``"time_to_go"`` (:func:`time_to_go_features`) appends instead two functions of the
+steps left, ``t = N - k = N (1 - phase)``: ``1 / t`` and ``log t / log N``. A finite-horizon
+optimal feedback law stiffens as the horizon closes (the norm of the expert's gains along
+``reach_speed``'s plans grows about 160-fold from the start to 95 % of the horizon,
+docs/imitation.md#the-end-of-the-horizon-2026-12-21),
 which an MLP that sees only the phase ``k / N`` must build from a linear input; it reads the
 phase alone, so it works behind the mode-gated learner's one-hot too.
 """
