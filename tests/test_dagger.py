@@ -15,6 +15,7 @@ from arm_env.train import dagger
 from arm_env.train.labeller import Labeller
 
 PARAMS = ArmParams(dt=1e-2, horizon=1.0)
+ENV = {"dt": PARAMS.dt, "horizon": PARAMS.horizon}  # a suite's env settings
 
 
 @pytest.fixture(scope="module")
@@ -371,21 +372,21 @@ def test_time_to_go_features_are_saved_and_reloaded(tmp_path) -> None:
 
 
 class _PlanReplay:
-    """A stand-in for a mode-gated learner that replays its plans' controls (with an
-    optional offset from step ``kick`` on); the gate puts every episode in mode 1 of 2."""
+    """A stand-in for a mode-gated learner that replays one plan's controls (with an
+    optional offset from step ``kick`` on); its gate puts every episode in mode 1 of 2."""
 
-    def __init__(self, plans, kick: int = 10**9, offset: float = 0.0) -> None:
+    def __init__(self, plan, kick: int = 10**9, offset: float = 0.0) -> None:
         from arm_env.train.modes import ModeGate
 
-        self.plans, self.kick, self.offset, self.k = plans, kick, offset, 0
+        self.plan, self.kick, self.offset = plan, kick, offset
         self.gate = SimpleNamespace(n_modes=2,
-                                    one_hot=lambda m: ModeGate.one_hot(self.gate, m))
+                                    one_hot=lambda m: ModeGate.one_hot(self.gate, m),
+                                    modes=lambda obs: np.ones(len(obs), dtype=np.int64))
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        k = int(round(float(obs[0, 9]) * PARAMS.n_steps))
-        u = np.stack([p.controls[k] for p in self.plans])
-        u = u + (self.offset if k >= self.kick else 0.0)
-        return u.astype(np.float32), np.ones(len(obs), dtype=np.int64)
+        k = int(round(float(obs[9]) * PARAMS.n_steps))
+        u = self.plan.controls[k] + (self.offset if k >= self.kick else 0.0)
+        return u.astype(np.float32), np.ones(1, dtype=np.int64)
 
 
 def test_late_labels_are_the_plans_on_the_plan_and_correct_the_learner_off_it(plan) -> None:
@@ -395,21 +396,21 @@ def test_late_labels_are_the_plans_on_the_plan_and_correct_the_learner_off_it(pl
     actions offset by +20 from step 60 on) gets labels that push the other way, within the
     bound."""
     n = PARAMS.n_steps
-    obs, act, gains, info = dagger.late_labels(_PlanReplay([plan]), [plan], PARAMS, 150.0, 90)
+    obs, act, gains, info = dagger.late_labels(_PlanReplay(plan), [plan], PARAMS, ENV, 150.0, 90)
     assert info["late_labels"] == len(obs) == 10 and info["late_unlabelled"] == 0
     np.testing.assert_allclose(act, plan.controls[90:], rtol=1e-4, atol=1e-3)
     np.testing.assert_allclose(obs[:, :9], plan.states[90:n], rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(obs[:, 9], np.arange(90, n) / n)
     np.testing.assert_array_equal(obs[:, -2:], np.tile([0.0, 1.0], (10, 1)))
     assert gains.shape == (10, 3, 9) and np.all(np.isfinite(gains))
-    pushed = _PlanReplay([plan], kick=60, offset=20.0)
-    obs, act, gains, info = dagger.late_labels(pushed, [plan], PARAMS, 150.0, 80)
+    pushed = _PlanReplay(plan, kick=60, offset=20.0)
+    obs, act, gains, info = dagger.late_labels(pushed, [plan], PARAMS, ENV, 150.0, 80)
     assert info["late_labels"] == 20
     assert np.abs(act[0] - (plan.controls[80] + 20.0)).max() > 1.0
     assert np.mean(act[:5] - plan.controls[80:85]) < 0  # against the push, not along it
     assert np.all(np.abs(act) <= 150.0)
     with pytest.raises(ValueError, match="start"):
-        dagger.late_labels(pushed, [plan], PARAMS, 150.0, n)
+        dagger.late_labels(pushed, [plan], PARAMS, ENV, 150.0, n)
     with pytest.raises(ValueError, match="late_from"):
         dagger.ImitationConfig(late_from=1.0).validate()
     with pytest.raises(ValueError, match="late_labels"):

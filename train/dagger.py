@@ -613,10 +613,9 @@ def evaluate_policy(policy: Any, suite: dict[str, Any], episodes: Sequence[dict[
     from arm_env.tasks import Task
     from arm_env.train import metrics
     from arm_env.train.evaluation import run_episode, score_episode
-    from arm_env.train.policies import PolicyEntry
     from arm_env.train.suite import suite_params
 
-    entry = PolicyEntry("learner", lambda env: policy, "goal", None)
+    entry = learner_entry(policy)
     params = suite_params(suite)
     ratios, succ, costs = [], [], []
     for ep in episodes:
@@ -642,13 +641,12 @@ def forced_mode_costs(policy: Any, tasks: Sequence[Any], env_cfg: dict[str, Any]
 
     from arm_env.train.evaluation import run_episode
     from arm_env.train.modes import ForcedGate
-    from arm_env.train.policies import PolicyEntry
 
     own = policy.gate
     if own is None:
         raise ValueError("forced_mode_costs needs a mode-gated policy (its gate is None)")
     forced = ForcedGate(own)
-    entry = PolicyEntry("learner", lambda env: policy, "goal", None)
+    entry = learner_entry(policy)
     costs = np.empty((len(tasks), own.n_modes))
     policy.gate = forced
     try:
@@ -662,64 +660,49 @@ def forced_mode_costs(policy: Any, tasks: Sequence[Any], env_cfg: dict[str, Any]
     return costs
 
 
-def late_labels(policy: Any, plans: Sequence[Plan], params: Any, bound: float,
-                start: int, progress: bool = False
+def late_labels(policy: Any, plans: Sequence[Plan], params: Any, env_cfg: dict[str, Any],
+                bound: float, start: int, progress: bool = False
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
     """DAgger's labels where the learner loses the optimum: the end of the horizon
     (docs/imitation.md#the-end-of-the-horizon-2026-12-21).
 
-    The mode-gated ``policy`` drives one episode on each plan's instance (its own gate,
-    nominal, all episodes in one batch; an episode stops where the arm diverges), and each
-    of its states from step ``start`` on is labelled with the first control (clipped to
-    ``+-bound``) and gain of the optimal plan of the remaining horizon from there
+    The mode-gated ``policy`` drives one nominal episode on each plan's instance (its own
+    gate; :func:`learner_episode`, the leaderboard's episode), and each of its states from
+    step ``start`` on is labelled with the first control (clipped to ``+-bound``) and gain of
+    the optimal plan of the remaining horizon from there
     (:func:`~arm_env.train.labeller.best_rest_plan` from the learner's own remaining actions
     and from the previous label's plan, shifted; the first from the expert's plan). The
-    labelled observations carry the one-hot of the mode that drove them, so the labels
-    correct the policy that made the error. Returns the observations (with the one-hot),
-    labels, gains and ``{"late_labels", "late_unlabelled", "late_label_s"}``.
+    labelled observations carry the one-hot of the mode that drove them (the gate's on the
+    first observation), so the labels correct the policy that made the error. Returns the
+    observations (with the one-hot), labels, gains and ``{"late_labels", "late_unlabelled",
+    "late_label_s"}``.
     """
     from tqdm.auto import tqdm
 
-    from arm_env.dynamics import step
-    from arm_env.kernels import DIVERGENCE_LIMIT
     from arm_env.train.labeller import best_rest_plan
 
     t0 = time.perf_counter()
     n = params.n_steps
     if not 0 <= start < n:
         raise ValueError(f"start must be a step in [0, {n}), got {start}")
-    goals = np.stack([p.task.goal() for p in plans])
-    x = np.stack([np.asarray(p.task.x_start, dtype=np.float64) for p in plans])
-    states = np.full((len(plans), n + 1, 9), np.nan)
-    actions = np.zeros((len(plans), n, 3))
-    alive = np.ones(len(plans), dtype=bool)
-    modes = None
-    for k in range(n):
-        states[alive, k] = x[alive]
-        obs = np.concatenate([x, np.full((len(x), 1), k / n), goals], axis=1)
-        safe = np.where(alive[:, None], obs, 0.0)
-        u, modes = policy.predict(safe.astype(np.float32), state=modes,
-                                  episode_start=np.array([k == 0]))
-        actions[:, k] = np.clip(u, -bound, bound)
-        x = np.where(alive[:, None], step(params, x, actions[:, k]), x)
-        alive &= np.all(np.isfinite(x), axis=1) & np.all(np.abs(x) <= DIVERGENCE_LIMIT, axis=1)
-    states[alive, n] = x[alive]
     rows, row_modes, labels, gains = [], [], [], []
     missing = 0
-    for i in tqdm(range(len(plans)), desc="late labels", unit="episode",
-                  disable=not progress, dynamic_ncols=True):
-        prev, prev_k = plans[i].controls, 0
-        for k in range(start, n):
-            if not np.all(np.isfinite(states[i, k])):
-                break
-            sol = best_rest_plan(plans[i].task, params, states[i, k], k,
-                                 [actions[i, k:], prev[k - prev_k:]])
+    for plan in tqdm(plans, desc="late labels", unit="episode", disable=not progress,
+                     dynamic_ncols=True):
+        run = learner_episode(policy, plan.task, env_cfg)
+        observations = np.asarray(run.observations, dtype=np.float64)
+        actions = np.asarray(run.actions, dtype=np.float64)
+        mode = int(policy.gate.modes(observations[:1])[0])
+        prev, prev_k = plan.controls, 0
+        for k in range(start, len(actions)):  # an episode that diverged stops early
+            sol = best_rest_plan(plan.task, params, observations[k, :9], k,
+                                 [actions[k:], prev[k - prev_k:]])
             if sol is None or not np.all(np.isfinite(sol.controls[0])):
                 missing += 1
                 continue
             prev, prev_k = sol.controls, k
-            rows.append(observation(states[i, k], k, n, goals[i]))
-            row_modes.append(int(modes[i]))
+            rows.append(observations[k])
+            row_modes.append(mode)
             labels.append(np.clip(sol.controls[0], -bound, bound))
             gains.append(sol.gains[0])
     obs_rows = np.asarray(rows).reshape(-1, 17)
@@ -799,22 +782,22 @@ def probe_setup(path: str, task: str | None) -> tuple[Any, str, dict[str, Any],
     return policy, task, suite, episodes, params
 
 
-def suite_episode(policy: Any, task: Any, episode: dict[str, Any], env_cfg: dict[str, Any]
-                  ) -> Any:
-    """One recorded nominal episode of ``policy`` on a suite instance (goal observation,
-    actions clipped to the RL-ready bound): :func:`arm_env.rollout.rollout_episode`'s
-    :class:`~arm_env.rollout.Episode`, as the probes in ``scripts/evidence`` replay them."""
-    from arm_env.rollout import rollout_episode
-    from arm_env.train.common import make_env
-    from arm_env.train.policies import NOMINAL_BOUND
+def learner_entry(policy: Any) -> Any:
+    """``policy`` (a learned model, or any callable of the goal observation) as a
+    leaderboard row: what :func:`~arm_env.train.evaluation.run_episode` runs."""
+    from arm_env.train.policies import PolicyEntry
 
-    env = make_env(task=task, observation="goal", dt=env_cfg["dt"],
-                   horizon=env_cfg["horizon"], action_bound=NOMINAL_BOUND)
-    try:
-        return rollout_episode(env, policy, seed=episode["seed"], record=True,
-                               transform=lambda a: np.clip(a, -NOMINAL_BOUND, NOMINAL_BOUND))
-    finally:
-        env.close()
+    return PolicyEntry("learner", lambda env: policy, "goal", None)
+
+
+def learner_episode(policy: Any, task: Any, env_cfg: dict[str, Any], seed: int = 0) -> Any:
+    """One recorded nominal episode of ``policy`` on ``task`` as the leaderboard runs it
+    (:func:`~arm_env.train.evaluation.run_episode`): the
+    :class:`~arm_env.rollout.Episode`, which the probes in ``scripts/evidence`` and
+    :func:`late_labels` replay."""
+    from arm_env.train.evaluation import run_episode
+
+    return run_episode(learner_entry(policy), task, seed, "nominal", env_cfg)["episode"]
 
 
 def load_gated(path: str | Path) -> Any:
@@ -949,7 +932,8 @@ class _Run:
         t0 = time.perf_counter()
         start = min(round(cfg.late_from * self.params.n_steps), self.params.n_steps - 1)
         lobs, lact, lgain, late = late_labels(policy, plans[:cfg.late_labels], self.params,
-                                              self.bound, start, cfg.progress)
+                                              self.suite["env"], self.bound, start,
+                                              cfg.progress)
         x, act, gains = (np.concatenate([a, b]) for a, b in zip(data, (lobs, lact, lgain)))
         late_policy = fit(x, act, cfg, seed, self.bound,
                           self.meta("mbcs-late", seed, demos=n, gain_weight=cfg.gain_weight,

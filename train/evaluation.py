@@ -48,7 +48,8 @@ def run_episode(entry: PolicyEntry, task: Any, seed: int, track: str,
     Returns:
         ``return``, ``success``, ``distance`` and ``diverged`` (of the last step), ``wall_s``
         (the policy's construction included) and ``path``, the gripper at every step
-        ``(N + 1, 2)``.
+        ``(N + 1, 2)``, and ``episode``, the recorded :class:`~arm_env.rollout.Episode`
+        itself (states, actions and per-step costs, for the probes that replay it).
     """
     wrap = ROBUSTNESS_TRACKS[track]
     kwargs = {"task": task, "observation": entry.observation, "dt": env_cfg["dt"],
@@ -69,7 +70,7 @@ def run_episode(entry: PolicyEntry, task: Any, seed: int, track: str,
     return {"return": episode.total_return, "success": bool(info.get("is_success", False)),
             "distance": float(info.get("distance", np.nan)), "wall_s": time.perf_counter() - t0,
             "diverged": bool(info.get("diverged", False)),
-            "path": np.asarray([i["gripper"] for i in episode.infos])}
+            "path": np.asarray([i["gripper"] for i in episode.infos]), "episode": episode}
 
 
 def references(suite: dict[str, Any]) -> dict[str, dict[str, float]]:

@@ -152,9 +152,9 @@ def best_rest_plan(task: Task, params: ArmParams, x: np.ndarray, k: int,
     late in the horizon: give it the learner's own remaining actions (its continuation then
     costs at most what the learner's does) and the previous state's plan, shifted
     (docs/imitation.md#the-end-of-the-horizon-2026-12-21)."""
-    rem = params.n_steps - k
     if not 0 <= k < params.n_steps:
         raise ValueError(f"step k must be in [0, {params.n_steps}), got {k}")
+    rem = params.n_steps - k
     sub = task.replace(x_start=tuple(float(v) for v in x))
     sub_params = params.replace(horizon=rem * params.dt)
     config = ILQRConfig(max_iter=max_iter, parallel=False)

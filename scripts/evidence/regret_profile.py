@@ -36,23 +36,20 @@ SPANS = ((0.0, 0.5), (0.5, 0.9), (0.9, 1.0))
 def clipped_continuation(task, params, k: int, x: np.ndarray, sol, bound: float) -> float:
     """``J`` of steps ``k .. N-1`` from ``x`` when the re-solved plan ``sol`` of that
     remaining horizon is followed with its feedback law (4.8), each action clipped to
-    ``+-bound``: a continuation the bounded environment can execute (``inf`` where it
-    diverges)."""
-    from arm_env.baselines.adjoint import cost_and_gradient
-    from arm_env.dynamics import step
+    ``+-bound``: a continuation the bounded environment can execute, run as an episode of
+    that remaining horizon (the environment's cost, its divergence penalty included)."""
+    from arm_env.train.dagger import learner_episode
+
+    rem = params.n_steps - k
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        j = min(round(float(obs[9]) * rem), rem - 1)
+        return np.clip(sol.controls[j] + sol.gains[j] @ (obs[:9] - sol.states[j]), -bound,
+                       bound)
 
     sub = task.replace(x_start=tuple(float(v) for v in x))
-    sub_params = params.replace(horizon=(params.n_steps - k) * params.dt)
-    xs, us = np.asarray(x, np.float64), []
-    for j in range(params.n_steps - k):
-        u = np.clip(sol.controls[j] + sol.gains[j] @ (xs - sol.states[j]), -bound, bound)
-        us.append(u)
-        xs = step(params, xs, u)
-        if not np.all(np.isfinite(xs)):
-            return float("inf")
-    with np.errstate(all="ignore"):
-        J = float(cost_and_gradient(sub, sub_params, np.asarray(us))[0])
-    return J if np.isfinite(J) else float("inf")
+    run = learner_episode(act, sub, {"dt": params.dt, "horizon": rem * params.dt})
+    return -float(run.total_return)
 
 
 def achievable(task, params, plan, states: np.ndarray, actions: np.ndarray,
@@ -148,7 +145,7 @@ def main() -> int:
     k90 = round(0.9 * n)
     for ep in episodes:
         task = Task.from_dict(ep["task"], params)
-        run = dagger.suite_episode(policy, task, ep, env_cfg)
+        run = dagger.learner_episode(policy, task, env_cfg, ep["seed"])
         plan = dagger.solve_plan((task, params)).solution(params)
         states = np.asarray(run.observations)[:, :9]
         stage = -np.asarray(run.rewards, dtype=np.float64)

@@ -87,7 +87,7 @@ def main() -> int:
         task = Task.from_dict(ep["task"], params)
         if args.exact_last_step:
             policy = ExactLastStep(model, task, params)
-        run = dagger.suite_episode(policy, task, ep, env_cfg)
+        run = dagger.learner_episode(policy, task, env_cfg, ep["seed"])
         plan = dagger.solve_plan((task, params))
         states = np.asarray(run.observations)[:, :9]
         effort = sum(i["cost_effort"] for i in run.infos[1:])
