@@ -371,6 +371,57 @@ def test_time_to_go_features_are_saved_and_reloaded(tmp_path) -> None:
         dagger.ImitationConfig(features="time").validate()
 
 
+def test_terminal_features_predict_the_miss_and_are_saved_and_reloaded(tmp_path) -> None:
+    """``features="terminal"``: the time-to-go pair, then the gripper's miss at the horizon's
+    end if the joint rates were held (the gripper (2.1) of ``theta + dtheta t dt`` against the
+    goal point, its velocity against the goal velocity), over ``T`` and ``T^2``; torch and
+    numpy agree, a fit behind a mode one-hot reloads to the same actions, and bad specs (and
+    ``reach_state``, whose goal is a state) are refused."""
+    from arm_env.dynamics import gripper_position, gripper_velocity
+    from arm_env.params import ArmParams
+    from arm_env.train.bc import BCPolicy
+    from arm_env.train.features import check_features, terminal_features
+
+    torch = pytest.importorskip("torch")
+    params = ArmParams(dt=1e-2)
+    rng = np.random.default_rng(3)
+    obs = rng.normal(size=(40, 17))
+    obs[:, 9] = rng.integers(0, 100, size=40) / 100
+    f = terminal_features(obs, np.asarray(params.lengths), 100, 1e-2)
+    assert f.shape == (40, 14)
+    t = 100 * (1 - obs[:, 9:10])
+    np.testing.assert_allclose(f[:, 0:1], 1 / t)
+    big_t = t * 1e-2
+    ahead = obs[:, :9].copy()
+    ahead[:, :3] += obs[:, 3:6] * big_t
+    miss = np.concatenate((obs[:, 10:12] - gripper_position(params, ahead),
+                           obs[:, 12:14] - gripper_velocity(params, ahead)), -1)
+    np.testing.assert_allclose(f[:, 2:6], miss, atol=1e-12)
+    np.testing.assert_allclose(f[:, 6:10], miss / big_t, atol=1e-9)
+    np.testing.assert_allclose(f[:, 10:14], miss / big_t ** 2, atol=1e-6)
+    ft = terminal_features(torch.as_tensor(obs), torch.tensor(params.lengths, dtype=torch.float64),
+                           100, 1e-2)
+    np.testing.assert_allclose(ft.numpy(), f, rtol=1e-9, atol=1e-9)
+    x = np.concatenate((obs, np.eye(3)[rng.integers(0, 3, size=40)]), 1).astype(np.float32)
+    act = rng.normal(size=(40, 3)).astype(np.float32)
+    cfg = dagger.ImitationConfig(hidden=(16,), steps=30, batch_size=16,
+                                 features="terminal").validate()
+    gains = rng.normal(size=(40, 3, 9))
+    policy = dagger.fit(x, act, cfg, seed=0, bound=1e3, meta={"dt": 1e-2}, gains=gains)
+    assert policy.meta["features"] == {"kind": "terminal", "lengths": list(params.lengths),
+                                       "n_steps": 100, "dt": 1e-2}
+    path = tmp_path / "m.pt"
+    policy.save(path)
+    np.testing.assert_array_equal(BCPolicy.load(path).predict(x)[0], policy.predict(x)[0])
+    good = {"kind": "terminal", "lengths": [0.7, 0.7, 1.6], "n_steps": 100, "dt": 0.01}
+    assert check_features(good) == good
+    for bad in ({"dt": 0.0}, {"dt": float("nan")}, {"n_steps": 0}, {"lengths": [1, 2]}):
+        with pytest.raises(ValueError, match="features"):
+            check_features({**good, **bad})
+    with pytest.raises(ValueError, match="point goal"):
+        dagger.ImitationConfig(task="reach_state", features="terminal").validate()
+
+
 class _PlanReplay:
     """A stand-in for a mode-gated learner that replays one plan's controls (with an
     optional offset from step ``kick`` on); its gate puts every episode in mode 1 of 2."""

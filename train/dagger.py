@@ -111,8 +111,9 @@ class ImitationConfig:
         late_from: the phase ``k / N`` from which :func:`late_labels` labels.
         features: ``"none"`` (the MLP reads the standardized observation),
             ``"kinematic"`` (also the gripper, its velocity and their errors to the goal) or
-            ``"time_to_go"`` (also ``1 / t`` and ``log t / log N`` of the steps left ``t``):
-            :mod:`arm_env.train.features`.
+            ``"time_to_go"`` (also ``1 / t`` and ``log t / log N`` of the steps left ``t``)
+            or ``"terminal"`` (those two and the gripper's predicted miss at the horizon's
+            end, scaled by the time left): :mod:`arm_env.train.features`.
         refuse_factor: the labeller refuses states whose remaining optimal cost exceeds this
             many times ``J*`` (the episode's labelling stops there).
         expert_norm: DAgger/DART standardize with the initial plans' moments (:func:`fit`'s
@@ -248,6 +249,9 @@ class ImitationConfig:
         if self.features not in FEATURE_KINDS:
             raise ValueError(f"imitation setting features must be one of {list(FEATURE_KINDS)}, "
                              f"got {self.features!r}")
+        if self.features == "terminal" and self.task == "reach_state":
+            raise ValueError("imitation setting features='terminal' needs a point goal; "
+                             "reach_state's goal is a state (use 'time_to_go')")
         from arm_env.train.parallel import BACKENDS
 
         if self.backend not in BACKENDS:
@@ -463,6 +467,11 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
         features = {"kind": "kinematic", "lengths": list(ArmParams(dt=meta["dt"]).lengths)}
     elif cfg.features == "time_to_go":
         features = {"kind": "time_to_go", "n_steps": n_steps}
+    elif cfg.features == "terminal":
+        from arm_env.params import ArmParams
+
+        features = {"kind": "terminal", "lengths": list(ArmParams(dt=meta["dt"]).lengths),
+                    "n_steps": n_steps, "dt": float(meta["dt"])}
     net = feature_net(features, build_mlp, obs.shape[1], act.shape[1], cfg.hidden, o_mean,
                       o_std, obs[:norm_rows])
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
@@ -1202,10 +1211,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--modes", type=int_arg(1), default=None,
                         help=f"mbcs: k of the k-means on the plans' angle paths (default "
                              f"{d.modes})")
-    parser.add_argument("--features", choices=("none", "kinematic", "time_to_go"),
-                        default=None,
+    from arm_env.train.features import FEATURE_KINDS
+
+    parser.add_argument("--features", choices=FEATURE_KINDS, default=None,
                         help="MLP inputs: the observation, or also task-space features, or "
-                             "functions of the steps left (docs/imitation.md#features; "
+                             "functions of the steps left, or those and the predicted "
+                             "terminal miss (docs/imitation.md#features; "
                              f"default {d.features})")
     parser.add_argument("--refuse-factor", type=float_arg(1.0, 1e12, low_open=True),
                         default=None, help=f"refuse states whose remaining optimal cost "

@@ -26,6 +26,17 @@ optimal feedback law stiffens as the horizon closes (the norm of the expert's ga
 docs/imitation.md#the-end-of-the-horizon-2026-12-21),
 which an MLP that sees only the phase ``k / N`` must build from a linear input; it reads the
 phase alone, so it works behind the mode-gated learner's one-hot too.
+
+The kind ``"terminal"`` (:func:`terminal_features`) appends the two time-to-go values and a
+prediction of the terminal errors that the task's final cost weighs: the gripper's position
+and velocity errors to the goal at the end of the horizon if the joint rates stayed as they
+are (``theta + dtheta T``, ``T = t dt`` the time left), as they are and over ``T`` and
+``T^2``. Near the end of a finite horizon the optimal law is close to a gain on the predicted
+terminal miss that grows as the time left shrinks (the zero-effort miss of guidance laws);
+the MLP is handed that miss and its scaled copies instead of having to extrapolate it from
+the state. Kinematics only (2.1): the acceleration the torques cause is left to the network,
+which reads the torques. For the point-goal tasks (a ``reach_state`` goal is a state, not a
+point).
 """
 
 from __future__ import annotations
@@ -35,36 +46,52 @@ from typing import Any
 
 import numpy as np
 
-FEATURE_KINDS = ("none", "kinematic", "time_to_go")
+FEATURE_KINDS = ("none", "kinematic", "time_to_go", "terminal")
 N_FEATURES = 17
 N_TIME_FEATURES = 2
+N_TERMINAL_FEATURES = N_TIME_FEATURES + 12
 N_TARGET_STATE_FEATURES = N_FEATURES + 6
 OBS_DIM = 17  # goal observation: state (9), phase (1), goal (7)
 
 
-def check_features(spec: Any, where: str = "features") -> dict[str, Any] | None:
-    """A feature specification, checked: ``None``, ``{"kind": "kinematic", "lengths": [l1,
-    l2, l3]}`` (three finite positive lengths [m]) or ``{"kind": "time_to_go", "n_steps":
-    N}`` (an integer horizon in ``[1, 10^7]``)."""
-    if spec is None:
-        return None
-    kind = spec.get("kind") if isinstance(spec, dict) else None
-    if kind == "time_to_go":
-        n = spec.get("n_steps")
-        if not (isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 10_000_000):
-            raise ValueError(f"{where}['n_steps'] must be an integer horizon in [1, 10^7], "
-                             f"got {n!r}")
-        return {"kind": "time_to_go", "n_steps": n}
-    if kind != "kinematic":
-        raise ValueError(f"{where} must be None, {{'kind': 'kinematic', 'lengths': [...]}} or "
-                         f"{{'kind': 'time_to_go', 'n_steps': N}}, got {spec!r}")
-    lengths = spec.get("lengths")
+def _check_lengths(lengths: Any, where: str) -> list[float]:
     if not isinstance(lengths, list | tuple) or len(lengths) != 3 or not all(
             isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v)
             and 0 < v <= 100 for v in lengths):
         raise ValueError(f"{where}['lengths'] must be three segment lengths in (0, 100] m, "
                          f"got {lengths!r}")
-    return {"kind": "kinematic", "lengths": [float(v) for v in lengths]}
+    return [float(v) for v in lengths]
+
+
+def _check_steps(n: Any, where: str) -> int:
+    if not (isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 10_000_000):
+        raise ValueError(f"{where}['n_steps'] must be an integer horizon in [1, 10^7], "
+                         f"got {n!r}")
+    return n
+
+
+def check_features(spec: Any, where: str = "features") -> dict[str, Any] | None:
+    """A feature specification, checked: ``None``, ``{"kind": "kinematic", "lengths": [l1,
+    l2, l3]}`` (three finite positive lengths [m]), ``{"kind": "time_to_go", "n_steps": N}``
+    (an integer horizon in ``[1, 10^7]``) or ``{"kind": "terminal", "lengths": [...],
+    "n_steps": N, "dt": dt}`` (``dt`` finite in ``(0, 10]`` s)."""
+    if spec is None:
+        return None
+    kind = spec.get("kind") if isinstance(spec, dict) else None
+    if kind == "time_to_go":
+        return {"kind": "time_to_go", "n_steps": _check_steps(spec.get("n_steps"), where)}
+    if kind == "terminal":
+        dt = spec.get("dt")
+        if not (isinstance(dt, int | float) and not isinstance(dt, bool) and np.isfinite(dt)
+                and 0 < dt <= 10):
+            raise ValueError(f"{where}['dt'] must be a step in (0, 10] s, got {dt!r}")
+        return {"kind": "terminal", "lengths": _check_lengths(spec.get("lengths"), where),
+                "n_steps": _check_steps(spec.get("n_steps"), where), "dt": float(dt)}
+    if kind != "kinematic":
+        raise ValueError(f"{where} must be None, {{'kind': 'kinematic', 'lengths': [...]}}, "
+                         f"{{'kind': 'time_to_go', 'n_steps': N}} or {{'kind': 'terminal', "
+                         f"'lengths': [...], 'n_steps': N, 'dt': dt}}, got {spec!r}")
+    return {"kind": "kinematic", "lengths": _check_lengths(spec.get("lengths"), where)}
 
 
 def time_to_go_features(obs: Any, n_steps: int) -> Any:
@@ -74,6 +101,33 @@ def time_to_go_features(obs: Any, n_steps: int) -> Any:
 
     t = torch.clamp(n_steps * (1.0 - obs[..., 9:10]), min=1.0)
     return torch.cat((1.0 / t, torch.log(t) / max(np.log(n_steps), 1e-12)), -1)
+
+
+def terminal_features(obs: Any, lengths: Any, n_steps: int, dt: float) -> Any:
+    """The 14 ``"terminal"`` features of goal observations ``(..., 17)`` (torch or numpy):
+    :func:`time_to_go_features` (2), then with ``T = t dt`` the time left and the angles
+    ``theta_T = theta + dtheta T`` the joint rates would reach at the horizon's end held
+    constant, the predicted misses ``p = e_final - e(theta_T)`` and ``v = v_final -
+    de/dt(theta_T, dtheta)`` (2.1) (2 + 2), then ``p / T, v / T`` and ``p / T^2, v / T^2``
+    (4 + 4)."""
+    if isinstance(obs, np.ndarray):
+        xp, cat = np, np.concatenate
+        t = np.maximum(n_steps * (1.0 - obs[..., 9:10]), 1.0)
+        ttg = cat((1.0 / t, np.log(t) / max(np.log(n_steps), 1e-12)), -1)
+    else:
+        import torch
+
+        xp, cat = torch, torch.cat
+        ttg = time_to_go_features(obs, n_steps)
+        t = 1.0 / ttg[..., 0:1]
+    big_t = t * dt
+    theta_t = obs[..., 0:3] + obs[..., 3:6] * big_t
+    s, c = xp.sin(theta_t), xp.cos(theta_t)
+    lw = lengths * obs[..., 3:6]
+    e = xp.stack(((lengths * c).sum(-1), (lengths * s).sum(-1)), -1)
+    de = xp.stack((-(lw * s).sum(-1), (lw * c).sum(-1)), -1)
+    miss = cat((obs[..., 10:12] - e, obs[..., 12:14] - de), -1)
+    return cat((ttg, miss, miss / big_t, miss / big_t ** 2), -1)
 
 
 def kinematic_features(obs: Any, lengths: Any) -> Any:
@@ -129,12 +183,16 @@ def build_features(spec: dict[str, Any], o_mean: np.ndarray, o_std: np.ndarray,
     import torch
     import torch.nn as nn
 
-    time_kind = spec["kind"] == "time_to_go"
-    width = N_TIME_FEATURES if time_kind else N_FEATURES
+    kind = spec["kind"]
+    time_kind = kind == "time_to_go"
+    width = {"time_to_go": N_TIME_FEATURES, "terminal": N_TERMINAL_FEATURES}.get(kind,
+                                                                              N_FEATURES)
 
     def compute(o: Any, layer: Any) -> Any:
         if time_kind:
             return time_to_go_features(o, spec["n_steps"])
+        if kind == "terminal":
+            return terminal_features(o, layer.lengths, spec["n_steps"], spec["dt"])
         return kinematic_features(o, layer.lengths)
 
     class Features(nn.Module):
@@ -175,6 +233,12 @@ def feature_net(spec: dict[str, Any] | None, mlp_builder: Any, in_dim: int, out_
             raise ValueError(f"time-to-go features need the phase (observation entry 9), got "
                              f"{in_dim} values")
         width = N_TIME_FEATURES
+    elif spec["kind"] == "terminal":
+        # reads the goal observation's first 17 entries: works behind a mode one-hot too
+        if in_dim < OBS_DIM:
+            raise ValueError(f"terminal features need the goal observation ({OBS_DIM} "
+                             f"values first), got {in_dim}")
+        width = N_TERMINAL_FEATURES
     elif in_dim != OBS_DIM:
         raise ValueError(f"kinematic features need the goal observation ({OBS_DIM} values), "
                          f"got {in_dim}")
