@@ -212,10 +212,23 @@ $PY scripts/evidence/score_models.py --task reach_speed --models $D/reach_speed/
   $D/reach_speed/mbcs-n4000LRw10x10-4000-s0.pt $D/reach_speed/mbcs-n4000LRt-4000-s{0,1}.pt \
   $D/reach_speed/mbcs-n4000LRtD-late-4000-s0.pt --out results/score_reach_speed_time_to_go.md
 $L --task obstacle_less --methods mbcs --demos 4000 --pool 4000 --steps 100000 --tag n4000LRt \
-  --gate-relabel --features time_to_go --seeds 1
+  --gate-relabel --features time_to_go --seeds 1 0 2
 $PY scripts/evidence/score_models.py --task obstacle_less --models \
-  $D/obstacle_less/mbcs-n4000L-relabel-4000-s1.pt $D/obstacle_less/mbcs-n4000LRt-4000-s1.pt \
+  $D/obstacle_less/mbcs-n4000L-relabel-4000-s{0,1,2}.pt $D/obstacle_less/mbcs-n4000LRt-4000-s{0,1,2}.pt \
   --out results/score_obstacle_less_time_to_go.md
+# the predicted terminal miss as inputs (docs/imitation.md#the-predicted-terminal-miss-2026-12-21-sixth-session):
+# reach_speed on its first 1000 plans, with the time-to-go inputs alone and with the miss
+$L --task reach_speed --methods mbcs --demos 1000 --pool 1000 --steps 100000 --tag n1000LRt \
+  --gate-relabel --features time_to_go --seeds 0
+$L --task reach_speed --methods mbcs --demos 1000 --pool 1000 --steps 100000 --tag n1000LRe \
+  --gate-relabel --features terminal --seeds 0 1
+$PY scripts/evidence/score_models.py --task reach_speed --models $D/reach_speed/mbcs-n1000L-1000-s0.pt $D/reach_speed/mbcs-n1000L-relabel-1000-s0.pt \
+  $D/reach_speed/mbcs-n1000LRt-1000-s0.pt $D/reach_speed/mbcs-n1000LRe-1000-s{0,1}.pt \
+  --out results/score_reach_speed_terminal.md
+$PY scripts/evidence/regret_profile.py --model $D/reach_speed/mbcs-n1000LRe-1000-s0.pt \
+  --out results/regret_profile_reach_speed_terminal.md
+$PY scripts/evidence/terminal_errors.py --model $D/reach_speed/mbcs-n1000LRe-1000-s0.pt \
+  --out results/terminal_errors_reach_speed_terminal.md
 $PY scripts/plan_modes.py --record results/models/dagger/reach_point-n1000long.json
 $PY scripts/imitation_observability.py
 $PY scripts/imitation_report.py --runs results/models/dagger results/models/dagger/seed1 \
