@@ -461,17 +461,14 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
     z_act = torch.from_numpy((act - a_mean) / a_std)
     features = None
     n_steps = round(1.0 / float(meta["dt"]))  # the RL-ready horizon of 1 s
-    if cfg.features == "kinematic":
+    if cfg.features != "none":
         from arm_env.params import ArmParams
 
-        features = {"kind": "kinematic", "lengths": list(ArmParams(dt=meta["dt"]).lengths)}
-    elif cfg.features == "time_to_go":
-        features = {"kind": "time_to_go", "n_steps": n_steps}
-    elif cfg.features == "terminal":
-        from arm_env.params import ArmParams
-
-        features = {"kind": "terminal", "lengths": list(ArmParams(dt=meta["dt"]).lengths),
-                    "n_steps": n_steps, "dt": float(meta["dt"])}
+        lengths = list(ArmParams(dt=meta["dt"]).lengths)
+        features = {"kinematic": {"kind": "kinematic", "lengths": lengths},
+                    "time_to_go": {"kind": "time_to_go", "n_steps": n_steps},
+                    "terminal": {"kind": "terminal", "lengths": lengths, "n_steps": n_steps,
+                                 "dt": float(meta["dt"])}}[cfg.features]
     net = feature_net(features, build_mlp, obs.shape[1], act.shape[1], cfg.hidden, o_mean,
                       o_std, obs[:norm_rows])
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)

@@ -51,6 +51,9 @@ N_FEATURES = 17
 N_TIME_FEATURES = 2
 N_TERMINAL_FEATURES = N_TIME_FEATURES + 12
 N_TARGET_STATE_FEATURES = N_FEATURES + 6
+FEATURE_WIDTHS = {"kinematic": N_FEATURES, "time_to_go": N_TIME_FEATURES,
+                  "terminal": N_TERMINAL_FEATURES}
+"""The number of values each kind of feature layer appends to the observation."""
 OBS_DIM = 17  # goal observation: state (9), phase (1), goal (7)
 
 
@@ -95,8 +98,11 @@ def check_features(spec: Any, where: str = "features") -> dict[str, Any] | None:
 
 
 def time_to_go_features(obs: Any, n_steps: int) -> Any:
-    """``[1 / t, log t / log N]`` of observations ``(..., d >= 10)`` whose entry 9 is the
-    phase ``k / N`` (torch), ``t = N (1 - phase)`` the steps left, at least 1."""
+    """``[1 / t, log t / log N]`` of observations ``(..., d >= 10)`` (torch or numpy) whose
+    entry 9 is the phase ``k / N``, ``t = N (1 - phase)`` the steps left, at least 1."""
+    if isinstance(obs, np.ndarray):
+        t = np.maximum(n_steps * (1.0 - obs[..., 9:10]), 1.0)
+        return np.concatenate((1.0 / t, np.log(t) / max(np.log(n_steps), 1e-12)), -1)
     import torch
 
     t = torch.clamp(n_steps * (1.0 - obs[..., 9:10]), min=1.0)
@@ -104,29 +110,17 @@ def time_to_go_features(obs: Any, n_steps: int) -> Any:
 
 
 def terminal_features(obs: Any, lengths: Any, n_steps: int, dt: float) -> Any:
-    """The 14 ``"terminal"`` features of goal observations ``(..., 17)`` (torch or numpy):
+    """The 14 ``"terminal"`` features of goal observations ``(..., >= 17)`` (torch or numpy):
     :func:`time_to_go_features` (2), then with ``T = t dt`` the time left and the angles
     ``theta_T = theta + dtheta T`` the joint rates would reach at the horizon's end held
     constant, the predicted misses ``p = e_final - e(theta_T)`` and ``v = v_final -
-    de/dt(theta_T, dtheta)`` (2.1) (2 + 2), then ``p / T, v / T`` and ``p / T^2, v / T^2``
-    (4 + 4)."""
-    if isinstance(obs, np.ndarray):
-        xp, cat = np, np.concatenate
-        t = np.maximum(n_steps * (1.0 - obs[..., 9:10]), 1.0)
-        ttg = cat((1.0 / t, np.log(t) / max(np.log(n_steps), 1e-12)), -1)
-    else:
-        import torch
-
-        xp, cat = torch, torch.cat
-        ttg = time_to_go_features(obs, n_steps)
-        t = 1.0 / ttg[..., 0:1]
-    big_t = t * dt
-    theta_t = obs[..., 0:3] + obs[..., 3:6] * big_t
-    s, c = xp.sin(theta_t), xp.cos(theta_t)
-    lw = lengths * obs[..., 3:6]
-    e = xp.stack(((lengths * c).sum(-1), (lengths * s).sum(-1)), -1)
-    de = xp.stack((-(lw * s).sum(-1), (lw * c).sum(-1)), -1)
-    miss = cat((obs[..., 10:12] - e, obs[..., 12:14] - de), -1)
+    de/dt(theta_T, dtheta)`` (2.1) (:func:`kinematic_features`' target errors of that state)
+    (2 + 2), then ``p / T, v / T`` and ``p / T^2, v / T^2`` (4 + 4)."""
+    cat = np.concatenate if isinstance(obs, np.ndarray) else __import__("torch").cat
+    ttg = time_to_go_features(obs, n_steps)
+    big_t = dt / ttg[..., 0:1]
+    ahead = cat((obs[..., 0:3] + obs[..., 3:6] * big_t, obs[..., 3:17]), -1)
+    miss = kinematic_features(ahead, lengths)[..., 10:14]
     return cat((ttg, miss, miss / big_t, miss / big_t ** 2), -1)
 
 
@@ -185,8 +179,7 @@ def build_features(spec: dict[str, Any], o_mean: np.ndarray, o_std: np.ndarray,
 
     kind = spec["kind"]
     time_kind = kind == "time_to_go"
-    width = {"time_to_go": N_TIME_FEATURES, "terminal": N_TERMINAL_FEATURES}.get(kind,
-                                                                              N_FEATURES)
+    width = FEATURE_WIDTHS[kind]
 
     def compute(o: Any, layer: Any) -> Any:
         if time_kind:
@@ -228,21 +221,18 @@ def feature_net(spec: dict[str, Any] | None, mlp_builder: Any, in_dim: int, out_
 
     if spec is None:
         return mlp_builder(in_dim, out_dim, hidden)
-    if spec["kind"] == "time_to_go":
-        if in_dim < 10:
-            raise ValueError(f"time-to-go features need the phase (observation entry 9), got "
-                             f"{in_dim} values")
-        width = N_TIME_FEATURES
-    elif spec["kind"] == "terminal":
-        # reads the goal observation's first 17 entries: works behind a mode one-hot too
-        if in_dim < OBS_DIM:
-            raise ValueError(f"terminal features need the goal observation ({OBS_DIM} "
-                             f"values first), got {in_dim}")
-        width = N_TERMINAL_FEATURES
-    elif in_dim != OBS_DIM:
+    kind = spec["kind"]
+    # the time-to-go and terminal layers read the observation's first entries, so they work
+    # behind a mode one-hot too; the kinematic layer takes the goal observation only
+    if kind == "time_to_go" and in_dim < 10:
+        raise ValueError(f"time-to-go features need the phase (observation entry 9), got "
+                         f"{in_dim} values")
+    if kind == "terminal" and in_dim < OBS_DIM:
+        raise ValueError(f"terminal features need the goal observation ({OBS_DIM} values "
+                         f"first), got {in_dim}")
+    if kind == "kinematic" and in_dim != OBS_DIM:
         raise ValueError(f"kinematic features need the goal observation ({OBS_DIM} values), "
                          f"got {in_dim}")
-    else:
-        width = N_FEATURES
+    width = FEATURE_WIDTHS[kind]
     return nn.Sequential(build_features(spec, o_mean, o_std, obs),
                          mlp_builder(in_dim + width, out_dim, hidden))
