@@ -37,6 +37,7 @@ G999 = {"gamma": 0.999, "gae_lambda": 0.98}
 G9995 = {"gamma": 0.9995, "gae_lambda": 0.99}
 KIN = {"env_wrapper": KINEMATIC}
 TARGET = {"env_wrapper": "arm_env.train.wrappers.TargetStateObservation"}  # reach_state only
+TERM = {"env_wrapper": "arm_env.train.wrappers.TerminalObservation"}  # point-goal tasks
 LIN = {"learning_rate": "lin_3e-4"}
 B8K = {"n_envs": 16, "n_steps": 512, "batch_size": 1024}
 B16K = {"n_envs": 32, "n_steps": 512, "batch_size": 2048}
@@ -70,6 +71,10 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
                      "episodes per update), batch 2048", {**G999, **KIN, **LIN, **B16K}),
     "kin-lin-b8k-e20": ("kin-lin-b8k with 20 epochs per update instead of 10",
                         {**G999, **KIN, **LIN, **B8K, **E20}),
+    "term-lin-b8k-e20": ("kin-lin-b8k-e20 with the predicted terminal miss appended too "
+                         "(time-to-go pair, the gripper's miss at the horizon's end with the "
+                         "joint rates held, as it is and over T, T^2: train/wrappers."
+                         "TerminalObservation)", {**G999, **TERM, **LIN, **B8K, **E20}),
     "kin-lin-b8k-e40": ("kin-lin-b8k with 40 epochs per update instead of 10",
                         {**G999, **KIN, **LIN, **B8K, **E40}),
     "target-lin-b8k": ("kin-lin-b8k with reach_state's features instead (its target state's "

@@ -167,6 +167,49 @@ def test_quick_run_writes_models_the_leaderboard_loads(tmp_path, monkeypatch) ->
     assert max(reads.values()) == 1
 
 
+def test_expert_plans_start_one_ray_session_for_every_chunk(tmp_path, monkeypatch) -> None:
+    """``expert_plans(backend="ray")`` solves its missing plans a chunk at a time inside one
+    Ray session (started per chunk, each chunk paid ~14 s of start-up); the serial backend
+    starts none. Ray itself is faked: the test checks the sessions, not Ray."""
+    import contextlib
+
+    from arm_env.params import ArmParams
+    from arm_env.train import parallel
+
+    events: list[str] = []
+
+    @contextlib.contextmanager
+    def session(workers, address=None):
+        events.append("start")
+        yield None
+
+    def jobs(fn, items, backend="serial", workers=2, address=None):
+        events.append(f"chunk {len(items)} {backend}")
+        return [fn(item) for item in items]
+
+    def fake_solve(job):
+        task, params = job
+        n = params.n_steps
+        return dagger.Plan(task, np.zeros((n, 3)), np.zeros((n + 1, 9)), np.zeros((n, 3, 9)),
+                           1.0, 0.0)
+
+    monkeypatch.setattr(parallel, "ray_session", session)
+    monkeypatch.setattr(parallel, "map_jobs", jobs)
+    monkeypatch.setattr(dagger, "solve_plan", fake_solve)
+    params = ArmParams(dt=0.01, horizon=1.0)
+    plans = dagger.expert_plans("reach_point", 25, params, tmp_path / "a", progress=False,
+                                backend="ray", workers=2)
+    assert len(plans) == 25
+    assert events == ["start", "chunk 10 ray", "chunk 10 ray", "chunk 5 ray"]
+    events.clear()
+    dagger.expert_plans("reach_point", 12, params, tmp_path / "b", progress=False)
+    assert events == ["chunk 10 serial", "chunk 2 serial"]
+    events.clear()  # all cached: nothing to solve, no session
+    dagger.expert_plans("reach_point", 12, params, tmp_path / "b", progress=False,
+                        backend="ray")
+    assert events == []
+
+
 def test_ray_labelling_gives_the_serial_records(tmp_path) -> None:
     """The expert plans and DAgger's and DART's labelled episodes run as independent Ray jobs
     (2 workers) give the same plans, data, labels and models as in this process (each

@@ -15,7 +15,12 @@ import pytest
 
 import arm_env  # noqa: F401  (registers the ids)
 from arm_env.train.features import N_FEATURES, OBS_DIM, kinematic_features
-from arm_env.train.wrappers import KinematicObservation, TerminalCostShaping
+from arm_env.train.wrappers import (
+    OBSERVATION_WRAPPERS,
+    KinematicObservation,
+    TerminalCostShaping,
+    TerminalObservation,
+)
 
 KIN = "arm_env.train.wrappers.KinematicObservation"
 SHAPING = "arm_env.train.wrappers.TerminalCostShaping"
@@ -66,7 +71,9 @@ def test_zoo_names_it_and_evaluation_applies_only_observation_wrappers() -> None
     assert wrap_for_evaluation(plain, {}) is plain
 
 
-def test_grid_job_behind_it_scores_the_same_through_sb3policy(tmp_path: Path) -> None:
+@pytest.mark.parametrize("wrapper", [KIN, "arm_env.train.wrappers.TerminalObservation"])
+def test_grid_job_behind_it_scores_the_same_through_sb3policy(tmp_path: Path,
+                                                              wrapper: str) -> None:
     pytest.importorskip("stable_baselines3")
     from dataclasses import replace
 
@@ -75,11 +82,12 @@ def test_grid_job_behind_it_scores_the_same_through_sb3policy(tmp_path: Path) ->
     from arm_env.train.ppo import SB3Policy
 
     job = make_jobs(["ppo"], ["ArmRod-ReachPoint-v0"], [0], 256, 128, 2, quick=True)[0]
-    job = replace(job, hyperparams={**job.hyperparams, "env_wrapper": KIN})
+    job = replace(job, hyperparams={**job.hyperparams, "env_wrapper": wrapper})
     run_grid([job], tmp_path, backend="serial", progress=False, report=False)
     folder = tmp_path / "runs" / "ArmRod-ReachPoint-v0" / "ppo" / "s0"
     meta = json.loads((folder / "meta.json").read_text())
-    assert meta["observation_wrappers"] == [KIN]
+    assert meta["observation_wrappers"] == [wrapper]
+    width = OBS_DIM + OBSERVATION_WRAPPERS[wrapper].n_features
     curve = json.loads((folder / "curve.json").read_text())
     env = gym.make("ArmRod-ReachPoint-v0")  # the plain id: the policy adds the features
     bound = RL_ACTION_BOUNDS["reach_point"]
@@ -92,18 +100,18 @@ def test_grid_job_behind_it_scores_the_same_through_sb3policy(tmp_path: Path) ->
         return out
 
     policy = SB3Policy(folder)
-    assert policy.observation_wrappers == [KIN]
-    assert int(policy.model.observation_space.shape[0]) == OBS_DIM + N_FEATURES
+    assert policy.observation_wrappers == [wrapper]
+    assert int(policy.model.observation_space.shape[0]) == width
     np.testing.assert_allclose(ratios(policy), curve["points"][-1]["j_ratios"], rtol=1e-6)
     # a job written before meta.json named its wrappers: read from job.json
     older = tmp_path / "older"
     shutil.copytree(folder, older)
     del meta["observation_wrappers"]
     (older / "meta.json").write_text(json.dumps(meta))
-    assert SB3Policy(older).observation_wrappers == [KIN]
+    assert SB3Policy(older).observation_wrappers == [wrapper]
     # records that contradict the model, or name an unknown wrapper, are refused
     (older / "job.json").write_text(json.dumps({"hyperparams": {}}))
-    with pytest.raises(ValueError, match="observes 34 values"):
+    with pytest.raises(ValueError, match=f"observes {width} values"):
         SB3Policy(older)
     (older / "meta.json").write_text(json.dumps({**meta, "observation_wrappers": ["os.system"]}))
     with pytest.raises(ValueError, match="unknown observation wrappers"):
@@ -188,3 +196,42 @@ def test_grid_job_behind_the_target_state_wrapper_scores_the_same_through_sb3pol
     got = [-run_episode(env, seed, lambda o: policy.predict(o)[0] / bound)[0] / j
            for seed, j in zip(curve["eval_seeds"], curve["j_star"], strict=True)]
     np.testing.assert_allclose(got, curve["points"][-1]["j_ratios"], rtol=1e-6)
+
+
+def test_terminal_observation_appends_the_predicted_miss_and_refuses_reach_state() -> None:
+    """``TerminalObservation``: the kinematic features, then the imitation learners'
+    ``terminal`` features with the environment's own horizon and step; at the last step the
+    predicted miss is the gripper's miss one step ahead; the checkers accept it."""
+    from gymnasium.utils.env_checker import check_env
+
+    from arm_env.dynamics import gripper_position
+    from arm_env.train.features import N_TERMINAL_FEATURES, terminal_features
+
+    env = TerminalObservation(gym.make("ArmRod-ReachPoint-v0"))
+    params = env.unwrapped.params
+    assert env.observation_space.shape == (OBS_DIM + N_FEATURES + N_TERMINAL_FEATURES,)
+    obs, _ = env.reset(seed=5)
+    lengths = np.asarray(params.lengths)
+    rng = np.random.default_rng(1)
+    for _ in range(params.n_steps - 1):
+        base = env.unwrapped._observation()
+        np.testing.assert_array_equal(obs[:OBS_DIM], base)
+        np.testing.assert_array_equal(obs[OBS_DIM:OBS_DIM + N_FEATURES],
+                                      kinematic_features(base, lengths))
+        np.testing.assert_array_equal(obs[OBS_DIM + N_FEATURES:], terminal_features(
+            base, lengths, params.n_steps, params.dt))
+        assert env.observation_space.contains(obs)
+        obs, *_ = env.step(rng.uniform(-0.3, 0.3, 3).astype(np.float32))
+    # one step left: 1 / t = 1 and the position miss is e_final minus the gripper at
+    # theta + dtheta dt
+    base = obs[:OBS_DIM]
+    ahead = np.concatenate((base[0:3] + base[3:6] * params.dt, base[3:9]))
+    term = obs[OBS_DIM + N_FEATURES:]
+    assert term[0] == pytest.approx(1.0)
+    np.testing.assert_allclose(term[2:4], base[10:12] - gripper_position(params, ahead),
+                               atol=1e-12)
+    check_env(TerminalObservation(gym.make("ArmRod-ObstacleLess-v1")), skip_render_check=True)
+    sb3 = pytest.importorskip("stable_baselines3.common.env_checker")
+    sb3.check_env(TerminalObservation(gym.make("ArmRod-ReachSpeed-v0")), warn=False)
+    with pytest.raises(ValueError, match="reach_state goal is a state"):
+        TerminalObservation(gym.make("ArmRod-ReachState-v0"))

@@ -327,10 +327,12 @@ def expert_plans(task: str, n: int, params: Any, cache: str | Path | None,
     :mod:`arm_env.train.parallel`), a chunk at a time, the cache written after a chunk at
     most every :data:`SAVE_EVERY_S` seconds and after the last (atomically: an interrupted
     run keeps the plans of its last write)."""
+    import contextlib
+
     from tqdm.auto import tqdm
 
     from arm_env.tasks import Task
-    from arm_env.train.parallel import map_jobs
+    from arm_env.train.parallel import map_jobs, ray_session
 
     tasks = training_tasks(task, n, params)
     known: dict[int, Plan] = {}
@@ -352,23 +354,28 @@ def expert_plans(task: str, n: int, params: Any, cache: str | Path | None,
     bar = tqdm(total=len(missing), desc=f"expert plans {task}", unit="plan",
                disable=not progress or not missing, dynamic_ncols=True)
     saved = time.perf_counter()
-    for start in range(0, len(missing), chunk):
-        part = missing[start:start + chunk]
-        for i, plan in zip(part, map_jobs(solve_plan, [(tasks[i], params) for i in part],
-                                          backend, workers, address)):
-            known[i] = plan
-        bar.update(len(part))
-        last = start + chunk >= len(missing)
-        # the whole cache is rewritten: at most every SAVE_EVERY_S seconds (and at the end),
-        # so that thousands of plans do not spend their time rewriting it
-        if path is not None and (last or time.perf_counter() - saved >= SAVE_EVERY_S):
-            saved = time.perf_counter()
-            prefix = []
-            for i in range(n):  # the cache holds the first plans without a gap
-                if i not in known:
-                    break
-                prefix.append(known[i])
-            _save_plans(path, prefix)
+    # one Ray instance for every chunk (map_jobs reuses a running one; started per chunk it
+    # cost ~14 s a chunk, more than the chunk's plans)
+    session = ray_session(workers, address) if backend == "ray" and missing \
+        else contextlib.nullcontext()
+    with session:
+        for start in range(0, len(missing), chunk):
+            part = missing[start:start + chunk]
+            for i, plan in zip(part, map_jobs(solve_plan, [(tasks[i], params) for i in part],
+                                              backend, workers, address)):
+                known[i] = plan
+            bar.update(len(part))
+            last = start + chunk >= len(missing)
+            # the whole cache is rewritten: at most every SAVE_EVERY_S seconds (and at the
+            # end), so that thousands of plans do not spend their time rewriting it
+            if path is not None and (last or time.perf_counter() - saved >= SAVE_EVERY_S):
+                saved = time.perf_counter()
+                prefix = []
+                for i in range(n):  # the cache holds the first plans without a gap
+                    if i not in known:
+                        break
+                    prefix.append(known[i])
+                _save_plans(path, prefix)
     bar.close()
     return [known[i] for i in range(n)]
 

@@ -62,7 +62,12 @@ from arm_env.train.common import (
     script_main,
     write_json,
 )
-from arm_env.train.features import N_FEATURES, N_TARGET_STATE_FEATURES, OBS_DIM
+from arm_env.train.features import (
+    N_FEATURES,
+    N_TARGET_STATE_FEATURES,
+    N_TERMINAL_FEATURES,
+    OBS_DIM,
+)
 
 CONFIG_PATH = Path(__file__).with_name("ppo.yaml")
 NON_PPO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "eval_freq",
@@ -415,11 +420,13 @@ def _check_spaces(data: dict[str, Any], path: Path) -> None:
     obs_type, obs_shape = shape("observation_space")
     act_type, act_shape = shape("action_space")
     if obs_shape is not None and obs_shape not in (
-            [9], [17], [OBS_DIM + N_FEATURES], [OBS_DIM + N_TARGET_STATE_FEATURES]):
+            [9], [17], [OBS_DIM + N_FEATURES], [OBS_DIM + N_TARGET_STATE_FEATURES],
+            [OBS_DIM + N_FEATURES + N_TERMINAL_FEATURES]):
         raise ValueError(f"SB3 model {path} observes shape {tuple(obs_shape)}; {ENV_ID} "
                          f"observes 9 values (observation='state') or 17 ('goal'), or 34 "
                          f"with the kinematic features (KinematicObservation), 40 with "
-                         f"reach_state's (TargetStateObservation)")
+                         f"reach_state's (TargetStateObservation), 48 with the terminal "
+                         f"miss too (TerminalObservation)")
     if act_shape is not None and (act_shape != [3] or "Box" not in act_type):
         raise ValueError(f"SB3 model {path} acts in {act_type or 'a space'} of shape "
                          f"{tuple(act_shape)}; {ENV_ID} takes 3 continuous torque rates")
@@ -693,10 +700,9 @@ class SB3Policy:
 
         # what the observation wrappers append, computed here as in training
         self._features = [OBSERVATION_WRAPPERS[n].features for n in self.observation_wrappers]
-        self.lengths = None  # the segment lengths the features use
+        self.params = None  # the environment's ArmParams, which the features read
         if self.observation_wrappers:
-            self.lengths = np.asarray(make_env(**env_kwargs).unwrapped.params.lengths,
-                                      dtype=np.float64)
+            self.params = make_env(**env_kwargs).unwrapped.params
         expected = {"state": 9, "goal": OBS_DIM}.get(self.observation, -1) + sum(
             OBSERVATION_WRAPPERS[n].n_features for n in self.observation_wrappers)
         if obs_dim != expected:
@@ -751,7 +757,7 @@ class SB3Policy:
         """Actions [N·m/s] for raw observations (single or batched)."""
         obs = np.asarray(observation, dtype=np.float64)
         for features in self._features:  # the observation wrappers, as in training
-            obs = np.concatenate((obs, features(obs, self.lengths)), axis=-1)
+            obs = np.concatenate((obs, features(obs, self.params)), axis=-1)
         if self.vecnormalize is not None:
             obs = self.vecnormalize.normalize_obs(obs)
         act, state = self.model.predict(obs.astype(np.float32), state=state,

@@ -36,6 +36,11 @@ task and ``dt`` from the environment.
 * :class:`TargetStateObservation` -- the same for ``reach_state``, whose goal is a joint-space
   state: the kinematic features against the target state's gripper point and velocity, and
   the joint-space errors to the target state.
+* :class:`TerminalObservation` -- :class:`KinematicObservation`'s 34 values followed by the
+  14 ``"terminal"`` features of the imitation learners
+  (:func:`arm_env.train.features.terminal_features`: the time-to-go pair and the gripper's
+  predicted miss at the horizon's end with the joint rates held, as it is and over ``T``,
+  ``T^2``); for the point-goal tasks (``reach_state`` is refused).
 """
 
 from __future__ import annotations
@@ -49,9 +54,11 @@ from arm_env.train.common import env_dt, env_task
 from arm_env.train.features import (
     N_FEATURES,
     N_TARGET_STATE_FEATURES,
+    N_TERMINAL_FEATURES,
     OBS_DIM,
     kinematic_features,
     target_state_features,
+    terminal_features,
 )
 
 TORQUE = slice(6, 9)
@@ -217,10 +224,11 @@ class KinematicObservation(gym.ObservationWrapper, gym.utils.RecordConstructorAr
     """The only task whose goal the features describe (``None``: every task)."""
 
     @staticmethod
-    def features(obs: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-        """The appended values of goal observations ``(..., 17)``: what ``SB3Policy`` computes
-        for a model trained behind the wrapper."""
-        return kinematic_features(obs, lengths)
+    def features(obs: np.ndarray, params: Any) -> np.ndarray:
+        """The appended values of goal observations ``(..., 17)`` of an environment with
+        :class:`arm_env.params.ArmParams` ``params``: what ``SB3Policy`` computes for a model
+        trained behind the wrapper."""
+        return kinematic_features(obs, np.asarray(params.lengths, dtype=np.float64))
 
     def __init__(self, env: gym.Env) -> None:
         gym.utils.RecordConstructorArgs.__init__(self)
@@ -230,10 +238,10 @@ class KinematicObservation(gym.ObservationWrapper, gym.utils.RecordConstructorAr
         if not isinstance(space, gym.spaces.Box) or space.shape != (OBS_DIM,):
             raise ValueError(f"{name} needs the goal observation ({OBS_DIM} "
                              f"values, observation='goal'), got {space}")
-        self._lengths = np.asarray(env.unwrapped.params.lengths, dtype=np.float64)
+        self._params = env.unwrapped.params
         self._check_task()
         big = 3.0 * float(np.max(np.abs([space.low, space.high]))) * (
-            1.0 + float(self._lengths.sum()))
+            1.0 + float(np.sum(self._params.lengths)))
         bound = np.concatenate((np.ones(6), np.full(self.n_features - 6, big)))
         self.observation_space = gym.spaces.Box(np.concatenate((space.low, -bound)),
                                                 np.concatenate((space.high, bound)),
@@ -255,7 +263,7 @@ class KinematicObservation(gym.ObservationWrapper, gym.utils.RecordConstructorAr
 
     def observation(self, observation: Any) -> np.ndarray:
         obs = np.asarray(observation, dtype=np.float64)
-        return np.concatenate((obs, self.features(obs, self._lengths)))
+        return np.concatenate((obs, self.features(obs, self._params)))
 
 
 class TargetStateObservation(KinematicObservation):
@@ -269,15 +277,49 @@ class TargetStateObservation(KinematicObservation):
     task = "reach_state"
 
     @staticmethod
-    def features(obs: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-        return target_state_features(obs, lengths)
+    def features(obs: np.ndarray, params: Any) -> np.ndarray:
+        return target_state_features(obs, np.asarray(params.lengths, dtype=np.float64))
+
+
+class TerminalObservation(KinematicObservation):
+    """For the point-goal tasks: :class:`KinematicObservation`'s 34 values followed by the 14
+    :func:`arm_env.train.features.terminal_features` (the time-to-go pair ``1 / t``, ``log t /
+    log N`` and the gripper's position and velocity miss at the horizon's end if the joint
+    rates were held, as they are and over ``T``, ``T^2``, ``T = t dt`` the time left); 48
+    values. ``N`` and ``dt`` are the environment's (``params.n_steps``, whose phase ``k / N``
+    is observation entry 9, and ``params.dt``). ``reach_state`` is refused (its goal is a
+    state: :class:`TargetStateObservation`)."""
+
+    n_features = N_FEATURES + N_TERMINAL_FEATURES
+
+    @staticmethod
+    def features(obs: np.ndarray, params: Any) -> np.ndarray:
+        lengths = np.asarray(params.lengths, dtype=np.float64)
+        return np.concatenate((kinematic_features(obs, lengths), terminal_features(
+            obs, lengths, int(params.n_steps), float(params.dt))), -1)
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        # the miss over T and T^2 (T >= dt) is at most 1/dt and 1/dt^2 times the miss's bound
+        box, dt = self.observation_space, float(self._params.dt)
+        scale = np.ones(OBS_DIM + self.n_features)
+        scale[OBS_DIM + N_FEATURES + 6:OBS_DIM + N_FEATURES + 10] = 1.0 / dt
+        scale[OBS_DIM + N_FEATURES + 10:] = 1.0 / dt ** 2
+        self.observation_space = gym.spaces.Box(box.low * scale, box.high * scale,
+                                                dtype=np.float64)
+
+    def _check_task(self) -> None:
+        if env_task(self.env).name == "reach_state":
+            raise ValueError("TerminalObservation predicts a gripper point's miss; a "
+                             "reach_state goal is a state: use TargetStateObservation")
 
 
 SHAPING_WRAPPERS = {"arm_env.train.wrappers.TerminalCostShaping": TerminalCostShaping}
 """Training-only wrappers (the reward) an rl-zoo3 ``env_wrapper`` entry may name
 (:mod:`arm_env.train.zoo`); evaluation runs without them."""
 OBSERVATION_WRAPPERS = {"arm_env.train.wrappers.KinematicObservation": KinematicObservation,
-                        "arm_env.train.wrappers.TargetStateObservation": TargetStateObservation}
+                        "arm_env.train.wrappers.TargetStateObservation": TargetStateObservation,
+                        "arm_env.train.wrappers.TerminalObservation": TerminalObservation}
 """Observation wrappers an ``env_wrapper`` entry may name: part of the policy's input, so
 applied in training and in every evaluation of the model."""
 ENV_WRAPPERS = {**SHAPING_WRAPPERS, **OBSERVATION_WRAPPERS}
