@@ -13,6 +13,8 @@ kernel of the solver's loops. ``M`` is inverted in closed form (adjugate), so no
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from arm_env._jit import HAVE_NUMBA, jitable, njit, prange
@@ -32,8 +34,13 @@ def _trig(x):
     """Cosines and sines of the angles and of their differences (``cos(a - b) = ca cb + sa sb``,
     ``sin(a - b) = sa cb - ca sb``: six transcendental calls instead of twelve)."""
     th0, th1, th2 = x[..., 0], x[..., 1], x[..., 2]
-    c0, c1, c2 = np.cos(th0), np.cos(th1), np.cos(th2)
-    s0, s1, s2 = np.sin(th0), np.sin(th1), np.sin(th2)
+    return _trig_from(np.cos(th0), np.cos(th1), np.cos(th2),
+                      np.sin(th0), np.sin(th1), np.sin(th2))
+
+
+@jitable
+def _trig_from(c0, c1, c2, s0, s1, s2):
+    """:func:`_trig` given the angles' cosines and sines (any array type)."""
     return (c0, c1, c2, s0, s1, s2,
             c0 * c1 + s0 * s1, c0 * c2 + s0 * s2, c1 * c2 + s1 * s2,
             s0 * c1 - c0 * s1, s0 * c2 - c0 * s2, s1 * c2 - c1 * s2)
@@ -295,6 +302,19 @@ def angular_acceleration(params: ArmParams, x: np.ndarray) -> np.ndarray:
     """``ddtheta = M^-1(theta) (tau - L(theta, dtheta))`` (2.4), shape ``(..., 3)``."""
     x = _as_state(x)
     return np.stack(_accel_kernel(x, params.constants)[:3], axis=-1)
+
+
+def angular_acceleration_xp(x: Any, constants: Any, xp: Any) -> Any:
+    """:func:`angular_acceleration` (2.4) for any array library ``xp`` with ``cos``, ``sin``
+    and ``stack`` (``numpy``, ``torch``): the kernels' own formulas on ``x[..., i]``, so on
+    torch tensors it is differentiable (and ``torch.func``-transformable), e.g. inside a
+    policy network's feature layer. ``constants``: :attr:`ArmParams.constants` (a sequence of
+    12 floats); no input checks (the caller's). Shape ``(..., 3)``."""
+    k = [float(v) for v in constants]
+    cos, sin = xp.cos(x[..., 0:3]), xp.sin(x[..., 0:3])
+    trig = _trig_from(cos[..., 0], cos[..., 1], cos[..., 2], sin[..., 0], sin[..., 1],
+                      sin[..., 2])
+    return xp.stack(_accel_from_trig(x, k, trig)[:3], -1)
 
 
 def continuous_dynamics(params: ArmParams, x: np.ndarray, u: np.ndarray) -> np.ndarray:

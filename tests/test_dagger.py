@@ -465,6 +465,86 @@ def test_terminal_features_predict_the_miss_and_are_saved_and_reloaded(tmp_path)
         dagger.ImitationConfig(task="reach_state", features="terminal").validate()
 
 
+def test_terminal_accel_features_hold_the_dynamics_acceleration(tmp_path) -> None:
+    """``features="terminal_accel"``: the ``terminal`` features, the angular acceleration of
+    the arm's own dynamics (2.4), and the miss with that acceleration held over the time
+    left (the gripper (2.1) of ``theta + dtheta T + ddtheta T^2 / 2`` moving at ``dtheta +
+    ddtheta T``); torch and numpy agree, a Sobolev fit (``torch.func`` through the dynamics)
+    behind a mode one-hot reloads to the same actions, and bad constants are refused."""
+    from arm_env.dynamics import angular_acceleration, gripper_position, gripper_velocity
+    from arm_env.params import ArmParams
+    from arm_env.train.bc import BCPolicy
+    from arm_env.train.features import check_features, terminal_accel_features, terminal_features
+
+    torch = pytest.importorskip("torch")
+    params = ArmParams(dt=1e-2)
+    k = [float(v) for v in params.constants]
+    rng = np.random.default_rng(4)
+    obs = rng.normal(size=(40, 17)) * np.r_[np.ones(6), 5 * np.ones(3), np.ones(8)]
+    obs[:, 9] = rng.integers(0, 100, size=40) / 100
+    f = terminal_accel_features(obs, k, 100, 1e-2)
+    assert f.shape == (40, 29)
+    np.testing.assert_array_equal(f[:, :14], terminal_features(obs, np.asarray(params.lengths),
+                                                               100, 1e-2))
+    accel = angular_acceleration(params, obs[:, :9])
+    np.testing.assert_allclose(f[:, 14:17], accel, rtol=1e-12, atol=1e-12)
+    big_t = 1e-2 * 100 * (1 - obs[:, 9:10])
+    ahead = obs[:, :9].copy()
+    ahead[:, :3] += obs[:, 3:6] * big_t + 0.5 * accel * big_t ** 2
+    ahead[:, 3:6] += accel * big_t
+    miss = np.concatenate((obs[:, 10:12] - gripper_position(params, ahead),
+                           obs[:, 12:14] - gripper_velocity(params, ahead)), -1)
+    np.testing.assert_allclose(f[:, 17:21], miss, atol=1e-10)
+    np.testing.assert_allclose(f[:, 21:25], miss / big_t, atol=1e-8)
+    np.testing.assert_allclose(f[:, 25:29], miss / big_t ** 2, atol=1e-6)
+    ft = terminal_accel_features(torch.as_tensor(obs), k, 100, 1e-2)
+    np.testing.assert_allclose(ft.numpy(), f, rtol=1e-9, atol=1e-9)
+    x = np.concatenate((obs, np.eye(3)[rng.integers(0, 3, size=40)]), 1).astype(np.float32)
+    act = rng.normal(size=(40, 3)).astype(np.float32)
+    cfg = dagger.ImitationConfig(hidden=(16,), steps=30, batch_size=16,
+                                 features="terminal_accel").validate()
+    policy = dagger.fit(x, act, cfg, seed=0, bound=1e3, meta={"dt": 1e-2},
+                        gains=rng.normal(size=(40, 3, 9)))
+    assert policy.meta["features"] == {"kind": "terminal_accel", "constants": k,
+                                       "n_steps": 100, "dt": 1e-2}
+    path = tmp_path / "m.pt"
+    policy.save(path)
+    np.testing.assert_array_equal(BCPolicy.load(path).predict(x)[0], policy.predict(x)[0])
+    good = {"kind": "terminal_accel", "constants": k, "n_steps": 100, "dt": 0.01}
+    assert check_features(good) == good
+    for bad in ({"constants": k[:11]}, {"constants": [float("nan")] + k[1:]},
+                {"constants": k[:3] + [-1.0] + k[4:]}, {"constants": None}, {"dt": -1}):
+        with pytest.raises(ValueError, match="features"):
+            check_features({**good, **bad})
+    with pytest.raises(ValueError, match="point goal"):
+        dagger.ImitationConfig(task="reach_state", features="terminal_accel").validate()
+
+
+def test_angular_acceleration_xp_is_the_models_in_numpy_and_torch() -> None:
+    """The array-generic acceleration (2.4) equals the numpy model's bit for bit, and in
+    torch its Jacobian (``torch.func.jacrev``) is the model's analytic one."""
+    from arm_env.dynamics import (
+        acceleration_jacobians,
+        angular_acceleration,
+        angular_acceleration_xp,
+    )
+    from arm_env.params import ArmParams
+
+    torch = pytest.importorskip("torch")
+    params = ArmParams()
+    x = np.random.default_rng(5).normal(size=(30, 9)) * np.r_[np.ones(3), 2 * np.ones(3),
+                                                               5 * np.ones(3)]
+    np.testing.assert_array_equal(angular_acceleration_xp(x, params.constants, np),
+                                  angular_acceleration(params, x))
+    xt = torch.as_tensor(x)
+    np.testing.assert_array_equal(angular_acceleration_xp(xt, params.constants, torch).numpy(),
+                                  angular_acceleration(params, x))
+    jac = torch.func.vmap(torch.func.jacrev(
+        lambda v: angular_acceleration_xp(v, params.constants, torch)))(xt)
+    np.testing.assert_allclose(jac.numpy(), acceleration_jacobians(params, x[None])[0],
+                               rtol=1e-10, atol=1e-10)
+
+
 class _PlanReplay:
     """A stand-in for a mode-gated learner that replays one plan's controls (with an
     optional offset from step ``kick`` on); its gate puts every episode in mode 1 of 2."""

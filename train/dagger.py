@@ -113,7 +113,8 @@ class ImitationConfig:
             ``"kinematic"`` (also the gripper, its velocity and their errors to the goal) or
             ``"time_to_go"`` (also ``1 / t`` and ``log t / log N`` of the steps left ``t``)
             or ``"terminal"`` (those two and the gripper's predicted miss at the horizon's
-            end, scaled by the time left): :mod:`arm_env.train.features`.
+            end, scaled by the time left) or ``"terminal_accel"`` (also the angular
+            acceleration (2.4) and the miss with it held): :mod:`arm_env.train.features`.
         refuse_factor: the labeller refuses states whose remaining optimal cost exceeds this
             many times ``J*`` (the episode's labelling stops there).
         expert_norm: DAgger/DART standardize with the initial plans' moments (:func:`fit`'s
@@ -249,8 +250,9 @@ class ImitationConfig:
         if self.features not in FEATURE_KINDS:
             raise ValueError(f"imitation setting features must be one of {list(FEATURE_KINDS)}, "
                              f"got {self.features!r}")
-        if self.features == "terminal" and self.task == "reach_state":
-            raise ValueError("imitation setting features='terminal' needs a point goal; "
+        if self.features in ("terminal", "terminal_accel") and self.task == "reach_state":
+            raise ValueError(f"imitation setting features={self.features!r} needs a point "
+                             f"goal; "
                              "reach_state's goal is a state (use 'time_to_go')")
         from arm_env.train.parallel import BACKENDS
 
@@ -471,11 +473,15 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
     if cfg.features != "none":
         from arm_env.params import ArmParams
 
-        lengths = list(ArmParams(dt=meta["dt"]).lengths)
+        arm = ArmParams(dt=meta["dt"])
+        lengths = list(arm.lengths)
         features = {"kinematic": {"kind": "kinematic", "lengths": lengths},
                     "time_to_go": {"kind": "time_to_go", "n_steps": n_steps},
                     "terminal": {"kind": "terminal", "lengths": lengths, "n_steps": n_steps,
-                                 "dt": float(meta["dt"])}}[cfg.features]
+                                 "dt": float(meta["dt"])},
+                    "terminal_accel": {"kind": "terminal_accel", "n_steps": n_steps,
+                                       "constants": [float(v) for v in arm.constants],
+                                       "dt": float(meta["dt"])}}[cfg.features]
     net = feature_net(features, build_mlp, obs.shape[1], act.shape[1], cfg.hidden, o_mean,
                       o_std, obs[:norm_rows])
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
@@ -1220,7 +1226,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--features", choices=FEATURE_KINDS, default=None,
                         help="MLP inputs: the observation, or also task-space features, or "
                              "functions of the steps left, or those and the predicted "
-                             "terminal miss (docs/imitation.md#features; "
+                             "terminal miss (with the acceleration held too: "
+                             "terminal_accel; docs/imitation.md#features; "
                              f"default {d.features})")
     parser.add_argument("--refuse-factor", type=float_arg(1.0, 1e12, low_open=True),
                         default=None, help=f"refuse states whose remaining optimal cost "

@@ -37,6 +37,14 @@ the MLP is handed that miss and its scaled copies instead of having to extrapola
 the state. Kinematics only (2.1): the acceleration the torques cause is left to the network,
 which reads the torques. For the point-goal tasks (a ``reach_state`` goal is a state, not a
 point).
+
+The kind ``"terminal_accel"`` (:func:`terminal_accel_features`) appends the ``"terminal"``
+features, the angular acceleration ``ddtheta = M^-1 (tau - L)`` (2.4) that the torques cause
+(the project's own dynamics, :func:`arm_env.dynamics.angular_acceleration_xp`, differentiable
+in torch) and the miss predicted with that acceleration held instead of the rates (``theta_T
+= theta + dtheta T + ddtheta T^2 / 2``, ``dtheta_T = dtheta + ddtheta T``), as it is and over
+``T``, ``T^2``: the final velocity, which the rate-held prediction leaves to the network,
+depends on the torques through ``ddtheta`` (docs/imitation.md).
 """
 
 from __future__ import annotations
@@ -46,13 +54,15 @@ from typing import Any
 
 import numpy as np
 
-FEATURE_KINDS = ("none", "kinematic", "time_to_go", "terminal")
+FEATURE_KINDS = ("none", "kinematic", "time_to_go", "terminal", "terminal_accel")
 N_FEATURES = 17
 N_TIME_FEATURES = 2
 N_TERMINAL_FEATURES = N_TIME_FEATURES + 12
+N_TERMINAL_ACCEL_FEATURES = N_TERMINAL_FEATURES + 3 + 12
 N_TARGET_STATE_FEATURES = N_FEATURES + 6
 FEATURE_WIDTHS = {"kinematic": N_FEATURES, "time_to_go": N_TIME_FEATURES,
-                  "terminal": N_TERMINAL_FEATURES}
+                  "terminal": N_TERMINAL_FEATURES,
+                  "terminal_accel": N_TERMINAL_ACCEL_FEATURES}
 """The number of values each kind of feature layer appends to the observation."""
 OBS_DIM = 17  # goal observation: state (9), phase (1), goal (7)
 
@@ -73,27 +83,53 @@ def _check_steps(n: Any, where: str) -> int:
     return n
 
 
+def _check_dt(dt: Any, where: str) -> float:
+    if not (isinstance(dt, int | float) and not isinstance(dt, bool) and np.isfinite(dt)
+            and 0 < dt <= 10):
+        raise ValueError(f"{where}['dt'] must be a step in (0, 10] s, got {dt!r}")
+    return float(dt)
+
+
+def _check_constants(k: Any, where: str) -> list[float]:
+    """``ArmParams.constants`` (docs/model.md#inertia-matrix-and-bias): 12 finite numbers,
+    the lengths and the inertia matrix's diagonal ``D`` positive."""
+    if not (isinstance(k, list | tuple) and len(k) == 12 and all(
+            isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v)
+            and abs(v) <= 1e9 for v in k) and all(0 < v for v in k[0:6])):
+        raise ValueError(f"{where}['constants'] must be the arm's 12 model constants "
+                         f"(ArmParams.constants: lengths and inertia diagonal positive), "
+                         f"got {k!r}")
+    _check_lengths(list(k[0:3]), where)
+    return [float(v) for v in k]
+
+
 def check_features(spec: Any, where: str = "features") -> dict[str, Any] | None:
     """A feature specification, checked: ``None``, ``{"kind": "kinematic", "lengths": [l1,
     l2, l3]}`` (three finite positive lengths [m]), ``{"kind": "time_to_go", "n_steps": N}``
-    (an integer horizon in ``[1, 10^7]``) or ``{"kind": "terminal", "lengths": [...],
-    "n_steps": N, "dt": dt}`` (``dt`` finite in ``(0, 10]`` s)."""
+    (an integer horizon in ``[1, 10^7]``), ``{"kind": "terminal", "lengths": [...],
+    "n_steps": N, "dt": dt}`` (``dt`` finite in ``(0, 10]`` s) or ``{"kind":
+    "terminal_accel", "constants": [...], "n_steps": N, "dt": dt}`` (``ArmParams.constants``,
+    12 numbers, the lengths first)."""
     if spec is None:
         return None
     kind = spec.get("kind") if isinstance(spec, dict) else None
     if kind == "time_to_go":
         return {"kind": "time_to_go", "n_steps": _check_steps(spec.get("n_steps"), where)}
     if kind == "terminal":
-        dt = spec.get("dt")
-        if not (isinstance(dt, int | float) and not isinstance(dt, bool) and np.isfinite(dt)
-                and 0 < dt <= 10):
-            raise ValueError(f"{where}['dt'] must be a step in (0, 10] s, got {dt!r}")
         return {"kind": "terminal", "lengths": _check_lengths(spec.get("lengths"), where),
-                "n_steps": _check_steps(spec.get("n_steps"), where), "dt": float(dt)}
+                "n_steps": _check_steps(spec.get("n_steps"), where),
+                "dt": _check_dt(spec.get("dt"), where)}
+    if kind == "terminal_accel":
+        return {"kind": "terminal_accel",
+                "constants": _check_constants(spec.get("constants"), where),
+                "n_steps": _check_steps(spec.get("n_steps"), where),
+                "dt": _check_dt(spec.get("dt"), where)}
     if kind != "kinematic":
         raise ValueError(f"{where} must be None, {{'kind': 'kinematic', 'lengths': [...]}}, "
-                         f"{{'kind': 'time_to_go', 'n_steps': N}} or {{'kind': 'terminal', "
-                         f"'lengths': [...], 'n_steps': N, 'dt': dt}}, got {spec!r}")
+                         f"{{'kind': 'time_to_go', 'n_steps': N}}, {{'kind': 'terminal', "
+                         f"'lengths': [...], 'n_steps': N, 'dt': dt}} or {{'kind': "
+                         f"'terminal_accel', 'constants': [...], 'n_steps': N, 'dt': dt}}, "
+                         f"got {spec!r}")
     return {"kind": "kinematic", "lengths": _check_lengths(spec.get("lengths"), where)}
 
 
@@ -122,6 +158,32 @@ def terminal_features(obs: Any, lengths: Any, n_steps: int, dt: float) -> Any:
     ahead = cat((obs[..., 0:3] + obs[..., 3:6] * big_t, obs[..., 3:17]), -1)
     miss = kinematic_features(ahead, lengths)[..., 10:14]
     return cat((ttg, miss, miss / big_t, miss / big_t ** 2), -1)
+
+
+def terminal_accel_features(obs: Any, constants: Any, n_steps: int, dt: float) -> Any:
+    """The 29 ``"terminal_accel"`` features of goal observations ``(..., >= 17)`` (torch or
+    numpy): :func:`terminal_features` (14; the lengths are ``constants[0:3]``), the angular
+    acceleration ``ddtheta`` (2.4) of the observed state (3), then the predicted misses
+    ``p, v`` with that acceleration held over the time left ``T`` (``theta_T = theta +
+    dtheta T + ddtheta T^2 / 2``, ``dtheta_T = dtheta + ddtheta T``) (2 + 2) and ``p / T, v /
+    T``, ``p / T^2, v / T^2`` (4 + 4). ``constants``: ``ArmParams.constants``."""
+    from arm_env.dynamics import angular_acceleration_xp
+
+    if isinstance(obs, np.ndarray):
+        xp, cat = np, np.concatenate
+        lengths = np.asarray(constants[0:3], dtype=np.float64)
+    else:
+        import torch
+
+        xp, cat = torch, torch.cat
+        lengths = torch.as_tensor(list(constants[0:3]), dtype=obs.dtype, device=obs.device)
+    base = terminal_features(obs, lengths, n_steps, dt)
+    big_t = dt / base[..., 0:1]
+    accel = angular_acceleration_xp(obs[..., 0:9], constants, xp)
+    theta_t = obs[..., 0:3] + obs[..., 3:6] * big_t + 0.5 * accel * big_t ** 2
+    ahead = cat((theta_t, obs[..., 3:6] + accel * big_t, obs[..., 6:17]), -1)
+    miss = kinematic_features(ahead, lengths)[..., 10:14]
+    return cat((base, accel, miss, miss / big_t, miss / big_t ** 2), -1)
 
 
 def kinematic_features(obs: Any, lengths: Any) -> Any:
@@ -178,14 +240,16 @@ def build_features(spec: dict[str, Any], o_mean: np.ndarray, o_std: np.ndarray,
     import torch.nn as nn
 
     kind = spec["kind"]
-    time_kind = kind == "time_to_go"
+    with_lengths = kind in ("kinematic", "terminal")
     width = FEATURE_WIDTHS[kind]
 
     def compute(o: Any, layer: Any) -> Any:
-        if time_kind:
+        if kind == "time_to_go":
             return time_to_go_features(o, spec["n_steps"])
         if kind == "terminal":
             return terminal_features(o, layer.lengths, spec["n_steps"], spec["dt"])
+        if kind == "terminal_accel":
+            return terminal_accel_features(o, spec["constants"], spec["n_steps"], spec["dt"])
         return kinematic_features(o, layer.lengths)
 
     class Features(nn.Module):
@@ -193,7 +257,7 @@ def build_features(spec: dict[str, Any], o_mean: np.ndarray, o_std: np.ndarray,
             super().__init__()
             self.register_buffer("o_mean", torch.as_tensor(o_mean, dtype=torch.float32))
             self.register_buffer("o_std", torch.as_tensor(o_std, dtype=torch.float32))
-            if not time_kind:
+            if with_lengths:
                 self.register_buffer("lengths", torch.tensor(spec["lengths"],
                                                              dtype=torch.float32))
             self.register_buffer("f_mean", torch.zeros(width))
@@ -227,7 +291,7 @@ def feature_net(spec: dict[str, Any] | None, mlp_builder: Any, in_dim: int, out_
     if kind == "time_to_go" and in_dim < 10:
         raise ValueError(f"time-to-go features need the phase (observation entry 9), got "
                          f"{in_dim} values")
-    if kind == "terminal" and in_dim < OBS_DIM:
+    if kind in ("terminal", "terminal_accel") and in_dim < OBS_DIM:
         raise ValueError(f"terminal features need the goal observation ({OBS_DIM} values "
                          f"first), got {in_dim}")
     if kind == "kinematic" and in_dim != OBS_DIM:
