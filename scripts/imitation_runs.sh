@@ -233,3 +233,15 @@ $PY scripts/plan_modes.py --record results/models/dagger/reach_point-n1000long.j
 $PY scripts/imitation_observability.py
 $PY scripts/imitation_report.py --runs results/models/dagger results/models/dagger/seed1 \
   results/models/dagger/n400
+# obstacle with the time-to-go inputs and the relabelled gate (docs/imitation.md#numbers), and
+# reach_speed on its first 1000 plans with the torques' acceleration in the predicted miss
+$L --task obstacle --methods mbcs --demos 4000 --pool 4000 --steps 100000 --tag n4000LRt \
+  --gate-relabel --features time_to_go --seeds 0 1 2
+$PY scripts/evidence/score_models.py --task obstacle --models \
+  $D/obstacle/mbcs-n4000L-relabel-4000-s{0,1,2}.pt $D/obstacle/mbcs-n4000LRt-4000-s{0,1,2}.pt \
+  --out results/score_obstacle_time_to_go.md
+$L --task reach_speed --methods mbcs --demos 1000 --pool 1000 --steps 100000 --tag n1000LRa \
+  --gate-relabel --features terminal_accel --seeds 0
+$PY scripts/evidence/score_models.py --task reach_speed --models $D/reach_speed/mbcs-n1000LRt-1000-s0.pt \
+  $D/reach_speed/mbcs-n1000LRe-1000-s{0,1}.pt $D/reach_speed/mbcs-n1000LRa-1000-s0.pt \
+  --out results/score_reach_speed_terminal_accel.md
