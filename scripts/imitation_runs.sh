@@ -240,6 +240,7 @@ $L --task obstacle --methods mbcs --demos 4000 --pool 4000 --steps 100000 --tag 
 $PY scripts/evidence/score_models.py --task obstacle --models \
   $D/obstacle/mbcs-n4000L-relabel-4000-s{0,1,2}.pt $D/obstacle/mbcs-n4000LRt-4000-s{0,1,2}.pt \
   --out results/score_obstacle_time_to_go.md
+# (the terminal_accel run did not finish in the seventh session: no record yet)
 $L --task reach_speed --methods mbcs --demos 1000 --pool 1000 --steps 100000 --tag n1000LRa \
   --gate-relabel --features terminal_accel --seeds 0
 $PY scripts/evidence/score_models.py --task reach_speed --models $D/reach_speed/mbcs-n1000LRt-1000-s0.pt \
