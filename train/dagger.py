@@ -245,15 +245,14 @@ class ImitationConfig:
                 raise ValueError(f"imitation setting {flag} must be a bool, got "
                                  f"{getattr(self, flag)!r}")
         number("lr", 0.0, 1.0, lo_open=True)
-        from arm_env.train.features import FEATURE_KINDS
+        from arm_env.train.features import FEATURE_KINDS, POINT_GOAL_KINDS
 
         if self.features not in FEATURE_KINDS:
             raise ValueError(f"imitation setting features must be one of {list(FEATURE_KINDS)}, "
                              f"got {self.features!r}")
-        if self.features in ("terminal", "terminal_accel") and self.task == "reach_state":
+        if self.features in POINT_GOAL_KINDS and self.task == "reach_state":
             raise ValueError(f"imitation setting features={self.features!r} needs a point "
-                             f"goal; "
-                             "reach_state's goal is a state (use 'time_to_go')")
+                             f"goal; reach_state's goal is a state (use 'time_to_go')")
         from arm_env.train.parallel import BACKENDS
 
         if self.backend not in BACKENDS:

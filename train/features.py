@@ -64,6 +64,9 @@ FEATURE_WIDTHS = {"kinematic": N_FEATURES, "time_to_go": N_TIME_FEATURES,
                   "terminal": N_TERMINAL_FEATURES,
                   "terminal_accel": N_TERMINAL_ACCEL_FEATURES}
 """The number of values each kind of feature layer appends to the observation."""
+POINT_GOAL_KINDS = ("terminal", "terminal_accel")
+"""The kinds that predict a gripper point's miss: for point-goal tasks only (a ``reach_state``
+goal is a state)."""
 OBS_DIM = 17  # goal observation: state (9), phase (1), goal (7)
 
 
@@ -291,7 +294,7 @@ def feature_net(spec: dict[str, Any] | None, mlp_builder: Any, in_dim: int, out_
     if kind == "time_to_go" and in_dim < 10:
         raise ValueError(f"time-to-go features need the phase (observation entry 9), got "
                          f"{in_dim} values")
-    if kind in ("terminal", "terminal_accel") and in_dim < OBS_DIM:
+    if kind in POINT_GOAL_KINDS and in_dim < OBS_DIM:
         raise ValueError(f"terminal features need the goal observation ({OBS_DIM} values "
                          f"first), got {in_dim}")
     if kind == "kinematic" and in_dim != OBS_DIM:
