@@ -240,9 +240,20 @@ $L --task obstacle --methods mbcs --demos 4000 --pool 4000 --steps 100000 --tag 
 $PY scripts/evidence/score_models.py --task obstacle --models \
   $D/obstacle/mbcs-n4000L-relabel-4000-s{0,1,2}.pt $D/obstacle/mbcs-n4000LRt-4000-s{0,1,2}.pt \
   --out results/score_obstacle_time_to_go.md
-# (the terminal_accel run did not finish in the seventh session: no record yet)
+# (run in the eighth session, seeds 0 and 1 side by side)
 $L --task reach_speed --methods mbcs --demos 1000 --pool 1000 --steps 100000 --tag n1000LRa \
-  --gate-relabel --features terminal_accel --seeds 0
+  --gate-relabel --features terminal_accel --seeds 0 1
 $PY scripts/evidence/score_models.py --task reach_speed --models $D/reach_speed/mbcs-n1000LRt-1000-s0.pt \
   $D/reach_speed/mbcs-n1000LRe-1000-s{0,1}.pt $D/reach_speed/mbcs-n1000LRa-1000-s0.pt \
   --out results/score_reach_speed_terminal_accel.md
+$PY scripts/evidence/terminal_errors.py --model $D/reach_speed/mbcs-n1000LRa-1000-s0.pt \
+  --out results/terminal_errors_reach_speed_terminal_accel.md
+# how precise a learner must be: the expert's law under action errors, the learners' errors
+$PY scripts/evidence/plan_sensitivity.py --rollouts 8 --model reach_point=$D/reach_point/mbcs-n4000L-relabel-4000-s0.pt \
+  --model reach_state=$D/reach_state/mbcs-p2000LRf100t-2000-s0.pt \
+  --model obstacle=$D/obstacle/mbcs-n4000L-relabel-4000-s0.pt \
+  --model obstacle_less=$D/obstacle_less/mbcs-n4000LRt-4000-s0.pt \
+  --model reach_speed=$D/reach_speed/mbcs-n4000LRt-4000-s0.pt --out results/plan_sensitivity.md
+$PY scripts/evidence/plan_sensitivity.py --tasks reach_speed --rollouts 8 \
+  --model reach_speed=$D/reach_speed/mbcs-n1000LRa-1000-s0.pt
+$PY scripts/evidence/plan_tracking_probe.py reach_speed 1000 20000
