@@ -76,3 +76,59 @@ def test_achievable_cost_is_flat_on_the_plan_and_rises_off_it() -> None:
         assert cost_and_gradient(task, PARAMS, res["controls"])[0] == pytest.approx(
             np.nanmin(free), rel=1e-6)
     assert np.any(bounded[ks] > free[ks] * 1.01)  # the tight bound costs something
+
+
+def _sensitivity():
+    path = SCRIPT.parent / "plan_sensitivity.py"
+    spec = importlib.util.spec_from_file_location("plan_sensitivity", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+def test_plan_sensitivity_law_reproduces_the_plan_and_noise_costs() -> None:
+    """The probe's closed-loop law with no error replays the plan (its ``J``, its final
+    gripper); white or biased errors cost more on average (the plan is a minimum)."""
+    from arm_env.dynamics import gripper_position
+
+    mod = _sensitivity()
+    task = sample_task("reach_point", np.random.default_rng(3), params=PARAMS)
+    plan = solve(task, PARAMS)
+    rng = np.random.default_rng(0)
+    J, dist = mod.closed_loop_costs(task, PARAMS, plan, 0.0, "white", 3, rng)
+    np.testing.assert_allclose(J, plan.cost, rtol=1e-9)
+    final = np.linalg.norm(gripper_position(PARAMS, plan.states[-1]) - task.target_point)
+    np.testing.assert_allclose(dist, final, rtol=1e-9, atol=1e-12)
+    for kind in mod.KINDS:
+        J, _ = mod.closed_loop_costs(task, PARAMS, plan, 0.3, kind, 16, rng)
+        assert J.shape == (16,) and np.all(np.isfinite(J))
+        assert J.mean() > plan.cost * 1.001
+
+
+def test_plan_sensitivity_learner_errors_are_relative_to_the_plan() -> None:
+    """A policy that returns the plan's own controls has error 0; one offset by a constant
+    ``c`` has ``|c| / |RMS(ubar)|`` at every step; the state a policy returns is passed back,
+    ``episode_start`` only at the first step."""
+    mod = _sensitivity()
+    task = sample_task("reach_point", np.random.default_rng(4), params=PARAMS)
+    plan = solve(task, PARAMS)
+    offset = np.array([3.0, -4.0, 0.0])
+
+    class Replay:
+        def __init__(self, shift):
+            self.shift, self.starts = shift, []
+
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            k = round(float(obs[9]) * PARAMS.n_steps)
+            assert np.allclose(obs[:9], plan.states[k], rtol=1e-6, atol=1e-5)
+            assert state == (None if k == 0 else k - 1)
+            self.starts.append(bool(episode_start[0]))
+            return plan.controls[k] + self.shift, k
+
+    exact = Replay(0.0)
+    assert np.all(mod.learner_errors(exact, task, plan, PARAMS) < 1e-5)
+    assert exact.starts == [True] + [False] * (PARAMS.n_steps - 1)
+    rms = np.linalg.norm(np.sqrt((plan.controls ** 2).mean(axis=0)))
+    errs = mod.learner_errors(Replay(offset), task, plan, PARAMS)
+    np.testing.assert_allclose(errs, 5.0 / rms, rtol=1e-5)
