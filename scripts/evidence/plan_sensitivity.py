@@ -35,28 +35,32 @@ KINDS = ("white", "bias")
 
 def closed_loop_costs(task, params, plan, level: float, kind: str, rollouts: int,
                       rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """``J`` and final gripper distance of ``rollouts`` episodes of the plan's feedback law
-    with a relative action error (``kind`` ``"white"`` or ``"bias"``, size ``level``)."""
-    from arm_env.dynamics import gripper_position, step
+    """``J`` (``inf`` where the arm diverged) and final gripper distance of ``rollouts``
+    episodes of the plan's feedback law with a relative action error (``kind`` ``"white"``
+    or ``"bias"``, size ``level``). The error is additive, so each episode is the solver's
+    closed-loop forward pass (``arm_env.baselines.forward.forward_pass``) with the error in
+    its feedforward controls."""
+    from arm_env.baselines.forward import forward_pass
+    from arm_env.dynamics import gripper_position
 
     Xb, Ub, K = (np.asarray(a, dtype=np.float64) for a in (plan.states, plan.controls,
                                                           plan.gains))
     scale = np.sqrt((Ub ** 2).mean(axis=0))
     n = params.n_steps
-    X = np.empty((rollouts, n + 1, 9))
-    U = np.empty((rollouts, n, 3))
-    X[:, 0] = np.asarray(task.x_start, dtype=np.float64)
     bias = rng.standard_normal((rollouts, 3))
-    for k in range(n):
-        noise = rng.standard_normal((rollouts, 3)) if kind == "white" else bias
-        U[:, k] = Ub[k] + (X[:, k] - Xb[k]) @ K[k].T + level * scale * noise
-        with np.errstate(all="ignore"):
-            X[:, k + 1] = step(params, X[:, k], U[:, k])
-    with np.errstate(all="ignore"):
-        J = np.asarray(task.total_cost(params, X, U), dtype=np.float64)
-    target = task.target_point if task.target_point is not None else \
-        gripper_position(params, np.asarray(task.target_state))
-    dist = np.linalg.norm(gripper_position(params, X[:, -1]) - np.asarray(target), axis=-1)
+    noise = rng.standard_normal((n, rollouts, 3)).swapaxes(0, 1) if kind == "white" else \
+        np.broadcast_to(bias[:, None], (rollouts, n, 3))
+    X, U, ok = forward_pass(np.broadcast_to(np.asarray(task.x_start, dtype=np.float64),
+                                            (rollouts, 9)),
+                            np.broadcast_to(Xb, (rollouts, *Xb.shape)), Ub + level * scale * noise,
+                            np.broadcast_to(K, (rollouts, *K.shape)), np.zeros((rollouts, n, 3)),
+                            np.zeros(rollouts), params.constants, params.dt)
+    J = np.full(rollouts, np.inf)
+    dist = np.full(rollouts, np.inf)
+    if ok.any():
+        J[ok] = np.asarray(task.total_cost(params, X[ok], U[ok]), dtype=np.float64)
+        dist[ok] = np.linalg.norm(gripper_position(params, X[ok, -1])
+                                  - np.asarray(task.target_point), axis=-1)
     return np.where(np.isfinite(J), J, np.inf), dist
 
 
