@@ -9,9 +9,10 @@ of a feedback policy ``pi(x, goal, k)``, an MLP (3 x 512, SiLU) predicts the pla
 the episode's first observation and the phase, ``(x_start, goal, k / N) -> (xbar^k - x_start,
 ubar^k, K^k)`` (39 values, inputs and outputs standardized, the 12 state and control values
 weighted 4 times), fitted by Adam (lr 1e-3, cosine schedule, batches of 512) on the cached
-expert plans of the first PLANS training instances; the policy then acts with that law,
-clipped to the RL id's 150 N·m/s. Scored on the suite's instances of TASK (nominal, ``J /
-J*`` and success). A pure learned policy: no model at test time.
+expert plans of the first PLANS training instances; the policy then acts with that law
+(clipped to the RL id's action bound by the environment). Scored on the suite's instances of
+TASK as ``arm-rod dagger`` scores its learners (``dagger.evaluate_policy``: the leaderboard's
+nominal episodes, ``J / J*`` and success). A pure learned policy: no model at test time.
 """
 import sys
 import time
@@ -19,19 +20,18 @@ import time
 import numpy as np
 import torch
 
-from arm_env.dynamics import gripper_position, step
-from arm_env.tasks import TASK_NAMES, Task
-from arm_env.train.dagger import expert_plans
-from arm_env.train.suite import load_suite, suite_params
+from arm_env.tasks import TASK_NAMES
+from arm_env.train import dagger
 
 torch.set_num_threads(1)
+torch.manual_seed(0)  # the net's initial weights
 if len(sys.argv) != 4 or sys.argv[1] not in TASK_NAMES or not all(
         a.isdigit() and int(a) > 0 for a in sys.argv[2:]) or int(sys.argv[3]) > 10 ** 6:
     raise SystemExit(__doc__)
 task_name, n_plans, steps = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
-suite = load_suite()
-params = suite_params(suite)
-plans = expert_plans(task_name, n_plans, params, "results/models/dagger/plans", progress=False)
+suite, episodes, refs, params = dagger.task_suite(task_name)
+plans = dagger.expert_plans(task_name, n_plans, params, "results/models/dagger/plans",
+                            progress=False)
 N = params.n_steps
 
 
@@ -72,33 +72,29 @@ for it in range(steps):
     sched.step()
     if it % 5000 == 0:
         print(it, float(loss.detach()), f"{time.time() - t0:.0f}s", flush=True)
-bound = 150.0
-eps = [e for e in suite["episodes"] if e["task"]["name"] == task_name]
-rat, suc = [], []
-for ep in eps:
-    task = Task.from_dict(ep["task"], params)
-    c = ctx(task)
-    x_in = np.concatenate([np.repeat(c[None], N, 0), ph[:, None]], -1)
-    with torch.no_grad():
-        o = net(torch.tensor((x_in - mi) / si, dtype=torch.float32)).numpy() * so + mo
-    xb = o[:, :9] + np.asarray(task.x_start)
-    ub = o[:, 9:12]
-    K = o[:, 12:].reshape(N, 3, 9)
-    x = np.asarray(task.x_start, float)
-    X, U = [x], []
-    for k in range(N):
-        u = np.clip(ub[k] + K[k] @ (x - xb[k]), -bound, bound)
-        U.append(u)
-        with np.errstate(all="ignore"):
-            x = step(params, x, u)
-        X.append(x)
-    X, U = np.array(X), np.array(U)
-    with np.errstate(all="ignore"):
-        J = float(np.asarray(task.total_cost(params, X[None], U[None]))[0])
-    tp = task.target_point if task.target_point is not None else \
-        gripper_position(params, np.asarray(task.target_state))
-    d = float(np.linalg.norm(gripper_position(params, X[-1]) - np.asarray(tp)))
-    rat.append(J / ep["optimal_cost"])
-    suc.append(d < task.success_radius)
-    print(ep["id"], f"{J / ep['optimal_cost']:.3f}", d < task.success_radius, flush=True)
-print(task_name, n_plans, steps, "median J/J*", np.median(rat), "success", np.mean(suc))
+
+
+class PlanTracker:
+    """The fitted net as a policy (SB3's ``predict``): at an episode's first observation it
+    predicts the whole plan from ``(x_start, goal)``, kept as ``state``; then it acts with
+    the law ``ubar^k + K^k (x - xbar^k)`` (the environment clips to its action bound)."""
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        obs = np.asarray(obs, dtype=np.float64)
+        k = round(float(obs[9]) * N)
+        if state is None or (episode_start is not None and bool(np.asarray(episode_start)[0])):
+            c = np.concatenate([obs[:9], obs[10:]])  # x_start and the goal: ctx(task)
+            x_in = np.concatenate([np.repeat(c[None], N, 0), ph[:, None]], -1)
+            with torch.no_grad():
+                o = net(torch.tensor((x_in - mi) / si, dtype=torch.float32)).numpy() * so + mo
+            state = (o[:, :9] + obs[:9], o[:, 9:12], o[:, 12:].reshape(N, 3, 9))
+        xb, ub, K = state
+        return (ub[k] + K[k] @ (obs[:9] - xb[k])).astype(np.float32), state
+
+
+# scored as `arm-rod dagger` scores its learners: the leaderboard's nominal episodes
+ev = dagger.evaluate_policy(PlanTracker(), suite, episodes, refs)
+for ep, r, s in zip(episodes, ev["ratios"], ev["successes"]):
+    print(ep["id"], f"{r:.3f}", s, flush=True)
+print(task_name, n_plans, steps, "median J/J*", ev["median_ratio"], "success",
+      ev["success_rate"], "diverged", ev["n_diverged"])
