@@ -329,6 +329,55 @@ def test_gate_relabel_fits_the_gate_to_the_policys_own_best_mode(tmp_path) -> No
         dagger.forced_mode_costs(SimpleNamespace(gate=None), [], suite["env"])
 
 
+def test_a_stopped_relabelling_keeps_its_fit_for_the_rerun(tmp_path, monkeypatch) -> None:
+    """``--gate-relabel``: the fit is saved before the (long) relabelling; a run stopped there
+    leaves it, the rerun with the same settings relabels that fit instead of fitting again
+    (recorded as ``fit_reused``) and removes it; other settings fit again."""
+    from arm_env.train.bc import BCPolicy
+
+    out, cache = tmp_path / "dagger", str(tmp_path / "plans")
+    argv = ["--quick", "--no-progress", "--methods", "mbcs", "--gate-relabel", "--tag", "k",
+            "--out", str(out), "--cache", cache, "--demos", "4"]
+
+    def stop(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as m:
+        m.setattr(dagger, "relabel_gate", stop)
+        with pytest.raises(KeyboardInterrupt):
+            dagger.main(argv)
+    kept = out / "reach_point" / "mbcs-k-4-s0.fit.pt"
+    fitted = BCPolicy.load(kept)
+    assert fitted.meta["fit_settings"]["demos"] == 4 and fitted.meta["fit_wall_s"] > 0
+
+    calls = []
+
+    def no_fit(*args, **kwargs):
+        calls.append(1)
+        raise AssertionError("fitted again")
+
+    with monkeypatch.context() as m:
+        m.setattr(dagger, "fit", no_fit)
+        assert dagger.main(argv) == 0
+    assert not calls and not kept.exists()
+    rec = json.loads((out / "reach_point-k.json").read_text())["records"][-1]
+    assert rec["fit_reused"].endswith("mbcs-k-4-s0.fit.pt") and rec["gate_rollouts"] == 8
+    model = BCPolicy.load(out / "reach_point" / "mbcs-k-4-s0.pt")
+    for a, b in zip(model.net.state_dict().values(), fitted.net.state_dict().values()):
+        assert torch_equal(a, b)
+
+    settings = dagger._jsonable_settings({"dt": 0.01, "demos": 4})
+    assert dagger.load_fit(out / "absent.pt", settings) is None
+    fitted.save(kept)
+    assert dagger.load_fit(kept, settings) is None  # made with other settings: refit
+
+
+def torch_equal(a, b) -> bool:
+    import torch
+
+    return bool(torch.equal(a, b))
+
+
 def test_final_weight_fits_the_last_steps_labels_closer() -> None:
     """``final_weight`` weighs the samples of the last step (phase ``(N - 1) / N``) in the
     action loss: on labels a small network cannot fit everywhere (noise), the last step's

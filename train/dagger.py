@@ -650,32 +650,22 @@ def evaluate_policy(policy: Any, suite: dict[str, Any], episodes: Sequence[dict[
 
 
 def forced_mode_costs(policy: Any, tasks: Sequence[Any], env_cfg: dict[str, Any],
-                      progress: bool = False) -> np.ndarray:
+                      progress: bool = False, batch: int = 256) -> np.ndarray:
     """``J`` of a mode-gated ``policy`` on each task with each of its modes forced, nominal
-    track (the leaderboard's :func:`~arm_env.train.evaluation.run_episode`, reset seed 0),
-    ``(len(tasks), n_modes)``; a progress bar over the tasks with ``progress``. The
-    policy's own gate is left as it was."""
-    from tqdm.auto import tqdm
+    track, ``(len(tasks), n_modes)``: the leaderboard's episode
+    (:func:`~arm_env.train.evaluation.run_episode`, reset seed 0), ``batch`` episodes in
+    lockstep with one batched ``predict`` a step (:func:`arm_env.train.batch_rollout.
+    batch_returns`; ``batch=1``: the leaderboard's returns to the last bit, larger batches to
+    the round-off of the network's batched products, about 30 times faster at 256). A
+    progress bar over the batches with ``progress``."""
+    from arm_env.train.batch_rollout import batch_returns
 
-    from arm_env.train.evaluation import run_episode
-    from arm_env.train.modes import ForcedGate
-
-    own = policy.gate
-    if own is None:
+    if policy.gate is None:
         raise ValueError("forced_mode_costs needs a mode-gated policy (its gate is None)")
-    forced = ForcedGate(own)
-    entry = learner_entry(policy)
-    costs = np.empty((len(tasks), own.n_modes))
-    policy.gate = forced
-    try:
-        for i, task in enumerate(tqdm(tasks, desc="gate relabel", unit="instance",
-                                      disable=not progress, dynamic_ncols=True)):
-            for c in range(own.n_modes):
-                forced.mode = c
-                costs[i, c] = -run_episode(entry, task, 0, "nominal", env_cfg)["return"]
-    finally:
-        policy.gate = own
-    return costs
+    m = policy.gate.n_modes
+    every = [task for task in tasks for _ in range(m)]
+    modes = np.tile(np.arange(m), len(tasks))
+    return -batch_returns(policy, every, env_cfg, modes, batch, progress).reshape(len(tasks), m)
 
 
 def late_labels(policy: Any, plans: Sequence[Plan], params: Any, env_cfg: dict[str, Any],
@@ -800,6 +790,37 @@ def probe_setup(path: str, task: str | None) -> tuple[Any, str, dict[str, Any],
     return policy, task, suite, episodes, params
 
 
+FIT_FIELDS = ("task", "pool", "hidden", "steps", "batch_size", "lr", "gain_weight",
+              "final_weight", "final_steps", "modes", "features", "suite")
+"""The settings a mode-gated learner's fit depends on besides its seed (the file name) and
+its number of plans (:meth:`_Run._fit_settings`)."""
+
+
+def _jsonable_settings(settings: dict[str, Any]) -> dict[str, Any]:
+    """Tuples as lists: the settings as they read back from a model file's JSON."""
+    return json.loads(json.dumps(settings))
+
+
+def load_fit(path: Path, settings: dict[str, Any]) -> Any:
+    """The fit a stopped run kept at ``path`` before its gate's relabelling
+    (:meth:`_Run._mbcs`), if it exists and was made with ``settings``; else ``None``
+    (a file of other settings is left alone: this run fits again and overwrites it)."""
+    from arm_env.train.bc import BCPolicy
+
+    if not path.is_file():
+        return None
+    try:
+        policy = BCPolicy.load(path)
+    except ValueError as exc:
+        print(f"  {path}: not reused ({exc})", flush=True)
+        return None
+    if policy.meta.get("fit_settings") != settings or policy.gate is None \
+            or "fit_wall_s" not in policy.meta:
+        print(f"  {path}: not reused (made with other settings)", flush=True)
+        return None
+    return policy
+
+
 def learner_entry(policy: Any) -> Any:
     """``policy`` (a learned model, or any callable of the goal observation) as a
     leaderboard row: what :func:`~arm_env.train.evaluation.run_episode` runs."""
@@ -858,13 +879,25 @@ class _Run:
         return {"trainer": "arm_env.train.dagger", "method": method, "task": self.cfg.task,
                 "seed": seed, "dt": self.params.dt, **extra}
 
+    def _model_path(self, name: str, seed: int, suffix: str = ".pt") -> Path:
+        """``<out>/<task>/<name>-s<seed><suffix>``, the tag after the method's name."""
+        if self.cfg.tag:
+            name = name.replace("-", f"-{self.cfg.tag}-", 1)
+        return self.out / self.cfg.task / f"{name}-s{seed}{suffix}"
+
+    def _fit_settings(self, n: int) -> dict[str, Any]:
+        """What a mode-gated fit on ``n`` plans depends on (:data:`FIT_FIELDS`, the plans'
+        step ``dt`` and ``n``): a kept fit is reused only when all of them agree."""
+        cfg = self.cfg
+        return _jsonable_settings({"dt": self.params.dt, "demos": n,
+                                   **{f: getattr(cfg, f) for f in FIT_FIELDS}})
+
     def record(self, method: str, seed: int, policy: Any, name: str, **fields: Any) -> None:
         t0 = time.perf_counter()
         if self.cfg.tag:
             method = f"{method}-{self.cfg.tag}"
-            name = name.replace("-", f"-{self.cfg.tag}-", 1)
         ev = evaluate_policy(policy, self.suite, self.episodes, self.refs)
-        path = self.out / self.cfg.task / f"{name}-s{seed}.pt"
+        path = self._model_path(name, seed)
         policy.save(path)
         rec = {"task": self.cfg.task, "method": method, "seed": seed, "model": repo_path(path),
                **fields, "eval_wall_s": time.perf_counter() - t0, **ev}
@@ -924,19 +957,34 @@ class _Run:
         steps = self.params.n_steps
         gate = ModeGate.fit(obs[::steps], labels, m, seed, cfg.hidden)
         x = np.concatenate([obs, gate.one_hot(np.repeat(labels, steps))], axis=1)
-        policy = fit(x, act, cfg, seed, self.bound,
-                     self.meta("mbcs", seed, demos=n, gain_weight=cfg.gain_weight, modes=m),
-                     gains=gains)
-        policy.gate = gate
         relabel: dict[str, Any] = {}
-        if cfg.gate_relabel and m > 1:
-            policy.gate, relabel = relabel_gate(policy, plans, self.params, self.suite["env"],
-                                                seed, cfg.hidden, cfg.progress)
+        keep = cfg.gate_relabel and m > 1  # the relabelling is long: keep the fit before it
+        fit_path = self._model_path(f"mbcs-{n}", seed, ".fit.pt")
+        settings = self._fit_settings(n)
+        policy = load_fit(fit_path, settings) if keep else None
+        if policy is None:
+            policy = fit(x, act, cfg, seed, self.bound,
+                         self.meta("mbcs", seed, demos=n, gain_weight=cfg.gain_weight,
+                                   modes=m), gains=gains)
+            policy.gate = gate
+            if keep:
+                policy.meta.update(fit_settings=settings, fit_wall_s=time.perf_counter() - t0)
+                policy.save(fit_path)
+        else:
+            relabel["fit_reused"] = repo_path(fit_path)
+            print(f"  {cfg.task} mbcs-{n} seed {seed}: the fit of {fit_path} reused "
+                  f"(its settings are this run's)", flush=True)
+        if keep:
+            policy.gate, more = relabel_gate(policy, plans, self.params, self.suite["env"],
+                                             seed, cfg.hidden, cfg.progress)
+            relabel.update(more, fit_wall_s=float(policy.meta["fit_wall_s"]))
         self.record("mbcs", seed, policy, f"mbcs-{n}", demos=n, expert_plans=n,
                     expert_labels=0, transitions=len(obs), modes=m,
                     mode_sizes=np.bincount(labels, minlength=m).tolist(),
                     train_wall_s=time.perf_counter() - t0,
                     plan_solve_s=float(sum(p.wall_s for p in plans)), **relabel)
+        if keep:
+            fit_path.unlink(missing_ok=True)  # the recorded model holds the same fit
         self._mfits[key] = (policy, (x, act, gains), centres)
         if cfg.late_labels:
             self._late(seed, n, plans, policy, (x, act, gains), m)
