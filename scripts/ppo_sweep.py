@@ -44,12 +44,11 @@ B16K = {"n_envs": 32, "n_steps": 512, "batch_size": 2048}
 E20 = {"n_epochs": 20}
 E40 = {"n_epochs": 40}
 SDE = {"use_sde": True, "sde_sample_freq": 4}
+NET256 = {"policy_kwargs": {"log_std_init": -1.0, "net_arch": {"pi": [256, 256], "vf": [256, 256]}}}
 VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "std2": ("initial action std 0.14 instead of 0.37 (log_std_init -2): less effort spent "
              "on exploration noise", STD2),
-    "net256": ("256x256 actor and critic instead of 128x128",
-               {"policy_kwargs": {"log_std_init": -1.0,
-                                  "net_arch": {"pi": [256, 256], "vf": [256, 256]}}}),
+    "net256": ("256x256 actor and critic instead of 128x128", NET256),
     "batch8k": ("16 envs x 512 steps (8192 transitions, 80 episodes per update), batch 1024",
                 B8K),
     "gamma999": ("gamma 0.999 and GAE lambda 0.98 (longer credit assignment)", G999),
@@ -75,6 +74,8 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
                          "(time-to-go pair, the gripper's miss at the horizon's end with the "
                          "joint rates held, as it is and over T, T^2: train/wrappers."
                          "TerminalObservation)", {**G999, **TERM, **LIN, **B8K, **E20}),
+    "kin-lin-b8k-e20-net256": ("kin-lin-b8k-e20 with 256x256 actor and critic instead of "
+                               "128x128", {**G999, **KIN, **LIN, **B8K, **E20, **NET256}),
     "kin-lin-b8k-e40": ("kin-lin-b8k with 40 epochs per update instead of 10",
                         {**G999, **KIN, **LIN, **B8K, **E40}),
     "target-lin-b8k": ("kin-lin-b8k with reach_state's features instead (its target state's "

@@ -761,8 +761,10 @@ def plot_curves(agg: dict[tuple[str, str], dict[str, Any]], path: Path,
     ids = ids or ["(no finished jobs)"]
     cols = min(3, len(ids))
     rows = math.ceil(len(ids) / cols)
-    fig, axes = plt.subplots(2 * rows, cols, figsize=(max(6.5, 5.0 * cols), 6.4 * rows),
-                             squeeze=False)
+    # many curves (a sweep's variants): the legend beside the axes, not over the curves
+    outside = max((sum(1 for eid, _ in agg if eid == i) for i in ids), default=0) > 6
+    fig, axes = plt.subplots(2 * rows, cols, figsize=(max(6.5, 5.0 * cols) + 3.0 * outside
+                                                      * cols, 6.4 * rows), squeeze=False)
     for idx in range(len(ids), rows * cols):
         axes[2 * (idx // cols), idx % cols].axis("off")
         axes[2 * (idx // cols) + 1, idx % cols].axis("off")
@@ -802,7 +804,10 @@ def plot_curves(agg: dict[tuple[str, str], dict[str, Any]], path: Path,
             ax.set_xlabel("environment steps")
             ax.xaxis.set_major_formatter(kfmt)
             ax.grid(True, which="both", alpha=0.3)
-            ax.legend(fontsize=7)
+            if outside:
+                ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+            else:
+                ax.legend(fontsize=7)
     fig.suptitle("arm-rod grid: median over seeds, shaded 95 % bootstrap interval over seeds",
                  fontsize=9)
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.25 / fig.get_figheight()))  # room for the title
