@@ -248,6 +248,17 @@ $PY scripts/evidence/score_models.py --task reach_speed --models $D/reach_speed/
   --out results/score_reach_speed_terminal_accel.md
 $PY scripts/evidence/terminal_errors.py --model $D/reach_speed/mbcs-n1000LRa-1000-s0.pt \
   --out results/terminal_errors_reach_speed_terminal_accel.md
+# (ninth session: 4000 plans, seeds 0 and 1 on one core each, the relabelling batched)
+$L --task reach_speed --methods mbcs --demos 4000 --pool 4000 --steps 100000 --tag n4000LRa \
+  --gate-relabel --features terminal_accel --seeds 0 1
+$PY scripts/evidence/score_models.py --task reach_speed --models $D/reach_speed/mbcs-n1000LRa-1000-s{0,1}.pt \
+  $D/reach_speed/mbcs-n4000LRt-4000-s{0,1}.pt $D/reach_speed/mbcs-n4000LRa-4000-s0.pt \
+  --out results/score_reach_speed_terminal_accel_4000.md
+$PY scripts/evidence/terminal_errors.py --model $D/reach_speed/mbcs-n4000LRa-4000-s0.pt \
+  --out results/terminal_errors_reach_speed_terminal_accel_4000.md
+$PY scripts/evidence/plan_sensitivity.py --tasks reach_speed --rollouts 2 \
+  --model reach_speed=$D/reach_speed/mbcs-n4000LRa-4000-s0.pt \
+  --out results/plan_sensitivity_reach_speed_terminal_accel_4000.md
 # how precise a learner must be: the expert's law under action errors, the learners' errors
 $PY scripts/evidence/plan_sensitivity.py --rollouts 8 --model reach_point=$D/reach_point/mbcs-n4000L-relabel-4000-s0.pt \
   --model reach_state=$D/reach_state/mbcs-p2000LRf100t-2000-s0.pt \

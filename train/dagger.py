@@ -656,7 +656,7 @@ def forced_mode_costs(policy: Any, tasks: Sequence[Any], env_cfg: dict[str, Any]
     (:func:`~arm_env.train.evaluation.run_episode`, reset seed 0), ``batch`` episodes in
     lockstep with one batched ``predict`` a step (:func:`arm_env.train.batch_rollout.
     batch_returns`; ``batch=1``: the leaderboard's returns to the last bit, larger batches to
-    the round-off of the network's batched products, about 30 times faster at 256). A
+    the round-off of the network's batched products; benchmarks/relabel_batch.py). A
     progress bar over the batches with ``progress``."""
     from arm_env.train.batch_rollout import batch_returns
 
