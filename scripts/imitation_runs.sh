@@ -252,7 +252,7 @@ $PY scripts/evidence/terminal_errors.py --model $D/reach_speed/mbcs-n1000LRa-100
 $L --task reach_speed --methods mbcs --demos 4000 --pool 4000 --steps 100000 --tag n4000LRa \
   --gate-relabel --features terminal_accel --seeds 0 1
 $PY scripts/evidence/score_models.py --task reach_speed --models $D/reach_speed/mbcs-n1000LRa-1000-s{0,1}.pt \
-  $D/reach_speed/mbcs-n4000LRt-4000-s{0,1}.pt $D/reach_speed/mbcs-n4000LRa-4000-s0.pt \
+  $D/reach_speed/mbcs-n4000LRt-4000-s{0,1}.pt $D/reach_speed/mbcs-n4000LRa-4000-s{0,1}.pt \
   --out results/score_reach_speed_terminal_accel_4000.md
 $PY scripts/evidence/terminal_errors.py --model $D/reach_speed/mbcs-n4000LRa-4000-s0.pt \
   --out results/terminal_errors_reach_speed_terminal_accel_4000.md
