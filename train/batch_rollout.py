@@ -44,8 +44,6 @@ def batch_returns(policy: Any, tasks: Sequence[Any], env_cfg: dict[str, Any],
     """
     from tqdm.auto import tqdm
 
-    from arm_env.vector_env import ArmHoldingRodVectorEnv
-
     batch = check_real(batch, "batch", 1, MAX_BATCH, integer=True)
     tasks = list(tasks)
     n = len(tasks)
@@ -62,17 +60,18 @@ def batch_returns(policy: Any, tasks: Sequence[Any], env_cfg: dict[str, Any],
                    dynamic_ncols=True):
         chunk = tasks[lo:lo + batch]
         out[lo:lo + len(chunk)] = _returns(
-            policy, chunk, env_cfg, None if held is None else held[lo:lo + len(chunk)],
-            ArmHoldingRodVectorEnv)
+            policy, chunk, env_cfg, None if held is None else held[lo:lo + len(chunk)])
     return out
 
 
-def _returns(policy: Any, tasks: list[Any], env_cfg: dict[str, Any], modes: Any,
-             vector_env: Any) -> np.ndarray:
+def _returns(policy: Any, tasks: list[Any], env_cfg: dict[str, Any], modes: Any
+             ) -> np.ndarray:
     """One lockstep batch of :func:`batch_returns`."""
+    from arm_env.vector_env import ArmHoldingRodVectorEnv
+
     b = len(tasks)
-    env = vector_env(b, task=tasks[0], observation="goal", dt=env_cfg["dt"],
-                     horizon=env_cfg["horizon"], action_bound=NOMINAL_BOUND)
+    env = ArmHoldingRodVectorEnv(b, task=tasks[0], observation="goal", dt=env_cfg["dt"],
+                                 horizon=env_cfg["horizon"], action_bound=NOMINAL_BOUND)
     try:
         obs, _ = env.reset(seed=[0] * b, options={"task": tasks})
         n_steps = env.params.n_steps
@@ -92,7 +91,7 @@ def _returns(policy: Any, tasks: list[Any], env_cfg: dict[str, Any], modes: Any,
             obs, reward, terminated, truncated, _ = env.step(actions)
             rewards[live, k] = reward[live]
             ended = live & (np.asarray(terminated) | np.asarray(truncated))
-            length[ended & (k + 1 < n_steps)] = k + 1
+            length[ended] = k + 1
             live &= ~ended
             if not live.any():
                 break
