@@ -658,3 +658,38 @@ def test_quick_run_with_late_labels_records_the_refitted_model(tmp_path) -> None
     policy = BCPolicy.load(out / "reach_point" / "mbcs-late-4-s0.pt")
     act, state = policy.predict(np.zeros(17, dtype=np.float32))
     assert act.shape == (3,) and np.all(np.isfinite(act)) and state is not None
+
+
+def test_the_fixed_feature_layer_is_evaluated_once_with_the_same_jacobian() -> None:
+    """:func:`dagger.fixed_inputs`: the fit trains the MLP behind the parameter-free feature
+    layer on the layer's outputs computed once (in chunks smaller than the data here), and
+    the chain rule through the stored feature Jacobian gives the whole network's state
+    Jacobian (``torch.func.jacrev`` through the dynamics (2.4) of ``terminal_accel``)."""
+    torch = pytest.importorskip("torch")
+    rng = np.random.default_rng(5)
+    obs = rng.normal(size=(300, 17)) * np.r_[np.ones(6), 5 * np.ones(3), np.ones(8)]
+    obs[:, 9] = rng.integers(0, 100, size=300) / 100
+    x = np.concatenate((obs, np.eye(3)[rng.integers(0, 3, size=300)]), 1).astype(np.float32)
+    act = rng.normal(size=(300, 3)).astype(np.float32)
+    cfg = dagger.ImitationConfig(hidden=(16, 16), steps=5, batch_size=32,
+                                 features="terminal_accel").validate()
+    net = dagger.fit(x, act, cfg, seed=0, bound=1e3, meta={"dt": 1e-2},
+                     gains=rng.normal(size=(300, 3, 9))).net
+    z = torch.from_numpy(rng.normal(size=(300, 20)).astype(np.float32))
+    old_chunk = dagger.FIXED_CHUNK
+    dagger.FIXED_CHUNK = 128  # three chunks, the last one short
+    try:
+        head, inputs, feature_jac = dagger.fixed_inputs(net, z, True, True)
+    finally:
+        dagger.FIXED_CHUNK = old_chunk
+    assert head is net[1] and inputs.shape == (300, 20 + 29)
+    assert feature_jac.shape == (300, 29, 9)
+    with torch.no_grad():
+        np.testing.assert_allclose(head(inputs).numpy(), net(z).numpy(), rtol=1e-6, atol=1e-6)
+    direct = torch.func.vmap(torch.func.jacrev(net))(z)[:, :, :9]
+    jac = torch.func.vmap(torch.func.jacrev(head))(inputs)
+    chained = jac[:, :, :9] + jac[:, :, 20:] @ feature_jac
+    np.testing.assert_allclose(chained.detach().numpy(), direct.detach().numpy(),
+                               rtol=1e-4, atol=1e-5)
+    plain = dagger.fixed_inputs(net, z, False, True)
+    assert plain[0] is net and plain[1] is z and plain[2] is None

@@ -487,6 +487,7 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.steps)
     n = len(obs)
     sobolev = gains is not None and cfg.gain_weight > 0
+    head, inputs, feature_jac = fixed_inputs(net, z_obs, features is not None, sobolev)
     if sobolev:
         # K in standardized units: dz_u/dz_x = diag(1/a_std) K diag(o_std[:9])
         z_gain = np.asarray(gains, np.float32) * (o_std[:9][None, None, :] /
@@ -502,9 +503,18 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
 
     def action_loss(idx: Any) -> Any:
         if weight is None:  # the plain mean, as before the weight existed
-            return torch.mean((net(z_obs[idx]) - z_act[idx]) ** 2)
-        err = torch.mean((net(z_obs[idx]) - z_act[idx]) ** 2, dim=1)
+            return torch.mean((head(inputs[idx]) - z_act[idx]) ** 2)
+        err = torch.mean((head(inputs[idx]) - z_act[idx]) ** 2, dim=1)
         return torch.sum(weight[idx] * err) / torch.sum(weight[idx])
+
+    def state_jacobian(sub: Any) -> Any:
+        """``d net / d z_x`` on rows ``sub``: the head's Jacobian, through the fixed
+        feature layer's (chain rule) when there is one."""
+        jac = torch.func.vmap(torch.func.jacrev(head))(inputs[sub])
+        if feature_jac is None:
+            return jac[:, :, :9]
+        width = z_obs.shape[1]
+        return jac[:, :, :9] + jac[:, :, width:] @ feature_jac[sub]
 
     net.train()
     loss = torch.zeros(())
@@ -512,7 +522,7 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
         idx = torch.from_numpy(rng.integers(0, n, size=min(cfg.batch_size, n)))
         if sobolev:
             sub = idx[:SOBOLEV_BATCH]
-            jac = torch.func.vmap(torch.func.jacrev(net))(z_obs[sub])[:, :, :9]
+            jac = state_jacobian(sub)
             loss = action_loss(idx) + cfg.gain_weight * \
                 torch.mean((jac / g_scale_t - z_gain_t[sub]) ** 2)
         else:
@@ -528,6 +538,44 @@ def fit(obs: np.ndarray, act: np.ndarray, cfg: ImitationConfig, seed: int, bound
             "final_train_loss": float(loss.item())}
     return BCPolicy(net, o_mean, o_std, a_mean, a_std, np.full(3, -bound),
                     np.full(3, bound), env_kwargs, meta)
+
+
+FIXED_CHUNK = 4096
+"""Rows per call when :func:`fixed_inputs` evaluates the feature layer over the data."""
+
+
+def fixed_inputs(net: Any, z_obs: Any, has_features: bool, jacobian: bool
+                 ) -> tuple[Any, Any, Any]:
+    """What :func:`fit` trains on: ``(head, inputs, feature_jac)``.
+
+    The feature layer in front of the MLP (:func:`arm_env.train.features.feature_net`) has no
+    parameters (its moments are buffers), so its output for the training data, and (with
+    ``jacobian``, for the Sobolev term) its Jacobian in the state's 9 standardized entries,
+    are the same at every step: they are computed here once, in chunks of
+    :data:`FIXED_CHUNK` rows, and the fit trains the MLP ``head`` on them. The network's
+    state Jacobian is then ``dhead/dz_x + dhead/df @ df/dz_x`` (the chain rule). Without a
+    feature layer: ``(net, z_obs, None)``."""
+    import torch
+
+    if not has_features:
+        return net, z_obs, None
+    layer, head = net[0], net[1]
+    if any(True for _ in layer.parameters()):
+        raise ValueError("the feature layer must have no trainable parameters")
+    width = z_obs.shape[1]
+
+    def features(z: Any) -> Any:
+        return layer(z)[..., width:]
+
+    outs, jacs = [], []
+    with torch.no_grad():
+        for start in range(0, len(z_obs), FIXED_CHUNK):
+            z = z_obs[start:start + FIXED_CHUNK]
+            outs.append(layer(z))
+            if jacobian:
+                jacs.append(torch.func.vmap(torch.func.jacrev(features))(z)[:, :, :9])
+    inputs = torch.cat(outs)
+    return head, inputs, torch.cat(jacs) if jacobian else None
 
 
 # ---------------------------------------------------------------------- collection
