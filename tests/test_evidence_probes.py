@@ -132,3 +132,76 @@ def test_plan_sensitivity_learner_errors_are_relative_to_the_plan() -> None:
     rms = np.linalg.norm(np.sqrt((plan.controls ** 2).mean(axis=0)))
     errs = mod.learner_errors(Replay(offset), task, plan, PARAMS)
     np.testing.assert_allclose(errs, 5.0 / rms, rtol=1e-5)
+
+
+def _script(name: str):
+    path = Path(__file__).resolve().parents[1] / "scripts" / "evidence" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_fit_residual_errors_are_relative_to_each_plan_with_the_held_mode() -> None:
+    """``fit_residual.plan_errors``: a network that returns each plan's control at its state
+    (read from the phase and the held mode's one-hot) has error 0; offset by ``c`` it has
+    ``|c| / |RMS(ubar)|`` per plan; the one-hot the network sees is the mode given."""
+    torch = pytest.importorskip("torch")
+    from arm_env.train.dagger import Plan
+
+    mod = _script("fit_residual")
+    tasks = [sample_task("reach_point", np.random.default_rng(s), params=PARAMS) for s in (6, 7)]
+    sols = [solve(t, PARAMS) for t in tasks]
+    plans = [Plan(t, s.controls, s.states, s.gains, s.cost, 0.0) for t, s in zip(tasks, sols)]
+    table = torch.tensor(np.stack([p.controls for p in plans]), dtype=torch.float32)
+
+    class Lookup(torch.nn.Module):
+        def forward(self, z):
+            k = torch.round(z[:, 9] * PARAMS.n_steps).long()
+            mode = z[:, 17:].argmax(1)
+            assert torch.all(z[:, 17:].sum(1) == 1)
+            return table[mode, k]  # plan i under mode i
+
+    class Gate:
+        n_modes = 2
+
+        def one_hot(self, modes):
+            return np.eye(2, dtype=np.float32)[modes]
+
+    class Policy:
+        gate, net = Gate(), Lookup()
+        obs_mean, obs_std = np.zeros(19, np.float32), np.ones(19, np.float32)
+        act_mean, act_std = np.zeros(3, np.float32), np.ones(3, np.float32)
+        action_low, action_high = np.full(3, -1e6), np.full(3, 1e6)
+
+    errs = mod.plan_errors(Policy(), plans, np.array([0, 1]), PARAMS)
+    assert errs.shape == (2, PARAMS.n_steps) and np.all(errs < 1e-5)
+    swapped = mod.plan_errors(Policy(), plans, np.array([1, 0]), PARAMS)
+    assert np.all(np.median(swapped, axis=1) > 1e-3)  # the other plan's controls
+    Policy.act_mean = np.array([3.0, -4.0, 0.0], np.float32)
+    shifted = mod.plan_errors(Policy(), plans, np.array([0, 1]), PARAMS)
+    for i, p in enumerate(plans):
+        rms = np.linalg.norm(np.sqrt((p.controls ** 2).mean(axis=0)))
+        np.testing.assert_allclose(shifted[i], 5.0 / rms, rtol=1e-4)
+
+
+def test_score_models_ensemble_is_the_mean_action_with_each_members_state() -> None:
+    """``score_models.MeanPolicy``: the mean of its members' actions; each member gets its
+    own state back (a mode-gated model's modes) and the episode start."""
+    mod = _script("score_models")
+
+    class Member:
+        def __init__(self, action, tag):
+            self.action, self.tag, self.seen = np.asarray(action, np.float32), tag, []
+
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            self.seen.append((state, bool(np.asarray(episode_start)[0])))
+            return self.action, self.tag
+
+    a, b = Member([1.0, 2.0, 3.0], "a"), Member([3.0, 0.0, -1.0], "b")
+    ens = mod.MeanPolicy([a, b])
+    act, state = ens.predict(np.zeros(17), episode_start=np.array([True]))
+    np.testing.assert_array_equal(act, [2.0, 1.0, 1.0])
+    assert state == ["a", "b"]
+    ens.predict(np.zeros(17), state=state, episode_start=np.array([False]))
+    assert a.seen == [(None, True), ("a", False)] and b.seen == [(None, True), ("b", False)]
