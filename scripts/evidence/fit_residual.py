@@ -11,7 +11,9 @@ the mode one-hot held) is compared with the plan's control, ``|pi(xbar^k) - ubar
 
 * **training plans**: the plans the model was fitted on, with the k-means mode the fit saw
   (recomputed as ``arm-rod dagger`` computed it, so ``--pool``, ``--demos``, ``--seed`` and
-  ``--modes`` must be the run's);
+  ``--modes`` must be the run's, and the cached plans those it was fitted on; a warning when
+  that mode is the plan's best on fewer than half of them), and with the mode of the
+  smallest errors;
 * **unseen plans**: the expert plans of the suite's instances of the task, with the mode
   whose centre is nearest the plan's path (the expert's mode), and with the mode whose
   errors are the smallest (the best any gate could pick for that plan).
@@ -92,7 +94,10 @@ def main() -> int:
         raise SystemExit(f"the recomputed labels have {m} modes, the model's gate "
                          f"{policy.gate.n_modes}: --pool/--demos/--seed/--modes are not the run's")
     centres = mode_centres(states, labels, m)
-    train_err = plan_errors(policy, train, labels, params)
+    train_modes = np.stack([plan_errors(policy, train, np.full(len(train), c), params)
+                            for c in range(m)])  # (modes, plans, N)
+    train_err = train_modes[labels, np.arange(len(train))]
+    train_best = np.median(train_modes, axis=2).argmin(0)
 
     suite_tasks = [Task.from_dict(ep["task"], params) for ep in episodes]
     unseen = [dagger.solve_plan((t, params)) for t in suite_tasks]
@@ -101,6 +106,8 @@ def main() -> int:
                          for c in range(m)])  # (modes, plans, N)
     best = np.median(per_mode, axis=2).argmin(0)
     rows = [("training plans, the fit's mode", len(train), train_err),
+            ("training plans, the best mode", len(train),
+             train_modes[train_best, np.arange(len(train))]),
             ("unseen (suite) plans, the expert's mode", len(unseen),
              per_mode[expert, np.arange(len(unseen))]),
             ("unseen (suite) plans, the best mode", len(unseen),
@@ -115,8 +122,14 @@ def main() -> int:
              "|---|---:|" + "---:|" * len(STRETCHES)]
     for name, n, err in rows:
         lines.append(f"| {name} | {n} | " + " | ".join(summary(err)) + " |")
+    agree = float(np.mean(train_best == labels))
     lines += ["", f"The expert's mode is the plan's best mode on "
-              f"{int((best == expert).sum())} of {len(unseen)} unseen plans."]
+              f"{int((best == expert).sum())} of {len(unseen)} unseen plans; the fit's mode "
+              f"on {100 * agree:.0f} % of the training plans."]
+    if agree < 0.5:
+        lines += ["", "**Warning**: the recomputed k-means modes are mostly not the training "
+                  "plans' best: they are probably not the run's (other plans in the cache, "
+                  "or other settings); the first row is then not the fit's residual."]
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:
