@@ -259,6 +259,29 @@ $PY scripts/evidence/terminal_errors.py --model $D/reach_speed/mbcs-n4000LRa-400
 $PY scripts/evidence/plan_sensitivity.py --tasks reach_speed --rollouts 2 \
   --model reach_speed=$D/reach_speed/mbcs-n4000LRa-4000-s0.pt \
   --out results/plan_sensitivity_reach_speed_terminal_accel_4000.md
+# (tenth session) short of data or of the fit: residuals on training vs unseen plans, the
+# gate oracle, the two seeds as one policy; then twice the steps and a wider network
+for m in "1000 0 n1000LRa-1000-s0 1000_s0" "4000 0 n4000LRa-4000-s0 4000_s0" \
+         "4000 1 n4000LRa-4000-s1 4000_s1"; do
+  set -- $m
+  $PY scripts/evidence/fit_residual.py --model $D/reach_speed/mbcs-$3.pt --task reach_speed \
+    --pool $1 --demos $1 --seed $2 --out results/fit_residual_reach_speed_terminal_accel_$4.md
+done
+$PY scripts/evidence/fit_residual.py --model $D/obstacle/mbcs-n4000L-relabel-4000-s0.pt \
+  --task obstacle --out results/fit_residual_obstacle_4000_s0.md
+$PY scripts/evidence/gate_oracle.py --model $D/reach_speed/mbcs-n4000LRa-4000-s0.pt \
+  --task reach_speed --pool 4000 --demos 4000 --seed 0 --modes 8 \
+  --out results/gate_oracle_reach_speed_terminal_accel_4000.md
+$PY scripts/evidence/score_models.py --task reach_speed --models \
+  $D/reach_speed/mbcs-n4000LRa-4000-s{0,1}.pt --ensemble --out results/score_reach_speed_ensemble_4000.md
+$L --task reach_speed --methods mbcs --demos 4000 --pool 4000 --steps 200000 --tag n4000LRa200k \
+  --gate-relabel --features terminal_accel --seeds 0 1
+$PY scripts/evidence/score_models.py --task reach_speed --models \
+  $D/reach_speed/mbcs-n4000LRa200k-4000-s{0,1}.pt --out results/score_reach_speed_terminal_accel_4000_200k.md
+for s in 0 1; do
+  $PY scripts/evidence/fit_residual.py --model $D/reach_speed/mbcs-n4000LRa200k-4000-s$s.pt \
+    --task reach_speed --seed $s --out results/fit_residual_reach_speed_terminal_accel_4000_200k_s$s.md
+done
 # how precise a learner must be: the expert's law under action errors, the learners' errors
 $PY scripts/evidence/plan_sensitivity.py --rollouts 8 --model reach_point=$D/reach_point/mbcs-n4000L-relabel-4000-s0.pt \
   --model reach_state=$D/reach_state/mbcs-p2000LRf100t-2000-s0.pt \
