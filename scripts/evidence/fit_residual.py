@@ -18,9 +18,10 @@ the mode one-hot held) is compared with the plan's control, ``|pi(xbar^k) - ubar
   whose centre is nearest the plan's path (the expert's mode), and with the mode whose
   errors are the smallest (the best any gate could pick for that plan).
 
-Printed: the median error over all steps and over stretches of the horizon. Training errors
-as large as the unseen ones say the fit (capacity, steps) is the limit; small training errors
-with large unseen ones say the data are.
+Printed: the median error over all steps and over stretches of the horizon, overall and per
+mode (how many training plans a mode has against how well its unseen plans are learnt).
+Training errors as large as the unseen ones say the fit (capacity, steps) is the limit; small
+training errors with large unseen ones say the data are.
 """
 
 from __future__ import annotations
@@ -122,6 +123,16 @@ def main() -> int:
              "|---|---:|" + "---:|" * len(STRETCHES)]
     for name, n, err in rows:
         lines.append(f"| {name} | {n} | " + " | ".join(summary(err)) + " |")
+    unseen_err = per_mode[expert, np.arange(len(unseen))]
+    lines += ["", "Per mode (the fit's k-means modes; unseen plans by the expert's mode):", "",
+              "| mode | training plans | training: all steps | last tenth | unseen plans | "
+              "unseen: all steps | last tenth |", "|---:|---:|---:|---:|---:|---:|---:|"]
+    for c in range(m):
+        tr, un = train_err[labels == c], unseen_err[expert == c]
+        cells = summary(tr)[::3] if len(tr) else ["-", "-"]
+        ucells = summary(un)[::3] if len(un) else ["-", "-"]
+        lines.append(f"| {c} | {len(tr)} | {cells[0]} | {cells[1]} | {len(un)} | "
+                     f"{ucells[0]} | {ucells[1]} |")
     agree = float(np.mean(train_best == labels))
     lines += ["", f"The expert's mode is the plan's best mode on "
               f"{int((best == expert).sum())} of {len(unseen)} unseen plans; the fit's mode "
