@@ -19,7 +19,8 @@ the mode one-hot held) is compared with the plan's control, ``|pi(xbar^k) - ubar
   errors are the smallest (the best any gate could pick for that plan).
 
 Printed: the median error over all steps and over stretches of the horizon, overall and per
-mode (how many training plans a mode has against how well its unseen plans are learnt).
+mode (how many training plans a mode has against how well its unseen plans are learnt), and
+per unseen instance with the model's own cost and success there.
 Training errors as large as the unseen ones say the fit (capacity, steps) is the limit; small
 training errors with large unseen ones say the data are.
 """
@@ -133,6 +134,16 @@ def main() -> int:
         ucells = summary(un)[::3] if len(un) else ["-", "-"]
         lines.append(f"| {c} | {len(tr)} | {cells[0]} | {cells[1]} | {len(un)} | "
                      f"{ucells[0]} | {ucells[1]} |")
+    ev = dagger.evaluate_policy(policy, suite, episodes, refs)
+    sizes = np.bincount(labels, minlength=m)
+    lines += ["", "Per unseen instance: the expert plan's mode and its training plans, the "
+              "residual, and the model's own episode (its gate, nominal track):", "",
+              "| instance | mode | its training plans | all steps | last tenth | J/J* | "
+              "success |", "|---|---:|---:|---:|---:|---:|---|"]
+    for i, ep in enumerate(episodes):
+        cells = summary(unseen_err[i:i + 1])[::3]
+        lines.append(f"| {ep['id']} | {expert[i]} | {sizes[expert[i]]} | {cells[0]} | "
+                     f"{cells[1]} | {ev['ratios'][i]:.3g} | {ev['successes'][i]} |")
     agree = float(np.mean(train_best == labels))
     lines += ["", f"The expert's mode is the plan's best mode on "
               f"{int((best == expert).sum())} of {len(unseen)} unseen plans; the fit's mode "
