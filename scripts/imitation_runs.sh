@@ -282,6 +282,14 @@ for s in 0 1; do
   $PY scripts/evidence/fit_residual.py --model $D/reach_speed/mbcs-n4000LRa200k-4000-s$s.pt \
     --task reach_speed --seed $s --out results/fit_residual_reach_speed_terminal_accel_4000_200k_s$s.md
 done
+$L --task reach_speed --methods mbcs --demos 4000 --pool 4000 --steps 100000 --hidden 512 512 \
+  --tag n4000LRa512 --gate-relabel --features terminal_accel --seeds 0 1
+$PY scripts/evidence/score_models.py --task reach_speed --models \
+  $D/reach_speed/mbcs-n4000LRa512-4000-s{0,1}.pt --out results/score_reach_speed_terminal_accel_4000_512.md
+for s in 0 1; do
+  $PY scripts/evidence/fit_residual.py --model $D/reach_speed/mbcs-n4000LRa512-4000-s$s.pt \
+    --task reach_speed --seed $s --out results/fit_residual_reach_speed_terminal_accel_4000_512_s$s.md
+done
 # how precise a learner must be: the expert's law under action errors, the learners' errors
 $PY scripts/evidence/plan_sensitivity.py --rollouts 8 --model reach_point=$D/reach_point/mbcs-n4000L-relabel-4000-s0.pt \
   --model reach_state=$D/reach_state/mbcs-p2000LRf100t-2000-s0.pt \
