@@ -107,11 +107,11 @@ def main() -> int:
     per_mode = np.stack([plan_errors(policy, unseen, np.full(len(unseen), c), params)
                          for c in range(m)])  # (modes, plans, N)
     best = np.median(per_mode, axis=2).argmin(0)
+    unseen_err = per_mode[expert, np.arange(len(unseen))]
     rows = [("training plans, the fit's mode", len(train), train_err),
             ("training plans, the best mode", len(train),
              train_modes[train_best, np.arange(len(train))]),
-            ("unseen (suite) plans, the expert's mode", len(unseen),
-             per_mode[expert, np.arange(len(unseen))]),
+            ("unseen (suite) plans, the expert's mode", len(unseen), unseen_err),
             ("unseen (suite) plans, the best mode", len(unseen),
              per_mode[best, np.arange(len(unseen))])]
     lines = [f"# Fit residual: {Path(args.model).name} on {args.task}", "",
@@ -124,7 +124,6 @@ def main() -> int:
              "|---|---:|" + "---:|" * len(STRETCHES)]
     for name, n, err in rows:
         lines.append(f"| {name} | {n} | " + " | ".join(summary(err)) + " |")
-    unseen_err = per_mode[expert, np.arange(len(unseen))]
     lines += ["", "Per mode (the fit's k-means modes; unseen plans by the expert's mode):", "",
               "| mode | training plans | training: all steps | last tenth | unseen plans | "
               "unseen: all steps | last tenth |", "|---:|---:|---:|---:|---:|---:|---:|"]
