@@ -791,6 +791,25 @@ def relabel_gate(policy: Any, plans: Sequence[Plan], params: Any, env_cfg: dict[
                   "gate_relabel_s": time.perf_counter() - t0}
 
 
+def run_modes(policy: Any, task: str, pool: int, demos: int, seed: int, modes: int,
+              params: Any, cache: str | Path) -> tuple[list[Plan], np.ndarray, np.ndarray]:
+    """The training plans of an ``mbcs`` run (``demos`` of ``pool``, seed ``seed``'s subset,
+    as :meth:`_Run._subset`) with their k-means modes and the mode centres, recomputed as the
+    run computed them; ``ValueError`` when the number of modes is not the model's gate's
+    (other ``pool``/``demos``/``seed``/``modes`` than the run's)."""
+    from arm_env.train.modes import mode_centres, mode_labels
+
+    plans = expert_plans(task, pool, params, cache, progress=False)
+    train = [plans[(seed * demos + i) % pool] for i in range(demos)]
+    states = np.stack([p.states for p in train])
+    labels, m = mode_labels(states, min(modes, demos), seed)
+    if m != policy.gate.n_modes:
+        raise ValueError(f"the recomputed labels have {m} modes, the model's gate "
+                         f"{policy.gate.n_modes}: --pool/--demos/--seed/--modes are not the "
+                         "run's")
+    return train, labels, mode_centres(states, labels, m)
+
+
 def references_for(suite: dict[str, Any], episodes: Sequence[dict[str, Any]]
                    ) -> dict[str, Any]:
     """``J*`` and the zero policy's return of each episode (stored in suites v2 and v3)."""

@@ -66,7 +66,7 @@ def main() -> int:
     from arm_env.tasks import TASK_NAMES, Task
     from arm_env.train import dagger
     from arm_env.train.common import write_text
-    from arm_env.train.modes import mode_centres, mode_labels, nearest_mode
+    from arm_env.train.modes import nearest_mode
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", required=True)
@@ -87,15 +87,12 @@ def main() -> int:
     except ValueError as exc:
         raise SystemExit(str(exc)) from None
     suite, episodes, refs, params = dagger.task_suite(args.task)
-    plans = dagger.expert_plans(args.task, args.pool, params, args.cache, progress=False)
-    idx = [(args.seed * args.demos + i) % args.pool for i in range(args.demos)]
-    train = [plans[i] for i in idx]
-    states = np.stack([p.states for p in train])
-    labels, m = mode_labels(states, min(args.modes, args.demos), args.seed)
-    if m != policy.gate.n_modes:
-        raise SystemExit(f"the recomputed labels have {m} modes, the model's gate "
-                         f"{policy.gate.n_modes}: --pool/--demos/--seed/--modes are not the run's")
-    centres = mode_centres(states, labels, m)
+    try:
+        train, labels, centres = dagger.run_modes(policy, args.task, args.pool, args.demos,
+                                                 args.seed, args.modes, params, args.cache)
+    except ValueError as exc:
+        raise SystemExit(str(exc)) from None
+    m = len(centres)
     train_modes = np.stack([plan_errors(policy, train, np.full(len(train), c), params)
                             for c in range(m)])  # (modes, plans, N)
     train_err = train_modes[labels, np.arange(len(train))]

@@ -33,7 +33,7 @@ def main() -> int:
     from arm_env.tasks import TASK_NAMES, Task
     from arm_env.train import dagger
     from arm_env.train.common import write_text
-    from arm_env.train.modes import ForcedGate, mode_centres, mode_labels, nearest_mode
+    from arm_env.train.modes import ForcedGate, nearest_mode
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", required=True)
@@ -52,14 +52,12 @@ def main() -> int:
         raise SystemExit(str(exc)) from None
     gate = policy.gate
     suite, episodes, refs, params = dagger.task_suite(args.task)
-    plans = dagger.expert_plans(args.task, args.pool, params, args.cache, progress=False)
-    idx = [(args.seed * args.demos + i) % args.pool for i in range(args.demos)]
-    states = np.stack([plans[i].states for i in idx])
-    labels, m = mode_labels(states, min(args.modes, args.demos), args.seed)
-    if m != gate.n_modes:
-        raise SystemExit(f"the recomputed labels have {m} modes, the model's gate "
-                         f"{gate.n_modes}: --pool/--demos/--seed/--modes are not the run's")
-    centres = mode_centres(states, labels, m)
+    try:
+        _, labels, centres = dagger.run_modes(policy, args.task, args.pool, args.demos,
+                                                 args.seed, args.modes, params, args.cache)
+    except ValueError as exc:
+        raise SystemExit(str(exc)) from None
+    m = len(centres)
 
     def run(ep: dict[str, Any], mode: int | None) -> tuple[float, bool, int]:
         forced = ForcedGate(gate, mode)
